@@ -1,1 +1,126 @@
-fn main() {}
+//! `cargo xtask`: project automation that drives `cargo` itself (matklad's xtask convention).
+//!
+//! - `cargo xtask bench <forward|loss|train|eval> [--backends flex,ndarray,wgpu] [-- ARGS]`:
+//!   builds the CLI in release with the named backends compiled in and runs `cli bench`.
+//! - `cargo xtask eval-syns --weights W --data D [-- ARGS]`: `cli eval syns` in release.
+//! - `cargo xtask fixtures`: reruns the PyTorch/numpy fixture scripts with the Python in
+//!   `$BASEBOOST_PYTHON` (default `python3`).
+
+use std::path::PathBuf;
+use std::process::{Command, ExitCode};
+
+use anyhow::{Context, bail};
+use clap::{Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(name = "xtask", about = "BaseBoost project automation")]
+struct Xtask {
+    #[command(subcommand)]
+    task: Task,
+}
+
+#[derive(Subcommand, Debug)]
+enum Task {
+    /// Benchmarks in release on each compiled backend.
+    Bench {
+        /// forward | loss | train | eval
+        what: String,
+        /// Backends to compile in and measure (comma separated). wgpu adds a long first build.
+        #[arg(long, default_value = "flex,ndarray")]
+        backends: String,
+        /// Extra arguments for `cli bench <what>`, e.g. `--backbone monovit`.
+        #[arg(last = true)]
+        rest: Vec<String>,
+    },
+    /// SYNS evaluation of a trained model (`cli eval syns`), in release.
+    EvalSyns {
+        /// Weights: a Monodepth2/BaseBoostDepth folder or a BaseBoost run/checkpoint.
+        #[arg(long)]
+        weights: PathBuf,
+        /// SYNS root (BBD or SYNS-Patches layout).
+        #[arg(long)]
+        data: PathBuf,
+        /// Extra arguments for `cli eval syns`.
+        #[arg(last = true)]
+        rest: Vec<String>,
+    },
+    /// Regenerates the committed test fixtures (needs the Python reference environment).
+    Fixtures,
+}
+
+fn main() -> ExitCode {
+    match run(Xtask::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn cargo_cli(features: &str, args: &[String]) -> anyhow::Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    cmd.args(["run", "--release", "-p", "cli", "--no-default-features", "--features", features, "--"])
+        .args(args);
+    let status = cmd.status().context("running cargo")?;
+    if !status.success() {
+        bail!("`cli {}` failed with {status}", args.join(" "));
+    }
+    Ok(())
+}
+
+fn run(x: Xtask) -> anyhow::Result<()> {
+    match x.task {
+        Task::Bench { what, backends, rest } => {
+            let list: Vec<&str> = backends.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
+            for b in &list {
+                if !["flex", "ndarray", "wgpu"].contains(b) {
+                    bail!("unknown backend `{b}` (expected flex, ndarray or wgpu)");
+                }
+            }
+            let mut args = vec!["bench".to_string(), what];
+            for b in &list {
+                args.push("--backend".into());
+                args.push((*b).into());
+            }
+            args.extend(rest);
+            cargo_cli(&list.join(","), &args)
+        }
+        Task::EvalSyns { weights, data, rest } => {
+            let mut args = vec![
+                "eval".to_string(),
+                "syns".into(),
+                "--weights".into(),
+                weights.display().to_string(),
+                "--data".into(),
+                data.display().to_string(),
+            ];
+            args.extend(rest);
+            cargo_cli("flex", &args)
+        }
+        Task::Fixtures => {
+            let python = std::env::var("BASEBOOST_PYTHON").unwrap_or_else(|_| "python3".into());
+            let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+            let dir = root.join("tests/fixtures");
+            let mut scripts: Vec<PathBuf> = std::fs::read_dir(&dir)
+                .with_context(|| format!("reading {}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with("make_") && n.ends_with(".py"))
+                })
+                .collect();
+            scripts.sort();
+            for s in scripts {
+                println!("running {}", s.display());
+                let status = Command::new(&python).arg(&s).current_dir(&root).status()?;
+                if !status.success() {
+                    bail!("{} failed with {status}", s.display());
+                }
+            }
+            Ok(())
+        }
+    }
+}

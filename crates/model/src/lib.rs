@@ -1,1 +1,24 @@
-//! probe
+//! Depth and pose networks of BaseBoost on burn (backend-agnostic: every constructor takes a
+//! `&Device`).
+//!
+//! - Monodepth2 ResNet-18 depth network ([`DepthNet`] = [`ResnetEncoder`] + [`DepthDecoder`]) and
+//!   pose network ([`PoseNet`] = two-image [`ResnetEncoder`] + [`PoseDecoder`]).
+//! - MonoViT (MPViT-small encoder + HR-Depth-style decoder) in [`monovit`].
+//! - Weights: Monodepth2 / torchvision `.pth` files, our own checkpoints and safetensors in
+//!   [`weights`].
+
+pub mod conv_block;
+pub mod depth_decoder;
+pub mod depth_net;
+pub mod monovit;
+pub mod pose_decoder;
+pub mod pose_net;
+pub mod resnet_encoder;
+pub mod weights;
+
+pub use depth_decoder::{DepthDecoder, DepthDecoderConfig};
+pub use depth_net::{DepthNet, DepthNetConfig, MAX_DEPTH, MIN_DEPTH, disp_to_depth};
+pub use pose_decoder::{PoseDecoder, PoseDecoderConfig};
+pub use pose_net::{PoseNet, PoseNetConfig};
+pub use resnet_encoder::{ResnetEncoder, ResnetEncoderConfig};
+pub use weights::WeightsError;

@@ -1,0 +1,58 @@
+//! Monodepth2's `Conv3x3` (reflection pad 1, then a 3x3 convolution) and `ConvBlock`
+//! (`Conv3x3` + ELU), from `layers.py`. Field names follow the PyTorch keys
+//! (`ConvBlock.conv.conv.weight`).
+
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::prelude::*;
+use burn::tensor::activation::elu;
+use burn::tensor::ops::PadMode;
+
+/// ELU's alpha as in `nn.ELU()`.
+const ELU_ALPHA: f64 = 1.0;
+
+/// Reflection-padded 3x3 convolution with bias (`layers.Conv3x3`, `use_refl=True`).
+#[derive(Module, Debug)]
+pub struct Conv3x3 {
+    /// The convolution, weight `[c_out, c_in, 3, 3]`.
+    pub conv: Conv2d,
+}
+
+impl Conv3x3 {
+    /// A new block mapping `c_in` to `c_out` channels.
+    pub fn new(c_in: usize, c_out: usize, device: &Device) -> Self {
+        let conv = Conv2dConfig::new([c_in, c_out], [3, 3])
+            .with_padding(PaddingConfig2d::Valid)
+            .init(device);
+        Self { conv }
+    }
+
+    /// # Shapes
+    /// `[B, c_in, H, W]` -> `[B, c_out, H, W]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        // burn's Conv2d has no reflect padding mode: pad first, then a valid convolution.
+        self.conv.forward(x.pad((1, 1, 1, 1), PadMode::Reflect))
+    }
+}
+
+/// `Conv3x3` followed by ELU (`layers.ConvBlock`).
+#[derive(Module, Debug)]
+pub struct ConvBlock {
+    /// The padded convolution.
+    pub conv: Conv3x3,
+}
+
+impl ConvBlock {
+    /// A new block mapping `c_in` to `c_out` channels.
+    pub fn new(c_in: usize, c_out: usize, device: &Device) -> Self {
+        Self {
+            conv: Conv3x3::new(c_in, c_out, device),
+        }
+    }
+
+    /// # Shapes
+    /// `[B, c_in, H, W]` -> `[B, c_out, H, W]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        elu(self.conv.forward(x), ELU_ALPHA)
+    }
+}

@@ -1,0 +1,1 @@
+//! MonoViT depth backbone: MPViT-small encoder and HR-Depth-style decoder.

@@ -1,0 +1,195 @@
+//! Parity of the Monodepth2 networks with PyTorch.
+//!
+//! Fixtures: `tests/fixtures/make_model_fixtures.py` (torch 2.15, monodepth2 1.0.0) builds the
+//! reference networks at base_width 8 with deterministic weights and non-trivial BN statistics,
+//! saves them as a Monodepth2 weights folder and writes inputs/outputs as safetensors.
+//! Tolerance: |rust - torch| <= 1e-4 + 1e-4 * |torch| for every element.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use model::weights::{self, Md2File};
+use model::{
+    DepthDecoderConfig, DepthNetConfig, PoseDecoderConfig, PoseNetConfig, ResnetEncoderConfig,
+};
+
+const ATOL: f32 = 1e-4;
+const RTOL: f32 = 1e-4;
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/model")
+}
+
+struct Golden(HashMap<String, (Vec<usize>, Vec<f32>)>);
+
+impl Golden {
+    fn load(name: &str) -> Self {
+        let bytes = std::fs::read(fixtures().join(name)).expect("fixture present");
+        let st = safetensors::SafeTensors::deserialize(&bytes).expect("valid safetensors");
+        let map = st
+            .tensors()
+            .into_iter()
+            .map(|(k, v)| {
+                let data = v
+                    .data()
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect();
+                (k, (v.shape().to_vec(), data))
+            })
+            .collect();
+        Golden(map)
+    }
+
+    fn tensor<const D: usize>(&self, key: &str, device: &Device) -> Tensor<D> {
+        let (shape, data) = self.0.get(key).unwrap_or_else(|| panic!("no {key} in fixture"));
+        Tensor::from_data(TensorData::new(data.clone(), shape.clone()), device)
+    }
+
+    fn assert_close<const D: usize>(&self, key: &str, actual: Tensor<D>) {
+        let (shape, want) = &self.0[key];
+        assert_eq!(&actual.dims().to_vec(), shape, "{key}: shape");
+        let got = actual.into_data().to_vec::<f32>().expect("f32 data");
+        let mut worst = (0.0f32, 0usize);
+        for (i, (g, w)) in got.iter().zip(want).enumerate() {
+            let excess = (g - w).abs() - (ATOL + RTOL * w.abs());
+            if excess > worst.0 {
+                worst = (excess, i);
+            }
+        }
+        assert!(
+            worst.0 <= 0.0,
+            "{key}: element {} is {} but PyTorch gives {}",
+            worst.1,
+            got[worst.1],
+            want[worst.1]
+        );
+    }
+}
+
+fn check_depth_and_pose(device: &Device) {
+    let g = Golden::load("md2_w8_io.safetensors");
+    let folder = fixtures().join("md2_w8");
+    let depth = weights::load_md2_depth(&folder, device).expect("depth weights load");
+    let x = g.tensor::<4>("depth_input", device);
+    let feats = depth.encoder.forward(x.clone());
+    for (i, f) in feats.iter().enumerate() {
+        g.assert_close(&format!("enc_feat_{i}"), f.clone());
+    }
+    for (s, d) in depth.forward(x).into_iter().enumerate() {
+        g.assert_close(&format!("disp_{s}"), d);
+    }
+
+    let pose = weights::load_md2_pose(&folder, device).expect("pose weights load");
+    let pair = g.tensor::<4>("pose_input", device);
+    for (i, f) in pose.encoder.forward(pair.clone()).iter().enumerate() {
+        g.assert_close(&format!("pose_feat_{i}"), f.clone());
+    }
+    let last = pose.encoder.forward(pair.clone()).pop().expect("five features");
+    let (aa, t) = pose.decoder.forward(last);
+    g.assert_close("axisangle", aa);
+    g.assert_close("translation", t);
+    let (aa0, t0) = pose.forward(pair);
+    let (want_aa, _) = &g.0["axisangle"];
+    assert_eq!(aa0.dims(), [want_aa[0], 3]);
+    assert_eq!(t0.dims(), [want_aa[0], 3]);
+}
+
+#[test]
+fn md2_networks_match_pytorch_on_flex() {
+    check_depth_and_pose(&Device::flex());
+}
+
+#[test]
+fn md2_networks_match_pytorch_on_ndarray() {
+    check_depth_and_pose(&Device::ndarray());
+}
+
+#[test]
+fn torchvision_checkpoint_initialises_one_and_two_image_encoders() {
+    let device = Device::flex();
+    let g = Golden::load("md2_w8_io.safetensors");
+    let path = fixtures().join("resnet18_w8_torchvision.pth");
+
+    let mut enc = ResnetEncoderConfig::new().with_base_width(8).init(&device);
+    weights::load_resnet_encoder(&mut enc, &path).expect("torchvision keys load");
+    for (i, f) in enc.forward(g.tensor("depth_input", &device)).iter().enumerate() {
+        g.assert_close(&format!("tv_enc_feat_{i}"), f.clone());
+    }
+
+    let mut enc2 = ResnetEncoderConfig::new()
+        .with_base_width(8)
+        .with_num_input_images(2)
+        .init(&device);
+    weights::load_resnet_encoder(&mut enc2, &path).expect("conv1 repeated for 2 images");
+    for (i, f) in enc2.forward(g.tensor("pose_input", &device)).iter().enumerate() {
+        g.assert_close(&format!("tv_pose_feat_{i}"), f.clone());
+    }
+}
+
+#[test]
+fn reflection_pad_matches_pytorch_forward_and_backward() {
+    use burn::tensor::ops::PadMode;
+    let device = Device::flex().autodiff();
+    let g = Golden::load("reflect_pad.safetensors");
+    let x = g.tensor::<4>("x", &device).require_grad();
+    let w = g.tensor::<4>("weight", &device);
+    let out = x.clone().pad((1, 1, 1, 1), PadMode::Reflect);
+    g.assert_close("out", out.clone());
+    let grads = (out * w).sum().backward();
+    let gx = x.grad(&grads).expect("gradient reaches x");
+    g.assert_close("grad_x", Tensor::<4>::from_data(gx.into_data(), &Device::flex()));
+}
+
+#[test]
+fn full_size_parameter_counts_equal_monodepth2() {
+    let device = Device::flex();
+    let depth = DepthNetConfig::new().init(&device);
+    let pose = PoseNetConfig::new().init(&device);
+    assert_eq!(depth.encoder.num_params(), 11_176_512);
+    assert_eq!(depth.decoder.num_params(), 3_152_724);
+    assert_eq!(pose.encoder.num_params(), 11_185_920);
+    assert_eq!(pose.decoder.num_params(), 1_314_572);
+}
+
+/// Our full-size modules, renamed to PyTorch keys, equal the key/shape lists of MD2's files
+/// (`md2_full_keys.json`), ignoring only entries without a parameter of ours.
+#[test]
+fn full_size_modules_map_onto_monodepth2_keys() {
+    let device = Device::flex();
+    let text = std::fs::read_to_string(fixtures().join("md2_full_keys.json")).expect("fixture");
+    let json: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let reference = |file: &str| -> Vec<(String, Vec<usize>)> {
+        json[file]["keys"]
+            .as_array()
+            .expect("keys")
+            .iter()
+            .map(|e| {
+                let key = e[0].as_str().expect("key").to_string();
+                let shape = e[1]
+                    .as_array()
+                    .expect("shape")
+                    .iter()
+                    .map(|d| d.as_u64().expect("dim") as usize)
+                    .collect();
+                (key, shape)
+            })
+            .filter(|(k, _)| !k.ends_with("num_batches_tracked") && !k.starts_with("encoder.fc."))
+            .collect()
+    };
+    let sorted = |mut v: Vec<(String, Vec<usize>)>| {
+        v.sort();
+        v
+    };
+    let enc = ResnetEncoderConfig::new().init(&device);
+    let enc2 = ResnetEncoderConfig::new().with_num_input_images(2).init(&device);
+    let dec = DepthDecoderConfig::new(enc.num_ch_enc()).init(&device);
+    let pdec = PoseDecoderConfig::new(512).init(&device);
+    assert_eq!(sorted(weights::md2_keys(&enc, Md2File::Encoder)), sorted(reference("encoder")));
+    assert_eq!(sorted(weights::md2_keys(&enc2, Md2File::Encoder)), sorted(reference("pose_encoder")));
+    assert_eq!(sorted(weights::md2_keys(&dec, Md2File::Depth)), sorted(reference("depth")));
+    assert_eq!(sorted(weights::md2_keys(&pdec, Md2File::Pose)), sorted(reference("pose")));
+}

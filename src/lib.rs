@@ -1,0 +1,10 @@
+//! BaseBoost: a Rust implementation of BaseBoostDepth (self-supervised monocular depth that
+//! exploits wider baselines), on burn.
+//!
+//! This facade re-exports the workspace crates; the cross-crate tests live in `tests/`.
+
+pub use curriculum;
+pub use data;
+pub use eval;
+pub use losses;
+pub use model;
