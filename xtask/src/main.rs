@@ -61,8 +61,17 @@ fn main() -> ExitCode {
 fn cargo_cli(features: &str, args: &[String]) -> anyhow::Result<()> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut cmd = Command::new(cargo);
-    cmd.args(["run", "--release", "-p", "cli", "--no-default-features", "--features", features, "--"])
-        .args(args);
+    cmd.args([
+        "run",
+        "--release",
+        "-p",
+        "cli",
+        "--no-default-features",
+        "--features",
+        features,
+        "--",
+    ])
+    .args(args);
     let status = cmd.status().context("running cargo")?;
     if !status.success() {
         bail!("`cli {}` failed with {status}", args.join(" "));
@@ -72,8 +81,16 @@ fn cargo_cli(features: &str, args: &[String]) -> anyhow::Result<()> {
 
 fn run(x: Xtask) -> anyhow::Result<()> {
     match x.task {
-        Task::Bench { what, backends, rest } => {
-            let list: Vec<&str> = backends.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
+        Task::Bench {
+            what,
+            backends,
+            rest,
+        } => {
+            let list: Vec<&str> = backends
+                .split(',')
+                .map(str::trim)
+                .filter(|s| !s.is_empty())
+                .collect();
             for b in &list {
                 if !["flex", "ndarray", "wgpu"].contains(b) {
                     bail!("unknown backend `{b}` (expected flex, ndarray or wgpu)");
@@ -87,7 +104,11 @@ fn run(x: Xtask) -> anyhow::Result<()> {
             args.extend(rest);
             cargo_cli(&list.join(","), &args)
         }
-        Task::EvalSyns { weights, data, rest } => {
+        Task::EvalSyns {
+            weights,
+            data,
+            rest,
+        } => {
             let mut args = vec![
                 "eval".to_string(),
                 "syns".into(),

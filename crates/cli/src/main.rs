@@ -18,7 +18,12 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
-enum Command {}
+enum Command {
+    /// Print what a weights file holds and which network it fits.
+    InspectWeights(cmd::inspect_weights::Args),
+    /// Speed measurements on each compiled backend.
+    Bench(cmd::bench::Args),
+}
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
@@ -38,5 +43,8 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {}
+    match cli.command {
+        Command::InspectWeights(args) => cmd::inspect_weights::run(args),
+        Command::Bench(args) => cmd::bench::run(args),
+    }
 }

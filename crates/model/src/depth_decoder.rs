@@ -69,8 +69,9 @@ pub fn upsample_nearest2(x: Tensor<4>) -> Tensor<4> {
     let [_, _, h, w] = x.dims();
     interpolate(
         x,
-        [2 * h, 2 * w],
-        InterpolateOptions::new(InterpolateMode::Nearest).with_align_corners(false),
+        InterpolateOptions::new(InterpolateMode::Nearest)
+            .with_output_size([2 * h, 2 * w])
+            .with_align_corners(false),
     )
 }
 
@@ -84,7 +85,11 @@ impl DepthDecoder {
     /// # Panics
     /// If fewer than five features are given.
     pub fn forward(&self, features: &[Tensor<4>]) -> Vec<Tensor<4>> {
-        assert_eq!(features.len(), 5, "DepthDecoder needs the five encoder features");
+        assert_eq!(
+            features.len(),
+            5,
+            "DepthDecoder needs the five encoder features"
+        );
         let mut disps: Vec<Option<Tensor<4>>> = vec![None; NUM_SCALES];
         let mut x = features[4].clone();
         for (step, i) in (0..5).rev().enumerate() {

@@ -46,7 +46,10 @@ impl PoseNet {
     /// (axisangle `[B, 3]`, translation `[B, 3]`).
     pub fn forward(&self, pair: Tensor<4>) -> (Tensor<2>, Tensor<2>) {
         let features = self.encoder.forward(pair);
-        let last = features.into_iter().next_back().expect("encoder returns five features");
+        let last = features
+            .into_iter()
+            .next_back()
+            .expect("encoder returns five features");
         let (axisangle, translation) = self.decoder.forward(last);
         let b = axisangle.dims()[0];
         let first = |t: Tensor<4>| t.narrow(1, 0, 1).reshape([b, 3]);

@@ -44,7 +44,10 @@ impl ResnetEncoderConfig {
     /// If `base_width` or `num_input_images` is zero.
     pub fn init(&self, device: &Device) -> ResnetEncoder {
         assert!(self.base_width > 0, "base_width must be positive");
-        assert!(self.num_input_images > 0, "num_input_images must be positive");
+        assert!(
+            self.num_input_images > 0,
+            "num_input_images must be positive"
+        );
         let w = self.base_width;
         let conv1 = conv(3 * self.num_input_images, w, 7, 2, 3, device);
         let widths = [w, 2 * w, 4 * w, 8 * w];

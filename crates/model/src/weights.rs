@@ -105,6 +105,8 @@ const DEPTH_DECODER_REMAP: [(&str, &str); 2] = [
     (r"^decoder\.([0-9])\.conv\.", "upconvs.$1.conv."),
     (r"^decoder\.1([0-3])\.conv\.", "dispconvs.$1.conv."),
 ];
+/// Where the loader parks a file tensor it handles by hand (conv1 of a 2-image encoder).
+const PARKED_PREFIX: &str = "parked.";
 /// Entries of Monodepth2 files that carry no parameter of ours.
 const IGNORED_KEYS: [&str; 5] = [
     "num_batches_tracked",
@@ -115,7 +117,8 @@ const IGNORED_KEYS: [&str; 5] = [
 ];
 
 fn is_ignored(key: &str) -> bool {
-    key.ends_with("num_batches_tracked")
+    key.starts_with(PARKED_PREFIX)
+        || key.ends_with("num_batches_tracked")
         || key.starts_with("encoder.fc.")
         || key.starts_with("fc.")
         || IGNORED_KEYS[2..].contains(&key)
@@ -262,17 +265,16 @@ fn load_pth<M: ModuleSnapshot>(
 pub fn load_resnet_encoder(encoder: &mut ResnetEncoder, path: &Path) -> Result<()> {
     let reader = read_pth(path)?;
     let prefixed = reader.keys().iter().any(|k| k.starts_with("encoder."));
-    let conv1_key = if prefixed { "encoder.conv1.weight" } else { "conv1.weight" };
-    let file_conv1 = reader.get(conv1_key).ok_or_else(|| WeightsError::Mismatch {
-        path: path.to_path_buf(),
-        module: "ResNet encoder",
-        missing: vec![conv1_key.to_string()],
-        unexpected: vec![],
-        mismatched: vec![],
-    })?;
+    let conv1_key = if prefixed {
+        "encoder.conv1.weight"
+    } else {
+        "conv1.weight"
+    };
+    let file_conv1 = reader.get(conv1_key);
     let want_in = 3 * encoder.num_input_images();
-    let file_in = file_conv1.shape().get(1).copied().unwrap_or(0);
-    let expand_conv1 = file_in == 3 && want_in > 3;
+    let file_in = file_conv1.and_then(|t| t.shape().get(1).copied());
+    // Without conv1 in the file, the full load below reports every missing key at once.
+    let expand_conv1 = file_in == Some(3) && want_in > 3;
 
     let mut remaps: Vec<(&str, &str)> = DOWNSAMPLE_REMAP.to_vec();
     if !prefixed {
@@ -280,12 +282,12 @@ pub fn load_resnet_encoder(encoder: &mut ResnetEncoder, path: &Path) -> Result<(
     }
     let mut skip: Vec<&str> = vec![];
     if expand_conv1 {
-        remaps.push((r"^encoder\.conv1\.weight$", "ignored.conv1.weight"));
+        remaps.push((r"^encoder\.conv1\.weight$", "parked.conv1.weight"));
         skip.push("encoder.conv1.weight");
     }
     load_pth(encoder, path, "ResNet encoder", &remaps, &skip)?;
 
-    if expand_conv1 {
+    if let (true, Some(file_conv1)) = (expand_conv1, file_conv1) {
         let bytes = file_conv1.read().map_err(|e| WeightsError::Pytorch {
             path: path.to_path_buf(),
             message: format!("{conv1_key}: {e}"),
@@ -373,19 +375,26 @@ pub fn save_safetensors<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()
     if path.exists() {
         return Err(store_err(path, "already exists; not overwriting"));
     }
-    let mut store = SafetensorsStore::from_file(path).with_to_adapter(burn::store::BurnToPyTorchAdapter);
+    let mut store =
+        SafetensorsStore::from_file(path).with_to_adapter(burn::store::BurnToPyTorchAdapter);
     module.save_into(&mut store).map_err(|e| store_err(path, e))
 }
 
 /// Loads a module from safetensors written by [`save_safetensors`] (or by PyTorch with the same
 /// key names).
-pub fn load_safetensors<M: ModuleSnapshot>(module: &mut M, path: &Path, name: &'static str) -> Result<()> {
+pub fn load_safetensors<M: ModuleSnapshot>(
+    module: &mut M,
+    path: &Path,
+    name: &'static str,
+) -> Result<()> {
     must_exist(path)?;
     let mut store = SafetensorsStore::from_file(path)
         .with_from_adapter(PyTorchToBurnAdapter)
         .allow_partial(true)
         .validate(false);
-    let res = module.load_from(&mut store).map_err(|e| store_err(path, e))?;
+    let res = module
+        .load_from(&mut store)
+        .map_err(|e| store_err(path, e))?;
     check_applied(path, name, res, &[])
 }
 
@@ -395,18 +404,26 @@ pub fn save_burnpack<M: ModuleSnapshot>(module: &M, path: &Path, overwrite: bool
     if path.exists() && !overwrite {
         return Err(store_err(path, "already exists; not overwriting"));
     }
-    let mut store = BurnpackStore::from_file(path).auto_extension(false).overwrite(overwrite);
+    let mut store = BurnpackStore::from_file(path)
+        .auto_extension(false)
+        .overwrite(overwrite);
     module.save_into(&mut store).map_err(|e| store_err(path, e))
 }
 
 /// Loads a module saved by [`save_burnpack`].
-pub fn load_burnpack<M: ModuleSnapshot>(module: &mut M, path: &Path, name: &'static str) -> Result<()> {
+pub fn load_burnpack<M: ModuleSnapshot>(
+    module: &mut M,
+    path: &Path,
+    name: &'static str,
+) -> Result<()> {
     must_exist(path)?;
     let mut store = BurnpackStore::from_file(path)
         .auto_extension(false)
         .allow_partial(true)
         .validate(false);
-    let res = module.load_from(&mut store).map_err(|e| store_err(path, e))?;
+    let res = module
+        .load_from(&mut store)
+        .map_err(|e| store_err(path, e))?;
     check_applied(path, name, res, &[])
 }
 
@@ -427,7 +444,10 @@ pub fn identify_pth(path: &Path, device: &Device) -> Result<Option<String>> {
                 .find(|(k, _)| k.ends_with("conv1.weight") && !k.contains("layer"))
                 .map(|(_, t)| t.shape()[1]);
             if file_in == Some(3 * n) && load_resnet_encoder(&mut enc, path).is_ok() {
-                return Ok(Some(format!("ResNet encoder ({n} image{}, base_width {w})", if n == 2 { "s" } else { "" })));
+                return Ok(Some(format!(
+                    "ResNet encoder ({n} image{}, base_width {w})",
+                    if n == 2 { "s" } else { "" }
+                )));
             }
         }
         return Ok(None);
@@ -439,9 +459,13 @@ pub fn identify_pth(path: &Path, device: &Device) -> Result<Option<String>> {
         if let Some(t) = r.get("decoder.0.conv.conv.weight") {
             let (c_out, c_in) = (t.shape()[0], t.shape()[1]);
             let w = c_in / 8;
-            let mut dec = crate::DepthDecoderConfig::new(crate::ResnetEncoderConfig::new().with_base_width(w).num_ch_enc())
-                .with_base_width(c_out * 64 / 256)
-                .init(device);
+            let mut dec = crate::DepthDecoderConfig::new(
+                crate::ResnetEncoderConfig::new()
+                    .with_base_width(w)
+                    .num_ch_enc(),
+            )
+            .with_base_width(c_out * 64 / 256)
+            .init(device);
             if load_depth_decoder(&mut dec, path).is_ok() {
                 return Ok(Some(format!("depth decoder (encoder base_width {w})")));
             }
@@ -478,7 +502,11 @@ pub enum Md2File {
 /// reference checkpoints exactly.
 pub fn md2_keys<M: ModuleSnapshot>(module: &M, file: Md2File) -> Vec<(String, Vec<usize>)> {
     module
-        .collect(None, Some(Box::new(burn::store::BurnToPyTorchAdapter)), true)
+        .collect(
+            None,
+            Some(Box::new(burn::store::BurnToPyTorchAdapter)),
+            true,
+        )
         .into_iter()
         .map(|t| (to_md2_key(&t.name, file), t.shape.to_vec()))
         .collect()
@@ -504,4 +532,15 @@ fn to_md2_key(path: &str, file: Md2File) -> String {
         }
         Md2File::Pose => path.to_string(),
     }
+}
+
+/// Number of trainable parameters (what PyTorch's `parameters()` counts): burn's
+/// `num_params` also counts BatchNorm running statistics, which PyTorch keeps as buffers.
+pub fn trainable_params<M: ModuleSnapshot>(module: &M) -> usize {
+    module
+        .collect(None, None, true)
+        .iter()
+        .filter(|t| !t.name.ends_with("running_mean") && !t.name.ends_with("running_var"))
+        .map(|t| t.shape.num_elements())
+        .sum()
 }

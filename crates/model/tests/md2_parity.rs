@@ -8,7 +8,6 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use burn::module::Module;
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use model::weights::{self, Md2File};
@@ -45,14 +44,17 @@ impl Golden {
     }
 
     fn tensor<const D: usize>(&self, key: &str, device: &Device) -> Tensor<D> {
-        let (shape, data) = self.0.get(key).unwrap_or_else(|| panic!("no {key} in fixture"));
+        let (shape, data) = self
+            .0
+            .get(key)
+            .unwrap_or_else(|| panic!("no {key} in fixture"));
         Tensor::from_data(TensorData::new(data.clone(), shape.clone()), device)
     }
 
     fn assert_close<const D: usize>(&self, key: &str, actual: Tensor<D>) {
         let (shape, want) = &self.0[key];
         assert_eq!(&actual.dims().to_vec(), shape, "{key}: shape");
-        let got = actual.into_data().to_vec::<f32>().expect("f32 data");
+        let got = actual.into_data().try_to_vec::<f32>().expect("f32 data");
         let mut worst = (0.0f32, 0usize);
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
             let excess = (g - w).abs() - (ATOL + RTOL * w.abs());
@@ -88,7 +90,11 @@ fn check_depth_and_pose(device: &Device) {
     for (i, f) in pose.encoder.forward(pair.clone()).iter().enumerate() {
         g.assert_close(&format!("pose_feat_{i}"), f.clone());
     }
-    let last = pose.encoder.forward(pair.clone()).pop().expect("five features");
+    let last = pose
+        .encoder
+        .forward(pair.clone())
+        .pop()
+        .expect("five features");
     let (aa, t) = pose.decoder.forward(last);
     g.assert_close("axisangle", aa);
     g.assert_close("translation", t);
@@ -104,6 +110,7 @@ fn md2_networks_match_pytorch_on_flex() {
 }
 
 #[test]
+#[allow(deprecated)] // ndarray is deprecated upstream but is the design card's CPU backend.
 fn md2_networks_match_pytorch_on_ndarray() {
     check_depth_and_pose(&Device::ndarray());
 }
@@ -116,7 +123,11 @@ fn torchvision_checkpoint_initialises_one_and_two_image_encoders() {
 
     let mut enc = ResnetEncoderConfig::new().with_base_width(8).init(&device);
     weights::load_resnet_encoder(&mut enc, &path).expect("torchvision keys load");
-    for (i, f) in enc.forward(g.tensor("depth_input", &device)).iter().enumerate() {
+    for (i, f) in enc
+        .forward(g.tensor("depth_input", &device))
+        .iter()
+        .enumerate()
+    {
         g.assert_close(&format!("tv_enc_feat_{i}"), f.clone());
     }
 
@@ -125,7 +136,11 @@ fn torchvision_checkpoint_initialises_one_and_two_image_encoders() {
         .with_num_input_images(2)
         .init(&device);
     weights::load_resnet_encoder(&mut enc2, &path).expect("conv1 repeated for 2 images");
-    for (i, f) in enc2.forward(g.tensor("pose_input", &device)).iter().enumerate() {
+    for (i, f) in enc2
+        .forward(g.tensor("pose_input", &device))
+        .iter()
+        .enumerate()
+    {
         g.assert_close(&format!("tv_pose_feat_{i}"), f.clone());
     }
 }
@@ -141,7 +156,10 @@ fn reflection_pad_matches_pytorch_forward_and_backward() {
     g.assert_close("out", out.clone());
     let grads = (out * w).sum().backward();
     let gx = x.grad(&grads).expect("gradient reaches x");
-    g.assert_close("grad_x", Tensor::<4>::from_data(gx.into_data(), &Device::flex()));
+    g.assert_close(
+        "grad_x",
+        Tensor::<4>::from_data(gx.into_data(), &Device::flex()),
+    );
 }
 
 #[test]
@@ -149,10 +167,10 @@ fn full_size_parameter_counts_equal_monodepth2() {
     let device = Device::flex();
     let depth = DepthNetConfig::new().init(&device);
     let pose = PoseNetConfig::new().init(&device);
-    assert_eq!(depth.encoder.num_params(), 11_176_512);
-    assert_eq!(depth.decoder.num_params(), 3_152_724);
-    assert_eq!(pose.encoder.num_params(), 11_185_920);
-    assert_eq!(pose.decoder.num_params(), 1_314_572);
+    assert_eq!(weights::trainable_params(&depth.encoder), 11_176_512);
+    assert_eq!(weights::trainable_params(&depth.decoder), 3_152_724);
+    assert_eq!(weights::trainable_params(&pose.encoder), 11_185_920);
+    assert_eq!(weights::trainable_params(&pose.decoder), 1_314_572);
 }
 
 /// Our full-size modules, renamed to PyTorch keys, equal the key/shape lists of MD2's files
@@ -185,11 +203,25 @@ fn full_size_modules_map_onto_monodepth2_keys() {
         v
     };
     let enc = ResnetEncoderConfig::new().init(&device);
-    let enc2 = ResnetEncoderConfig::new().with_num_input_images(2).init(&device);
+    let enc2 = ResnetEncoderConfig::new()
+        .with_num_input_images(2)
+        .init(&device);
     let dec = DepthDecoderConfig::new(enc.num_ch_enc()).init(&device);
     let pdec = PoseDecoderConfig::new(512).init(&device);
-    assert_eq!(sorted(weights::md2_keys(&enc, Md2File::Encoder)), sorted(reference("encoder")));
-    assert_eq!(sorted(weights::md2_keys(&enc2, Md2File::Encoder)), sorted(reference("pose_encoder")));
-    assert_eq!(sorted(weights::md2_keys(&dec, Md2File::Depth)), sorted(reference("depth")));
-    assert_eq!(sorted(weights::md2_keys(&pdec, Md2File::Pose)), sorted(reference("pose")));
+    assert_eq!(
+        sorted(weights::md2_keys(&enc, Md2File::Encoder)),
+        sorted(reference("encoder"))
+    );
+    assert_eq!(
+        sorted(weights::md2_keys(&enc2, Md2File::Encoder)),
+        sorted(reference("pose_encoder"))
+    );
+    assert_eq!(
+        sorted(weights::md2_keys(&dec, Md2File::Depth)),
+        sorted(reference("depth"))
+    );
+    assert_eq!(
+        sorted(weights::md2_keys(&pdec, Md2File::Pose)),
+        sorted(reference("pose"))
+    );
 }

@@ -1,0 +1,141 @@
+//! `cli bench <what>`: speed measurements on each compiled backend (warm-up, then the median).
+//!
+//! A benchmark measures speed only; correctness lives in the tests.
+
+use std::time::Instant;
+
+use burn::prelude::*;
+use model::DepthNetConfig;
+
+use crate::backend::Backend;
+
+/// Reference figures measured with PyTorch 2.15 on this machine's CPU (2 threads), from
+/// `shared/reference/pytorch-harness.md`: (H, W, forward eval ms, forward + backward ms).
+const PYTORCH_DEPTH_NET_MS: [(usize, usize, f64, f64); 2] =
+    [(192, 640, 108.0, 329.0), (96, 320, 32.0, 98.0)];
+
+/// What to measure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum What {
+    /// Depth network forward (eval) and forward + backward at 192x640 and 96x320.
+    Forward,
+}
+
+/// Depth backbone to measure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backbone {
+    /// Monodepth2 ResNet-18 encoder + depth decoder.
+    Resnet18,
+}
+
+/// Arguments of `bench`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// What to measure.
+    pub what: What,
+    /// Backends to measure (repeatable); default: every compiled backend.
+    #[arg(long = "backend")]
+    pub backends: Vec<Backend>,
+    /// Timed repetitions after warm-up (the median is reported).
+    #[arg(long, default_value_t = 7)]
+    pub reps: usize,
+    /// Untimed warm-up repetitions (kernel compilation, autotune, allocator).
+    #[arg(long, default_value_t = 2)]
+    pub warmup: usize,
+    /// Depth backbone.
+    #[arg(long, value_enum, default_value_t = Backbone::Resnet18)]
+    pub backbone: Backbone,
+}
+
+/// Runs `f` `warmup` times untimed, then `reps` times, and returns the median in milliseconds.
+pub fn median_ms(warmup: usize, reps: usize, mut f: impl FnMut()) -> f64 {
+    for _ in 0..warmup {
+        f();
+    }
+    let mut times: Vec<f64> = (0..reps.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+/// Runs the command.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let backends = if args.backends.is_empty() {
+        Backend::compiled()
+    } else {
+        args.backends.clone()
+    };
+    match args.what {
+        What::Forward => {
+            println!(
+                "depth network ({:?}), batch 1, median of {} after {} warm-up",
+                args.backbone, args.reps, args.warmup
+            );
+            println!(
+                "| backend | input | forward (eval) ms | forward+backward ms | PyTorch fwd / fwd+bwd ms |"
+            );
+            println!("|---|---|---|---|---|");
+            for b in backends {
+                for (h, w, pt_fwd, pt_fb) in PYTORCH_DEPTH_NET_MS {
+                    let (fwd, fb) = forward_depth_net(b, h, w, &args)?;
+                    println!(
+                        "| {} | 1x3x{h}x{w} | {fwd:.0} | {fb:.0} | {pt_fwd:.0} / {pt_fb:.0} |",
+                        b.name()
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Forward (eval) and forward + backward of the depth network on one backend.
+fn forward_depth_net(b: Backend, h: usize, w: usize, args: &Args) -> anyhow::Result<(f64, f64)> {
+    let device = b.device()?;
+    let net = DepthNetConfig::new().init(&device).valid();
+    let x = Tensor::<4>::random(
+        [1, 3, h, w],
+        burn::tensor::Distribution::Uniform(0.0, 1.0),
+        &device,
+    );
+    let fwd = median_ms(args.warmup, args.reps, || {
+        let disps = net.forward(x.clone());
+        let total = disps
+            .into_iter()
+            .map(|d| d.sum())
+            .reduce(|a, b| a + b)
+            .expect("four scales");
+        let _ = total.into_scalar::<f32>();
+    });
+
+    let ad = b.autodiff_device()?;
+    let net = DepthNetConfig::new().init(&ad);
+    let x = Tensor::<4>::random(
+        [1, 3, h, w],
+        burn::tensor::Distribution::Uniform(0.0, 1.0),
+        &ad,
+    );
+    let fb = median_ms(args.warmup, args.reps, || {
+        let disps = net.forward(x.clone());
+        let loss = disps
+            .into_iter()
+            .map(|d| d.mean())
+            .reduce(|a, b| a + b)
+            .expect("four scales");
+        let grads = loss.backward();
+        let g = net
+            .encoder
+            .encoder
+            .conv1
+            .weight
+            .grad(&grads)
+            .expect("gradient reaches conv1");
+        let _ = g.sum().into_scalar::<f32>();
+    });
+    Ok((fwd, fb))
+}
