@@ -23,6 +23,10 @@ enum Command {
     InspectWeights(cmd::inspect_weights::Args),
     /// Speed measurements on each compiled backend.
     Bench(cmd::bench::Args),
+    /// Write (or reuse) a synthetic driving dataset in the KITTI / odometry / SYNS layouts.
+    Synth(cmd::synth::Args),
+    /// Export the ground-truth depth of a test split to one safetensors file.
+    ExportGt(cmd::export_gt::Args),
 }
 
 fn main() -> ExitCode {
@@ -46,5 +50,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::InspectWeights(args) => cmd::inspect_weights::run(args),
         Command::Bench(args) => cmd::bench::run(args),
+        Command::Train(args) => cmd::train::run(args),
+        Command::Synth(args) => cmd::synth::run(args),
+        Command::ExportGt(args) => cmd::export_gt::run(args),
     }
 }

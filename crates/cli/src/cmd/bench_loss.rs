@@ -40,12 +40,16 @@ struct Inputs {
 }
 
 fn inputs(device: &Device, grad: bool) -> Inputs {
-    let rand = |shape: [usize; 4]| Tensor::<4>::random(shape, Distribution::Uniform(0.0, 1.0), device);
+    let rand =
+        |shape: [usize; 4]| Tensor::<4>::random(shape, Distribution::Uniform(0.0, 1.0), device);
     let track2 = |t: Tensor<2>| if grad { t.require_grad() } else { t };
     let disp = rand([1, 1, HEIGHT, WIDTH]) * 0.5 + 0.05;
     Inputs {
         target: rand([1, 3, HEIGHT, WIDTH]),
-        sources: SOURCES.iter().map(|_| rand([1, 3, HEIGHT, WIDTH])).collect(),
+        sources: SOURCES
+            .iter()
+            .map(|_| rand([1, 3, HEIGHT, WIDTH]))
+            .collect(),
         disp: if grad { disp.require_grad() } else { disp },
         poses: SOURCES
             .iter()
@@ -81,13 +85,34 @@ fn loss(inp: &Inputs, warper: &InverseWarp, seed: u64) -> anyhow::Result<Tensor<
         let warped = warper.warp_points(source.clone(), points.clone(), t, k.clone())?;
         let warped_err = warper.warp_points(source.clone(), points.clone(), t_err, k.clone())?;
         let target = inp.target.clone();
-        stack.push(CandidateKind::Reprojection, photometric_error(warped, target.clone())?, &[true])?;
-        stack.push(CandidateKind::ErrorInduced, photometric_error(warped_err, target.clone())?, &[true])?;
+        stack.push(
+            CandidateKind::Reprojection,
+            photometric_error(warped, target.clone())?,
+            &[true],
+        )?;
+        stack.push(
+            CandidateKind::ErrorInduced,
+            photometric_error(warped_err, target.clone())?,
+            &[true],
+        )?;
         let identity = photometric_error(source.clone(), target)?;
-        stack.push(CandidateKind::Identity { group: offset.unsigned_abs() as usize }, identity, &[true])?;
+        stack.push(
+            CandidateKind::Identity {
+                group: offset.unsigned_abs() as usize,
+            },
+            identity,
+            &[true],
+        )?;
     }
-    ensure!(stack.len() == 18, "expected 18 candidates, built {}", stack.len());
-    let noise = IdentityNoise::Seeded { seed, sharing: NoiseSharing::PerTerm };
+    ensure!(
+        stack.len() == 18,
+        "expected 18 candidates, built {}",
+        stack.len()
+    );
+    let noise = IdentityNoise::Seeded {
+        seed,
+        sharing: NoiseSharing::PerTerm,
+    };
     let min = stack.minimum(&noise)?.min;
     let smooth = smooth_loss(inp.disp.clone(), inp.target.clone())?;
     Ok(min.mean() + smooth * DISPARITY_SMOOTHNESS)
@@ -113,9 +138,15 @@ fn time(reps: usize, mut f: impl FnMut(u64) -> anyhow::Result<()>) -> anyhow::Re
 /// which must be an autodiff device) and prints one line per measurement, tagged with `label`.
 pub fn run(device: &Device, label: &str, reps: usize) -> anyhow::Result<()> {
     ensure!(reps > 0, "bench loss: reps must be at least 1");
-    ensure!(device.is_autodiff(), "bench loss: `device` must be an autodiff device");
+    ensure!(
+        device.is_autodiff(),
+        "bench loss: `device` must be an autodiff device"
+    );
     let plain = device.clone().without_autodiff();
-    let shape = format!("1x3x{HEIGHT}x{WIDTH}, {} sources, 18 candidates", SOURCES.len());
+    let shape = format!(
+        "1x3x{HEIGHT}x{WIDTH}, {} sources, 18 candidates",
+        SOURCES.len()
+    );
 
     let warper = InverseWarp::new(HEIGHT, WIDTH, &plain).context("building the warper")?;
     let inp = inputs(&plain, false);
@@ -125,18 +156,30 @@ pub fn run(device: &Device, label: &str, reps: usize) -> anyhow::Result<()> {
         ensure!(v.is_finite(), "loss is not finite: {v}");
         Ok(())
     })?;
-    println!("bench loss [{label}] forward          {shape}: median {:8.1} ms over {reps} runs", fwd.as_secs_f64() * 1e3);
+    println!(
+        "bench loss [{label}] forward          {shape}: median {:8.1} ms over {reps} runs",
+        fwd.as_secs_f64() * 1e3
+    );
 
     let warper = InverseWarp::new(HEIGHT, WIDTH, device).context("building the warper")?;
     let inp = inputs(device, true);
     let fwd_bwd = time(reps, |seed| {
         let l = loss(&inp, &warper, seed)?;
         let grads = l.backward();
-        let g = inp.disp.grad(&grads).context("no gradient reached the disparity")?;
+        let g = inp
+            .disp
+            .grad(&grads)
+            .context("no gradient reached the disparity")?;
         let s: f32 = g.abs().sum().into_scalar();
-        ensure!(s.is_finite() && s > 0.0, "disparity gradient is degenerate: {s}");
+        ensure!(
+            s.is_finite() && s > 0.0,
+            "disparity gradient is degenerate: {s}"
+        );
         Ok(())
     })?;
-    println!("bench loss [{label}] forward+backward {shape}: median {:8.1} ms over {reps} runs", fwd_bwd.as_secs_f64() * 1e3);
+    println!(
+        "bench loss [{label}] forward+backward {shape}: median {:8.1} ms over {reps} runs",
+        fwd_bwd.as_secs_f64() * 1e3
+    );
     Ok(())
 }

@@ -33,7 +33,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let split_file = if as_file.is_file() {
         as_file
     } else {
-        let dir = args.splits_dir.clone().unwrap_or_else(|| args.data.join("..").join("splits"));
+        let dir = args
+            .splits_dir
+            .clone()
+            .unwrap_or_else(|| args.data.join("..").join("splits"));
         dir.join(&args.split).join("test_files.txt")
     };
     let source = match args.gt.as_deref() {
@@ -43,10 +46,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None if args.split.contains("benchmark") => GtSource::Improved,
         None => GtSource::Velodyne,
     };
-    let gt = collect_gt(&args.data, &split_file, source)
-        .with_context(|| format!("collecting {} ground truth of {}", source.as_str(), split_file.display()))?;
-    write_gt(&args.out, &split_file, &gt).with_context(|| format!("writing {}", args.out.display()))?;
-    let valid: usize = gt.depths.iter().map(|d| d.data.iter().filter(|&&v| v > 0.0).count()).sum();
+    let gt = collect_gt(&args.data, &split_file, source).with_context(|| {
+        format!(
+            "collecting {} ground truth of {}",
+            source.as_str(),
+            split_file.display()
+        )
+    })?;
+    write_gt(&args.out, &split_file, &gt)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let valid: usize = gt
+        .depths
+        .iter()
+        .map(|d| d.data.iter().filter(|&&v| v > 0.0).count())
+        .sum();
     tracing::info!(images = gt.depths.len(), valid_pixels = valid, out = %args.out.display(), "ground truth exported");
     Ok(())
 }

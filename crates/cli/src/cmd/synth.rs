@@ -42,9 +42,17 @@ pub struct Args {
 
 /// Parses `WIDTHxHEIGHT`.
 fn parse_size(s: &str) -> Result<(usize, usize), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WIDTHxHEIGHT, got {s:?}"))?;
-    let w = w.trim().parse::<usize>().map_err(|_| format!("bad width in {s:?}"))?;
-    let h = h.trim().parse::<usize>().map_err(|_| format!("bad height in {s:?}"))?;
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected WIDTHxHEIGHT, got {s:?}"))?;
+    let w = w
+        .trim()
+        .parse::<usize>()
+        .map_err(|_| format!("bad width in {s:?}"))?;
+    let h = h
+        .trim()
+        .parse::<usize>()
+        .map_err(|_| format!("bad height in {s:?}"))?;
     Ok((w, h))
 }
 
@@ -64,7 +72,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..data::SynthConfig::default()
     };
     let start = std::time::Instant::now();
-    let m = data::ensure_dataset(&args.out, &config).with_context(|| format!("synthesising into {}", args.out.display()))?;
+    let m = data::ensure_dataset(&args.out, &config)
+        .with_context(|| format!("synthesising into {}", args.out.display()))?;
     tracing::info!(
         out = %args.out.display(),
         drives = m.drives.len(),

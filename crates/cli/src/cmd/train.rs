@@ -1,0 +1,167 @@
+//! `cli train`: with no arguments, makes (or reuses) the synthetic dataset, trains
+//! `configs/default.toml`, scores the synthetic test split and writes a run folder (weights,
+//! config, metrics, loss curve, depth PNGs, results).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use curriculum::TrainConfig;
+use curriculum::config::DatasetKind;
+use data::{Dataset, DatasetConfig, FrameId, FrameRequest, SynthConfig};
+
+use crate::backend::Backend;
+
+/// The default configuration, embedded so the command works from any directory.
+const DEFAULT_CONFIG: &str = include_str!("../../../../configs/default.toml");
+
+/// Arguments of `train`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Training configuration (TOML); default: `configs/default.toml` (embedded).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Dataset root: the synthetic world's folder (made if missing) or a KITTI raw root.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Backend to train on.
+    #[arg(long, value_enum, default_value_t = Backend::Flex)]
+    pub backend: Backend,
+    /// Run folder; default `runs/<config name>`. Never reused unless `--resume` names it.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this folder from its latest checkpoint.
+    #[arg(long, conflicts_with = "out")]
+    pub resume: Option<PathBuf>,
+    /// Do not show a progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn load_config(args: &Args) -> anyhow::Result<TrainConfig> {
+    Ok(match &args.config {
+        Some(path) => TrainConfig::load(path)?,
+        None => TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?,
+    })
+}
+
+/// Points the configuration at the synthetic world (made or reused) or at `--data`.
+fn resolve_data(config: &mut TrainConfig, data: Option<&Path>) -> anyhow::Result<()> {
+    match config.data.dataset {
+        DatasetKind::Synthetic => {
+            let dir = data.map_or_else(|| config.data.root.clone(), Path::to_path_buf);
+            let started = std::time::Instant::now();
+            let manifest = data::ensure_dataset(&dir, &SynthConfig::default())
+                .with_context(|| format!("making the synthetic dataset in {}", dir.display()))?;
+            tracing::info!(dir = %dir.display(), secs = started.elapsed().as_secs_f64(), files = manifest.files, "synthetic dataset ready");
+            config.data.root = manifest.kitti_root(&dir);
+            config.data.train_split = manifest.split_file(&dir, "train_baselines");
+            config.data.val_split = manifest.split_file(&dir, "val");
+        }
+        _ => {
+            if let Some(d) = data {
+                config.data.root = d.to_path_buf();
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Runs the command.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (mut config, run_dir, resume) = match &args.resume {
+        Some(run) => {
+            let cfg = run.join("config.toml");
+            (TrainConfig::load(&cfg).with_context(|| format!("resuming {}", run.display()))?, run.clone(), true)
+        }
+        None => {
+            let mut config = load_config(&args)?;
+            resolve_data(&mut config, args.data.as_deref())?;
+            let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&config.name));
+            (config, out, false)
+        }
+    };
+    if resume && matches!(config.data.dataset, DatasetKind::Synthetic) {
+        // The dataset must still be there and unchanged (the manifest check refuses otherwise).
+        let dir = config.data.root.parent().map(Path::to_path_buf).context("dataset root has no parent")?;
+        data::ensure_dataset(&dir, &SynthConfig::default())?;
+    }
+    let device = args.backend.autodiff_device()?;
+    tracing::info!(config = %config.name, run = %run_dir.display(), backend = args.backend.name(), "training");
+    let opts = train::TrainOptions {
+        run_dir: run_dir.clone(),
+        resume,
+        device: device.clone(),
+        stop_after_steps: None,
+        progress: !args.quiet,
+        validate: true,
+    };
+    let started = std::time::Instant::now();
+    let summary = train::train(&config, &opts)?;
+    let minutes = started.elapsed().as_secs_f64() / 60.0;
+    config.data.val_split = config.data.val_split.with_file_name("test_files.txt");
+    let test_split = config.data.val_split.clone();
+    let plain = device.clone().inner();
+    let net = summary.networks.depth.valid();
+    let score = train::score_split(
+        &net,
+        &config.data.root,
+        &test_split,
+        (config.data.width, config.data.height),
+        (config.loss.min_depth as f32, config.loss.max_depth as f32),
+        None,
+        &plain,
+    )?;
+    let results = serde_json::json!({
+        "config": config.name,
+        "steps": summary.steps,
+        "train_minutes": minutes,
+        "test_split": test_split,
+        "test": score,
+    });
+    let results_path = run_dir.join("results.json");
+    std::fs::write(&results_path, serde_json::to_string_pretty(&results)?)
+        .with_context(|| format!("writing {}", results_path.display()))?;
+    write_depth_pngs(&net, &config, &test_split, &run_dir.join("depth"), &plain)?;
+    println!("run: {} ({} steps, {minutes:.1} min)", run_dir.display(), summary.steps);
+    println!("test split: {} images, protocol: {}", score.images, score.protocol);
+    println!("| prediction | AbsRel | SqRel | RMSE | RMSE log | δ<1.25 | δ<1.25² | δ<1.25³ |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for (name, m) in [(config.name.as_str(), &score.model), ("constant (median-scaled)", &score.constant_floor)] {
+        println!(
+            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3
+        );
+    }
+    Ok(())
+}
+
+/// A few test images with their predicted disparity (grey, normalised per image) beside them.
+fn write_depth_pngs(net: &model::DepthNet, config: &TrainConfig, split: &Path, out: &Path, device: &Device) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let (w, h) = (config.data.width, config.data.height);
+    let dataset = Dataset::new(&config.data.root, split, DatasetConfig::eval(w, h))?;
+    let request = FrameRequest { offsets: vec![0], stereo: false };
+    let n = dataset.len().min(4);
+    for i in 0..n {
+        let idx = i * dataset.len() / n;
+        let sample = dataset.sample(idx, &request, 0)?;
+        let img = &sample.frame(FrameId::Offset(0)).context("target frame")?.color[0];
+        let x = Tensor::<4>::from_data(TensorData::new(img.data.clone(), [1, 3, h, w]), device);
+        let disp: Vec<f32> = net.forward(x).swap_remove(0).into_data().try_to_vec::<f32>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let (lo, hi) = disp.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let mut canvas = image::RgbImage::new(w as u32, 2 * h as u32);
+        for y in 0..h {
+            for x in 0..w {
+                let px = |c: usize| (img.data[c * h * w + y * w + x].clamp(0.0, 1.0) * 255.0) as u8;
+                canvas.put_pixel(x as u32, y as u32, image::Rgb([px(0), px(1), px(2)]));
+                let d = ((disp[y * w + x] - lo) / (hi - lo).max(1e-12) * 255.0) as u8;
+                canvas.put_pixel(x as u32, (y + h) as u32, image::Rgb([d, d, d]));
+            }
+        }
+        let path = out.join(format!("{i:02}_{}.png", sample.line.to_string().replace(['/', ' '], "_")));
+        canvas.save(&path).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,809 @@
+//! The training configuration (`configs/*.toml`): method switches, model, data, schedule, loss and
+//! run settings, with defaults, validation and TOML loading.
+//!
+//! `TrainConfig::default()` is the paper's full BaseBoostDepth from scratch (ablation row 8: 640×192,
+//! batch 12, 20 epochs, all four contributions) reading the synthetic world. Every field may be left
+//! out of a TOML file and takes that default; unknown keys are an error.
+//!
+//! The Monodepth2 rows use `sources = "md2_*"`: one stage with the warm-up `scales` for every epoch
+//! (no curriculum, `warmup_epochs` ignored) and, in the configs, Monodepth2's own LR schedule.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{CurriculumError, Result};
+use crate::error_induced::{ErrorInducedRule, PAPER_ALPHA};
+use crate::source_selection::RANDOM_CAP_PROBABILITY;
+use crate::stages::{EpochMap, LrSchedule, PAPER_LR, PAPER_LR_GAMMA, PAPER_LR_MILESTONES};
+use crate::tri_min::{IdentityNoise, SourceMode};
+
+/// Network inputs must be divisible by 2⁵ (five stride-2 stages in the encoders).
+pub const SIZE_MULTIPLE: usize = 32;
+/// The largest decoder scale (disparities at 1, 1/2, 1/4, 1/8).
+pub const MAX_SCALE: usize = 3;
+/// What [`CurriculumError::ConfigInvalid`] names when a config did not come from a file.
+const IN_MEMORY: &str = "<in-memory config>";
+
+/// How each target's source frames are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourcesName {
+    /// BaseBoostDepth's curriculum (per-sample `k` from the baselines; `--rand`).
+    #[default]
+    Curriculum,
+    /// Monodepth2 `{−1, +1, s}` (ablation row 1).
+    Md2Skip1,
+    /// Monodepth2 minimum over `{±1, ±2, ±3, ±4, s}` (row 2).
+    Md2Skip4,
+    /// Monodepth2 `{−4, +4}` (row 3, `"[4]"`).
+    Md2Wide4,
+}
+
+/// Colour-jitter sharing (facts §1.7, §7 decision 6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorJitter {
+    /// One jitter per sample shared by all its frames (Monodepth2's intent; the default).
+    #[default]
+    PerSample,
+    /// Independent jitter per frame (BaseBoostDepth with torchvision ≥ 0.8).
+    PerFrame,
+}
+
+/// Depth backbone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backbone {
+    /// Monodepth2 ResNet-18 encoder + depth decoder.
+    #[default]
+    Resnet18,
+    /// MonoViT (MPViT-small encoder + HR-Depth-style decoder).
+    Monovit,
+}
+
+/// Optimiser.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Optimizer {
+    /// Adam, no weight decay (ResNet-18 runs).
+    #[default]
+    Adam,
+    /// AdamW (the MonoViT branch, weight decay 0.01).
+    Adamw,
+}
+
+/// Which dataset layout to read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DatasetKind {
+    /// The generated synthetic driving world (KITTI layout, exact ground truth).
+    #[default]
+    Synthetic,
+    /// KITTI raw.
+    Kitti,
+}
+
+/// The paper's contributions and their switches.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MethodConfig {
+    /// Source-frame mode: `curriculum` or a Monodepth2 mode.
+    pub sources: SourcesName,
+    /// Use the stereo pair where the mode uses one (and the data has it).
+    pub stereo: bool,
+    /// Tri-minimization (curriculum only).
+    pub trimin: bool,
+    /// Incremental pose in boosting (curriculum only).
+    pub incremental: bool,
+    /// Partial incremental pose (needs `incremental`).
+    pub partial_incremental: bool,
+    /// Error-induced reconstructions (curriculum only).
+    pub error_induced: bool,
+    /// α of the error-induced pose (translation / α).
+    pub error_induced_alpha: f64,
+    /// Error-induced reconstructions also in warm-up (the released code's behaviour).
+    pub error_induced_in_warmup: bool,
+    /// The code's random cap on `k` (probability `random_cap_probability`, cap `7 − U{1..6}`).
+    pub random_cap: bool,
+    /// Probability of the random cap.
+    pub random_cap_probability: f64,
+    /// Auto-mask noise per identity term or per target.
+    pub identity_noise: IdentityNoise,
+    /// Colour-jitter sharing.
+    pub color_jitter: ColorJitter,
+}
+
+impl Default for MethodConfig {
+    fn default() -> Self {
+        Self {
+            sources: SourcesName::Curriculum,
+            stereo: true,
+            trimin: true,
+            incremental: true,
+            partial_incremental: true,
+            error_induced: true,
+            error_induced_alpha: PAPER_ALPHA,
+            error_induced_in_warmup: false,
+            random_cap: true,
+            random_cap_probability: RANDOM_CAP_PROBABILITY,
+            identity_noise: IdentityNoise::PerTerm,
+            color_jitter: ColorJitter::PerSample,
+        }
+    }
+}
+
+/// Networks and their initial weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Depth backbone.
+    pub backbone: Backbone,
+    /// ResNet width (64 = the real ResNet-18; smaller keeps the topology for quick runs/tests).
+    pub base_width: usize,
+    /// ImageNet weights for the encoders (depth and pose); none = random initialisation.
+    pub imagenet_weights: Option<PathBuf>,
+    /// Trained weights to start from (`BaseBoostDepth_pre`: Monodepth2 mono+stereo 640×192).
+    pub init_weights: Option<PathBuf>,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            backbone: Backbone::default(),
+            base_width: 64,
+            imagenet_weights: None,
+            init_weights: None,
+        }
+    }
+}
+
+/// Where the images are and how big the network input is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DataConfig {
+    /// Dataset layout.
+    pub dataset: DatasetKind,
+    /// Dataset root (KITTI raw root or the synthetic world's folder).
+    pub root: PathBuf,
+    /// Training split; the curriculum needs its five-column form with baselines.
+    pub train_split: PathBuf,
+    /// Validation split.
+    pub val_split: PathBuf,
+    /// Network input width (multiple of 32).
+    pub width: usize,
+    /// Network input height (multiple of 32).
+    pub height: usize,
+    /// Horizontal flip and colour jitter, each with p = 0.5.
+    pub augment: bool,
+}
+
+impl Default for DataConfig {
+    fn default() -> Self {
+        Self {
+            dataset: DatasetKind::Synthetic,
+            root: PathBuf::from("data/synthetic"),
+            train_split: PathBuf::from("data/synthetic/splits/train_files_baselines.txt"),
+            val_split: PathBuf::from("data/synthetic/splits/val_files.txt"),
+            width: 640,
+            height: 192,
+            augment: true,
+        }
+    }
+}
+
+/// Epochs, stages, learning rate and scales.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScheduleConfig {
+    /// Total run epochs (the last epoch is `epochs − 1`).
+    pub epochs: usize,
+    /// Run epochs of warm-up; the rest is boosting (curriculum only). The curriculum maps run epochs
+    /// onto the paper's 10 + 10 (see [`crate::stages`]).
+    pub warmup_epochs: usize,
+    /// First epoch to run: 10 for `BaseBoostDepth_pre` (boosting only, from `model.init_weights`).
+    pub start_epoch: usize,
+    /// Evaluate τ at the step's fractional paper epoch instead of once per epoch (for short runs).
+    pub tau_per_step: bool,
+    /// Optimiser.
+    pub optimizer: Optimizer,
+    /// Base learning rate.
+    pub learning_rate: f64,
+    /// Encoder learning rate if different (MonoViT: 5e-5).
+    pub encoder_learning_rate: Option<f64>,
+    /// Weight decay (AdamW).
+    pub weight_decay: f64,
+    /// MultiStepLR milestones in run epochs (scheduler counter after the start-of-epoch step).
+    pub lr_milestones: Vec<usize>,
+    /// LR factor at each milestone.
+    pub lr_gamma: f64,
+    /// Scales of warm-up (and of every epoch in the Monodepth2 modes).
+    pub scales: Vec<usize>,
+    /// Scales of boosting.
+    pub boosting_scales: Vec<usize>,
+    /// Stop an epoch after this many steps (short runs); none = a full pass.
+    pub max_steps_per_epoch: Option<usize>,
+}
+
+impl Default for ScheduleConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 20,
+            warmup_epochs: 10,
+            start_epoch: 0,
+            tau_per_step: false,
+            optimizer: Optimizer::Adam,
+            learning_rate: PAPER_LR,
+            encoder_learning_rate: None,
+            weight_decay: 0.0,
+            lr_milestones: PAPER_LR_MILESTONES.to_vec(),
+            lr_gamma: PAPER_LR_GAMMA,
+            scales: vec![0, 1, 2, 3],
+            boosting_scales: vec![0],
+            max_steps_per_epoch: None,
+        }
+    }
+}
+
+/// Loss weights and the depth range.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LossConfig {
+    /// Edge-aware smoothness weight λ (divided by 2^scale).
+    pub smoothness: f64,
+    /// Nearest depth of `disp_to_depth`.
+    pub min_depth: f64,
+    /// Farthest depth of `disp_to_depth`.
+    pub max_depth: f64,
+    /// Monodepth2 auto-masking (identity terms in the minimum).
+    pub automask: bool,
+}
+
+impl Default for LossConfig {
+    fn default() -> Self {
+        Self {
+            smoothness: 1e-3,
+            min_depth: 0.1,
+            max_depth: 100.0,
+            automask: true,
+        }
+    }
+}
+
+/// Batch, seed and checkpoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Samples per step.
+    pub batch_size: usize,
+    /// Seed of every random choice (init, shuffling, augmentation, curriculum caps, noise).
+    pub seed: u64,
+    /// Also checkpoint every this many steps (always at the end of each epoch).
+    pub checkpoint_every_steps: Option<usize>,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            batch_size: 12,
+            seed: 42,
+            checkpoint_every_steps: Some(1700),
+        }
+    }
+}
+
+/// A complete training configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Run name (the ablation row).
+    pub name: String,
+    /// Method switches.
+    pub method: MethodConfig,
+    /// Networks.
+    pub model: ModelConfig,
+    /// Data.
+    pub data: DataConfig,
+    /// Schedule.
+    pub schedule: ScheduleConfig,
+    /// Loss.
+    pub loss: LossConfig,
+    /// Run.
+    pub run: RunConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            name: "bbd_full".to_string(),
+            method: MethodConfig::default(),
+            model: ModelConfig::default(),
+            data: DataConfig::default(),
+            schedule: ScheduleConfig::default(),
+            loss: LossConfig::default(),
+            run: RunConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Reads, parses and validates a TOML config; errors name the file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| CurriculumError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Parses and validates TOML text; `origin` names the file in errors.
+    pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self> {
+        let cfg: TrainConfig =
+            toml::from_str(text).map_err(|source| CurriculumError::ConfigParse {
+                path: origin.to_path_buf(),
+                source: Box::new(source),
+            })?;
+        cfg.check(&origin.display().to_string())?;
+        Ok(cfg)
+    }
+
+    /// The config as TOML (what a run folder stores).
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string_pretty(self).map_err(|source| CurriculumError::ConfigWrite {
+            name: self.name.clone(),
+            source,
+        })
+    }
+
+    /// Checks every rule; the first violation is returned.
+    pub fn validate(&self) -> Result<()> {
+        self.check(IN_MEMORY)
+    }
+
+    fn check(&self, origin: &str) -> Result<()> {
+        let bad = |field: &'static str, problem: String| {
+            Err(CurriculumError::ConfigInvalid {
+                origin: origin.to_string(),
+                field,
+                problem,
+            })
+        };
+        let (m, d, s, l, r) = (
+            &self.method,
+            &self.data,
+            &self.schedule,
+            &self.loss,
+            &self.run,
+        );
+        if m.sources != SourcesName::Curriculum {
+            for (on, field) in [
+                (m.trimin, "method.trimin"),
+                (m.incremental, "method.incremental"),
+                (m.partial_incremental, "method.partial_incremental"),
+                (m.error_induced, "method.error_induced"),
+            ] {
+                if on {
+                    return bad(
+                        field,
+                        format!("needs sources = \"curriculum\", not {:?}", m.sources),
+                    );
+                }
+            }
+        }
+        if m.partial_incremental && !m.incremental {
+            return bad(
+                "method.partial_incremental",
+                "needs method.incremental = true".into(),
+            );
+        }
+        if !(m.error_induced_alpha.is_finite() && m.error_induced_alpha > 0.0) {
+            return bad(
+                "method.error_induced_alpha",
+                format!("must be > 0, got {}", m.error_induced_alpha),
+            );
+        }
+        if !(0.0..=1.0).contains(&m.random_cap_probability) {
+            return bad(
+                "method.random_cap_probability",
+                format!("must be in [0, 1], got {}", m.random_cap_probability),
+            );
+        }
+        for (v, field) in [(d.width, "data.width"), (d.height, "data.height")] {
+            if v == 0 || v % SIZE_MULTIPLE != 0 {
+                return bad(
+                    field,
+                    format!("must be a positive multiple of {SIZE_MULTIPLE}, got {v}"),
+                );
+            }
+        }
+        if s.epochs == 0 {
+            return bad("schedule.epochs", "must be at least 1".into());
+        }
+        if s.warmup_epochs > s.epochs {
+            return bad(
+                "schedule.warmup_epochs",
+                format!("{} exceeds schedule.epochs = {}", s.warmup_epochs, s.epochs),
+            );
+        }
+        if s.start_epoch >= s.epochs {
+            return bad(
+                "schedule.start_epoch",
+                format!(
+                    "{} leaves nothing to train (epochs = {})",
+                    s.start_epoch, s.epochs
+                ),
+            );
+        }
+        if s.start_epoch > 0 && self.model.init_weights.is_none() {
+            return bad(
+                "schedule.start_epoch",
+                "> 0 boosts given weights: set model.init_weights (use --resume to continue a run)"
+                    .into(),
+            );
+        }
+        if !(s.learning_rate.is_finite() && s.learning_rate > 0.0) {
+            return bad(
+                "schedule.learning_rate",
+                format!("must be > 0, got {}", s.learning_rate),
+            );
+        }
+        if let Some(lr) = s.encoder_learning_rate
+            && !(lr.is_finite() && lr > 0.0)
+        {
+            return bad(
+                "schedule.encoder_learning_rate",
+                format!("must be > 0, got {lr}"),
+            );
+        }
+        if !(s.weight_decay.is_finite() && s.weight_decay >= 0.0) {
+            return bad(
+                "schedule.weight_decay",
+                format!("must be ≥ 0, got {}", s.weight_decay),
+            );
+        }
+        if !(s.lr_gamma > 0.0 && s.lr_gamma <= 1.0) {
+            return bad(
+                "schedule.lr_gamma",
+                format!("must be in (0, 1], got {}", s.lr_gamma),
+            );
+        }
+        if s.lr_milestones.first() == Some(&0) || s.lr_milestones.windows(2).any(|w| w[0] >= w[1]) {
+            return bad(
+                "schedule.lr_milestones",
+                format!(
+                    "must be strictly increasing and ≥ 1, got {:?}",
+                    s.lr_milestones
+                ),
+            );
+        }
+        for (scales, field) in [
+            (&s.scales, "schedule.scales"),
+            (&s.boosting_scales, "schedule.boosting_scales"),
+        ] {
+            if scales.first() != Some(&0)
+                || scales.windows(2).any(|w| w[0] >= w[1])
+                || scales.iter().any(|&x| x > MAX_SCALE)
+            {
+                return bad(
+                    field,
+                    format!(
+                        "must be strictly increasing from 0, each ≤ {MAX_SCALE}, got {scales:?}"
+                    ),
+                );
+            }
+        }
+        if s.max_steps_per_epoch == Some(0) {
+            return bad(
+                "schedule.max_steps_per_epoch",
+                "must be at least 1 when set".into(),
+            );
+        }
+        if !(l.smoothness.is_finite() && l.smoothness >= 0.0) {
+            return bad(
+                "loss.smoothness",
+                format!("must be ≥ 0, got {}", l.smoothness),
+            );
+        }
+        if !(l.min_depth > 0.0 && l.min_depth < l.max_depth && l.max_depth.is_finite()) {
+            return bad(
+                "loss.min_depth",
+                format!(
+                    "need 0 < min_depth < max_depth, got {} and {}",
+                    l.min_depth, l.max_depth
+                ),
+            );
+        }
+        if r.batch_size == 0 {
+            return bad("run.batch_size", "must be at least 1".into());
+        }
+        if r.checkpoint_every_steps == Some(0) {
+            return bad(
+                "run.checkpoint_every_steps",
+                "must be at least 1 when set".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// The source mode the switches describe.
+    pub fn source_mode(&self) -> SourceMode {
+        let fixed = |mode: SourceMode| match mode {
+            SourceMode::Fixed { offsets, stereo } => SourceMode::Fixed {
+                offsets,
+                stereo: stereo && self.method.stereo,
+            },
+            other => other,
+        };
+        match self.method.sources {
+            SourcesName::Curriculum => SourceMode::Curriculum {
+                trimin: self.method.trimin,
+            },
+            SourcesName::Md2Skip1 => fixed(SourceMode::md2_skip1()),
+            SourcesName::Md2Skip4 => fixed(SourceMode::md2_skip4()),
+            SourcesName::Md2Wide4 => fixed(SourceMode::md2_wide4()),
+        }
+    }
+
+    /// Run epochs → paper epochs (the Monodepth2 modes are all warm-up).
+    pub fn epoch_map(&self) -> EpochMap {
+        let s = &self.schedule;
+        match self.method.sources {
+            SourcesName::Curriculum => EpochMap::new(s.warmup_epochs, s.epochs - s.warmup_epochs),
+            _ => EpochMap::new(s.epochs, 0),
+        }
+    }
+
+    /// The learning-rate schedule.
+    pub fn lr_schedule(&self) -> LrSchedule {
+        let s = &self.schedule;
+        LrSchedule::new(s.learning_rate, s.lr_milestones.clone(), s.lr_gamma)
+    }
+
+    /// The error-induced rule.
+    pub fn error_induced_rule(&self) -> ErrorInducedRule {
+        ErrorInducedRule {
+            enabled: self.method.error_induced,
+            alpha: self.method.error_induced_alpha,
+            in_warmup: self.method.error_induced_in_warmup,
+        }
+    }
+
+    /// Probability of the random cap, if on.
+    pub fn random_cap(&self) -> Option<f64> {
+        self.method
+            .random_cap
+            .then_some(self.method.random_cap_probability)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stages::Stage;
+
+    const CONFIGS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+
+    fn load(name: &str) -> TrainConfig {
+        TrainConfig::load(&Path::new(CONFIGS).join(format!("{name}.toml"))).unwrap()
+    }
+
+    #[test]
+    fn every_file_in_configs_loads_and_validates() {
+        let mut names: Vec<String> = std::fs::read_dir(CONFIGS)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .map(|p| {
+                let cfg = TrainConfig::load(&p).unwrap_or_else(|e| panic!("{e}"));
+                let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
+                if stem != "default" {
+                    assert_eq!(cfg.name, stem, "{}: name must match the file", p.display());
+                }
+                stem
+            })
+            .collect();
+        names.sort();
+        let expected = [
+            "bbd_c",
+            "bbd_c_tri",
+            "bbd_c_tri_incr",
+            "bbd_c_tri_partial",
+            "bbd_full",
+            "bbd_pre",
+            "default",
+            "md2_skip1",
+            "md2_skip4",
+            "md2_wide4",
+        ];
+        assert_eq!(names, expected);
+    }
+
+    #[test]
+    fn ablation_rows_match_table_1() {
+        // (file, sources, tri, incr, partial, err, pre) = Table 1 rows 1-9.
+        use SourcesName::*;
+        let rows = [
+            ("md2_skip1", Md2Skip1, false, false, false, false, false),
+            ("md2_skip4", Md2Skip4, false, false, false, false, false),
+            ("md2_wide4", Md2Wide4, false, false, false, false, false),
+            ("bbd_c", Curriculum, false, false, false, false, false),
+            ("bbd_c_tri", Curriculum, true, false, false, false, false),
+            (
+                "bbd_c_tri_incr",
+                Curriculum,
+                true,
+                true,
+                false,
+                false,
+                false,
+            ),
+            (
+                "bbd_c_tri_partial",
+                Curriculum,
+                true,
+                true,
+                true,
+                false,
+                false,
+            ),
+            ("bbd_full", Curriculum, true, true, true, true, false),
+            ("bbd_pre", Curriculum, true, true, true, true, true),
+        ];
+        for (name, sources, tri, incr, partial, err, pre) in rows {
+            let c = load(name);
+            let m = &c.method;
+            assert_eq!(
+                (
+                    m.sources,
+                    m.trimin,
+                    m.incremental,
+                    m.partial_incremental,
+                    m.error_induced
+                ),
+                (sources, tri, incr, partial, err),
+                "{name}"
+            );
+            assert_eq!(c.schedule.start_epoch == 10, pre, "{name}");
+            assert_eq!(c.model.init_weights.is_some(), pre, "{name}");
+            // Paper settings.
+            assert_eq!(
+                (
+                    c.data.width,
+                    c.data.height,
+                    c.run.batch_size,
+                    c.schedule.epochs
+                ),
+                (640, 192, 12, 20)
+            );
+            assert_eq!(c.data.dataset, DatasetKind::Kitti, "{name}");
+            assert_eq!(c.loss, LossConfig::default(), "{name}");
+            assert_eq!(c.method.error_induced_alpha, 5.5);
+            if sources == Curriculum {
+                assert_eq!(c.lr_schedule(), LrSchedule::paper(), "{name}");
+                assert_eq!(c.epoch_map(), EpochMap::paper(), "{name}");
+            } else {
+                assert_eq!(c.lr_schedule(), LrSchedule::md2(), "{name}");
+                assert_eq!(c.epoch_map().stage(19), Stage::WarmUp, "{name}");
+            }
+        }
+        assert_eq!(load("md2_skip1").source_mode(), SourceMode::md2_skip1());
+        assert_eq!(load("md2_wide4").source_mode(), SourceMode::md2_wide4());
+    }
+
+    #[test]
+    fn default_toml_is_the_full_method_scaled_down() {
+        let small = load("default");
+        let full = load("bbd_full");
+        assert_eq!(
+            small.method, full.method,
+            "same method switches as bbd_full"
+        );
+        assert_eq!(small.data.dataset, DatasetKind::Synthetic);
+        assert!(small.data.width * small.data.height <= 192 * 64);
+        assert!((4..=6).contains(&small.run.batch_size));
+        assert_eq!(small.loss, full.loss);
+        let map = small.epoch_map();
+        assert!(
+            map.warmup_epochs() >= 1 && map.boosting_epochs() >= 1,
+            "spans warm-up then boosting"
+        );
+        assert_eq!(map.stage(0), Stage::WarmUp);
+        assert_eq!(map.stage(small.schedule.epochs - 1), Stage::Boosting);
+        assert!(small.schedule.tau_per_step);
+    }
+
+    #[test]
+    fn default_struct_is_bbd_full_on_synthetic_data() {
+        let d = TrainConfig::default();
+        d.validate().unwrap();
+        let full = load("bbd_full");
+        assert_eq!(d.method, full.method);
+        assert_eq!(d.schedule, full.schedule);
+        assert_eq!(d.loss, full.loss);
+        assert_eq!(d.data.dataset, DatasetKind::Synthetic);
+    }
+
+    #[test]
+    fn toml_round_trip() {
+        for name in ["default", "bbd_pre", "md2_skip4"] {
+            let c = load(name);
+            let text = c.to_toml().unwrap();
+            let back = TrainConfig::from_toml_str(&text, Path::new("roundtrip.toml")).unwrap();
+            assert_eq!(back, c, "{name}");
+        }
+    }
+
+    fn invalid(text: &str) -> (&'static str, String) {
+        match TrainConfig::from_toml_str(text, Path::new("configs/bad.toml")) {
+            Err(CurriculumError::ConfigInvalid {
+                origin,
+                field,
+                problem,
+            }) => {
+                assert_eq!(origin, "configs/bad.toml");
+                (field, problem)
+            }
+            other => panic!("expected an invalid config, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn validation_rules() {
+        assert_eq!(invalid("[data]\nheight = 100").0, "data.height");
+        assert_eq!(
+            invalid("[method]\nincremental = false").0,
+            "method.partial_incremental"
+        );
+        assert_eq!(
+            invalid("[method]\nsources = \"md2_skip1\"").0,
+            "method.trimin"
+        );
+        assert_eq!(
+            invalid("[method]\nerror_induced_alpha = 0.0").0,
+            "method.error_induced_alpha"
+        );
+        assert_eq!(
+            invalid("[method]\nrandom_cap_probability = 1.5").0,
+            "method.random_cap_probability"
+        );
+        assert_eq!(
+            invalid("[schedule]\nwarmup_epochs = 30").0,
+            "schedule.warmup_epochs"
+        );
+        assert_eq!(
+            invalid("[schedule]\nstart_epoch = 10").0,
+            "schedule.start_epoch"
+        );
+        assert_eq!(
+            invalid("[schedule]\nlr_milestones = [11, 11]").0,
+            "schedule.lr_milestones"
+        );
+        assert_eq!(invalid("[schedule]\nscales = [1, 2]").0, "schedule.scales");
+        assert_eq!(
+            invalid("[schedule]\nboosting_scales = [0, 4]").0,
+            "schedule.boosting_scales"
+        );
+        assert_eq!(invalid("[loss]\nmin_depth = 200.0").0, "loss.min_depth");
+        assert_eq!(invalid("[run]\nbatch_size = 0").0, "run.batch_size");
+        let (field, problem) = invalid("[data]\nwidth = 650");
+        assert_eq!(
+            (field, problem.as_str()),
+            ("data.width", "must be a positive multiple of 32, got 650")
+        );
+    }
+
+    #[test]
+    fn parse_errors_name_the_file() {
+        for text in [
+            "[method]\ntrimn = true",
+            "[data]\nwidth = \"wide\"",
+            "name = ",
+        ] {
+            let err = TrainConfig::from_toml_str(text, Path::new("configs/typo.toml")).unwrap_err();
+            assert!(matches!(err, CurriculumError::ConfigParse { .. }), "{err}");
+            assert!(err.to_string().starts_with("configs/typo.toml: "), "{err}");
+        }
+        let err = TrainConfig::load(Path::new("/nonexistent/x.toml")).unwrap_err();
+        assert!(err.to_string().contains("/nonexistent/x.toml"));
+    }
+}

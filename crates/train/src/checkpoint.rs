@@ -1,0 +1,93 @@
+//! Crash-safe checkpoints of a run: networks (burnpack, parameter ids kept so the optimiser
+//! state maps back), Adam state, and the position in the schedule. Each checkpoint is written
+//! into a fresh folder that is renamed into place, and the `LATEST` pointer is replaced by
+//! rename, so an interrupted write never damages the previous checkpoint.
+//!
+//! All randomness of training is a pure function of `(seed, epoch, step)`, so the position is
+//! the whole RNG state: a resumed run repeats an uninterrupted one bit for bit.
+
+use std::path::{Path, PathBuf};
+
+use burn::optim::ModuleOptimizer;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainError};
+use crate::networks::Networks;
+
+const LATEST: &str = "LATEST";
+const NETWORKS: &str = "networks.bpk";
+const OPTIMIZER: &str = "optimizer.bpk";
+const STATE: &str = "state.json";
+
+/// Where training stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Position {
+    /// Run epoch being trained.
+    pub epoch: usize,
+    /// Steps of that epoch already done.
+    pub step_in_epoch: usize,
+    /// Steps done since the start of the run.
+    pub global_step: usize,
+}
+
+/// The checkpoints folder of a run.
+#[derive(Debug, Clone)]
+pub struct Checkpoints {
+    dir: PathBuf,
+}
+
+impl Checkpoints {
+    /// `run/checkpoints`.
+    pub fn new(run: &Path) -> Self {
+        Self { dir: run.join("checkpoints") }
+    }
+
+    /// Writes a checkpoint named `name` and points `LATEST` at it.
+    pub fn save(&self, name: &str, nets: &Networks, optim: &ModuleOptimizer, pos: Position) -> Result<PathBuf> {
+        std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, e))?;
+        let final_dir = self.dir.join(name);
+        let tmp = self.dir.join(format!(".{name}.tmp"));
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
+        }
+        std::fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
+        model::weights::save_burnpack(nets, &tmp.join(NETWORKS), false)?;
+        optim.save(tmp.join(OPTIMIZER)).map_err(|e| TrainError::io(tmp.join(OPTIMIZER), format!("{e:?}")))?;
+        let state = serde_json::to_string_pretty(&pos).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
+        std::fs::write(tmp.join(STATE), state).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
+        if final_dir.exists() {
+            // Same name again (re-running a step after resume): replace the old copy.
+            std::fs::remove_dir_all(&final_dir).map_err(|e| TrainError::io(&final_dir, e))?;
+        }
+        std::fs::rename(&tmp, &final_dir).map_err(|e| TrainError::io(&final_dir, e))?;
+        let ptr_tmp = self.dir.join(".LATEST.tmp");
+        std::fs::write(&ptr_tmp, name).map_err(|e| TrainError::io(&ptr_tmp, e))?;
+        std::fs::rename(&ptr_tmp, self.dir.join(LATEST)).map_err(|e| TrainError::io(self.dir.join(LATEST), e))?;
+        Ok(final_dir)
+    }
+
+    /// The folder `LATEST` points at, if any.
+    pub fn latest(&self) -> Result<Option<PathBuf>> {
+        let ptr = self.dir.join(LATEST);
+        if !ptr.exists() {
+            return Ok(None);
+        }
+        let name = std::fs::read_to_string(&ptr).map_err(|e| TrainError::io(&ptr, e))?;
+        let dir = self.dir.join(name.trim());
+        if !dir.join(STATE).exists() {
+            return Err(TrainError::io(&dir, "LATEST points at an incomplete checkpoint"));
+        }
+        Ok(Some(dir))
+    }
+
+    /// Loads a checkpoint folder into `nets` and `optim`.
+    pub fn load(dir: &Path, nets: &mut Networks, optim: ModuleOptimizer) -> Result<(ModuleOptimizer, Position)> {
+        model::weights::load_burnpack(nets, &dir.join(NETWORKS), "networks")?;
+        let optim = optim
+            .load(dir.join(OPTIMIZER))
+            .map_err(|e| TrainError::io(dir.join(OPTIMIZER), format!("{e:?}")))?;
+        let text = std::fs::read_to_string(dir.join(STATE)).map_err(|e| TrainError::io(dir.join(STATE), e))?;
+        let pos = serde_json::from_str(&text).map_err(|e| TrainError::io(dir.join(STATE), e))?;
+        Ok((optim, pos))
+    }
+}

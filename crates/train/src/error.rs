@@ -1,0 +1,64 @@
+//! The trainer's error type: every failure names the step, file or setting involved.
+
+use std::path::PathBuf;
+
+/// Errors of training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The configuration cannot be trained as given.
+    #[error("configuration: {0}")]
+    Config(String),
+    /// Data could not be read.
+    #[error(transparent)]
+    Data(#[from] data::DataError),
+    /// The curriculum rejected a sample or the configuration.
+    #[error(transparent)]
+    Curriculum(#[from] curriculum::CurriculumError),
+    /// A loss op got inputs of the wrong shape (a bug or a bad size setting).
+    #[error(transparent)]
+    Loss(#[from] losses::LossError),
+    /// Scoring failed (e.g. a prediction and ground truth of different sizes).
+    #[error(transparent)]
+    Eval(#[from] eval::EvalError),
+    /// Weights could not be read or written.
+    #[error(transparent)]
+    Weights(#[from] model::WeightsError),
+    /// The loss became NaN or infinite.
+    #[error("loss is {value} at epoch {epoch}, step {step}; batch frames: {frames}")]
+    NonFinite {
+        /// The offending value.
+        value: f32,
+        /// Run epoch.
+        epoch: usize,
+        /// Global step.
+        step: usize,
+        /// `folder frame side` of every sample in the batch.
+        frames: String,
+    },
+    /// The run folder exists and `--resume` was not asked for.
+    #[error("{path}: a run is already there; pass --resume {path} to continue it, or choose another --out")]
+    RunExists {
+        /// The run folder.
+        path: PathBuf,
+    },
+    /// A file of the run could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+}
+
+impl TrainError {
+    pub(crate) fn io(path: impl Into<PathBuf>, e: impl std::fmt::Display) -> Self {
+        TrainError::Io {
+            path: path.into(),
+            message: e.to_string(),
+        }
+    }
+}
+
+/// Result alias of this crate.
+pub type Result<T> = std::result::Result<T, TrainError>;

@@ -1,0 +1,131 @@
+//! The training loss of one batch (paper Eq. 5 and the final loss): per active scale, depth from
+//! the disparity upsampled to full size, every candidate of every sample (reprojections,
+//! error-induced reprojections, identity terms) into one per-pixel minimum with a validity mask,
+//! plus edge-aware smoothness `λ / 2^s`; averaged over the active scales (facts §7 item 5).
+
+use burn::prelude::*;
+use curriculum::CandidateKind as Planned;
+use losses::{
+    CandidateKind, CandidateStack, IdentityNoise, InverseWarp, NoiseSharing, photometric_error,
+    smooth_loss, upsample_bilinear,
+};
+
+use crate::batch::Batch;
+use crate::error::Result;
+use crate::pose::SlotPoses;
+
+/// Loss settings of a step.
+#[derive(Debug, Clone)]
+pub struct LossSettings {
+    /// Active scales.
+    pub scales: Vec<usize>,
+    /// Smoothness weight λ.
+    pub smoothness: f64,
+    /// Depth range of `disp_to_depth`.
+    pub min_depth: f32,
+    /// See `min_depth`.
+    pub max_depth: f32,
+    /// Identity-noise sharing.
+    pub sharing: NoiseSharing,
+    /// Seed of this step's identity noise.
+    pub noise_seed: u64,
+}
+
+/// What a step's loss reports besides the scalar.
+#[derive(Debug, Clone)]
+pub struct LossOutput {
+    /// The total loss, `[1]`.
+    pub total: Tensor<1>,
+    /// Loss per active scale (photometric + smoothness), `[1]` each.
+    pub per_scale: Vec<Tensor<1>>,
+    /// Share of pixels at scale 0 won by an identity term (auto-masked), `[1]`.
+    pub automask_share: Tensor<1>,
+}
+
+fn planned(batch: &Batch, kind: Planned, slot: usize) -> Vec<bool> {
+    batch
+        .plans
+        .iter()
+        .zip(&batch.valid[slot])
+        .map(|(p, &ok)| ok && p.sources.candidates.iter().any(|c| c.kind == kind && c.slot == slot))
+        .collect()
+}
+
+/// Computes the loss from the depth network's disparities.
+///
+/// # Shapes
+/// `disps`: `[B, 1, H / 2^s, W / 2^s]` for s = 0..3 -> a scalar `[1]`.
+pub fn batch_loss(
+    disps: &[Tensor<4>],
+    batch: &Batch,
+    poses: &SlotPoses,
+    warper: &InverseWarp,
+    settings: &LossSettings,
+) -> Result<LossOutput> {
+    let [_, _, h, w] = batch.target[0].dims();
+    let target = batch.target[0].clone();
+    // Identity terms do not depend on depth: one map per slot, shared by all scales.
+    let identity: Vec<(Tensor<4>, Vec<bool>)> = (0..batch.slots.len())
+        .map(|slot| {
+            let pe = photometric_error(batch.slots[slot].clone(), target.clone())?;
+            Ok((pe, planned(batch, Planned::Identity, slot)))
+        })
+        .collect::<Result<_>>()?;
+
+    let mut per_scale = Vec::with_capacity(settings.scales.len());
+    let mut automask_share = None;
+    for &s in &settings.scales {
+        let disp = disps[s].clone();
+        let full = if s == 0 { disp.clone() } else { upsample_bilinear(disp.clone(), [h, w])? };
+        let (_, depth) = model::disp_to_depth(full, settings.min_depth, settings.max_depth);
+        let points = warper.points(depth, batch.inv_k.clone())?;
+
+        let mut stack = CandidateStack::new();
+        // Identity terms first, as Monodepth2 concatenates them (ties go to the identity).
+        for (pe, valid) in &identity {
+            if valid.iter().any(|&v| v) {
+                stack.push(CandidateKind::Identity { group: 0 }, pe.clone(), valid)?;
+            }
+        }
+        for slot in 0..batch.slots.len() {
+            let valid = planned(batch, Planned::Reprojection, slot);
+            if valid.iter().any(|&v| v) {
+                let warped = warper.warp_points(
+                    batch.slots[slot].clone(),
+                    points.clone(),
+                    poses.reprojection[slot].clone(),
+                    batch.k.clone(),
+                )?;
+                stack.push(CandidateKind::Reprojection, photometric_error(warped, target.clone())?, &valid)?;
+            }
+            let valid = planned(batch, Planned::ErrorInduced, slot);
+            if valid.iter().any(|&v| v) {
+                let warped = warper.warp_points(
+                    batch.slots[slot].clone(),
+                    points.clone(),
+                    poses.error_induced[slot].clone(),
+                    batch.k.clone(),
+                )?;
+                stack.push(CandidateKind::ErrorInduced, photometric_error(warped, target.clone())?, &valid)?;
+            }
+        }
+        let noise = IdentityNoise::Seeded {
+            seed: settings.noise_seed.wrapping_mul(31).wrapping_add(s as u64),
+            sharing: settings.sharing,
+        };
+        let min = stack.minimum(&noise)?;
+        if s == settings.scales[0] {
+            automask_share = Some(min.identity_won().float().mean());
+        }
+        let photometric = min.min.mean();
+        let smooth = smooth_loss(disp, batch.target[s].clone())? * (settings.smoothness / f64::from(1u32 << s)) as f32;
+        per_scale.push(photometric + smooth);
+    }
+    let n = per_scale.len() as f32;
+    let total = per_scale.iter().cloned().reduce(|a, b| a + b).expect("at least one scale") / n;
+    Ok(LossOutput {
+        total,
+        per_scale,
+        automask_share: automask_share.expect("at least one scale"),
+    })
+}

@@ -1,0 +1,317 @@
+//! The training loop: epochs of the curriculum, per-step plans, the loss, Adam, checkpoints,
+//! validation and logs. The method itself lives in `curriculum` (what to do) and `losses` (the
+//! differentiable ops); this file only sequences them.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use burn::optim::{AdamConfig, AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use curriculum::config::Optimizer;
+use curriculum::tri_min::IdentityNoise as NoiseName;
+use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom, TrainConfig};
+use data::{Dataset, DatasetConfig, FrameRequest, JitterMode, Loader, LoaderConfig, shuffled_indices};
+use losses::{InverseWarp, NoiseSharing};
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+
+use crate::batch::collate;
+use crate::checkpoint::{Checkpoints, Position};
+use crate::error::{Result, TrainError};
+use crate::loss::{LossSettings, batch_loss};
+use crate::metrics::{MetricsLog, StepRecord, plot_loss_curve};
+use crate::networks::Networks;
+use crate::pose::slot_poses;
+use crate::validate::{SplitScore, score_split};
+
+/// Largest offset the histogram of selected `k` tracks.
+const MAX_K: usize = 7;
+/// Validation images per epoch (the whole val split is scored at the end).
+const VAL_IMAGES_PER_EPOCH: usize = 64;
+
+/// How to run (not part of the method's configuration).
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// Run folder (created; refused if it holds a run and `resume` is false).
+    pub run_dir: PathBuf,
+    /// Continue the run in `run_dir` from its latest checkpoint.
+    pub resume: bool,
+    /// An autodiff device.
+    pub device: Device,
+    /// Stop after this many global steps (tests of interruption).
+    pub stop_after_steps: Option<usize>,
+    /// Show a progress bar.
+    pub progress: bool,
+    /// Score on the validation split after each epoch.
+    pub validate: bool,
+}
+
+/// What a finished (or stopped) run reports.
+#[derive(Debug, Clone)]
+pub struct TrainSummary {
+    /// Run folder.
+    pub run_dir: PathBuf,
+    /// Global steps done.
+    pub steps: usize,
+    /// Loss of every step of this invocation, in order.
+    pub losses: Vec<f32>,
+    /// Validation after each epoch of this invocation.
+    pub validation: Vec<(usize, SplitScore)>,
+    /// The trained networks (inference copies live on the plain device).
+    pub networks: Networks,
+}
+
+fn noise_sharing(n: NoiseName) -> NoiseSharing {
+    match n {
+        NoiseName::PerTerm => NoiseSharing::PerTerm,
+        NoiseName::PerGroup => NoiseSharing::PerGroup,
+    }
+}
+
+/// A seed for `(seed, epoch, position)` so every random choice is a pure function of the
+/// position in the schedule (SplitMix64 finaliser).
+fn mix(seed: u64, a: u64, b: u64) -> u64 {
+    let mut z = seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn prepare_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
+    let dir = &opts.run_dir;
+    let cfg_path = dir.join("config.toml");
+    if cfg_path.exists() {
+        if !opts.resume {
+            return Err(TrainError::RunExists { path: dir.clone() });
+        }
+        let saved = TrainConfig::load(&cfg_path)?;
+        if &saved != config {
+            return Err(TrainError::Config(format!(
+                "{}: the run was started with a different configuration; resume it with that one",
+                cfg_path.display()
+            )));
+        }
+        return Ok(());
+    }
+    if opts.resume {
+        return Err(TrainError::io(dir, "--resume names a folder without a run (no config.toml)"));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
+    let text = config.to_toml()?;
+    std::fs::write(&cfg_path, text).map_err(|e| TrainError::io(&cfg_path, e))
+}
+
+fn init_networks(config: &TrainConfig, device: &Device) -> Result<Networks> {
+    device.seed(config.run.seed);
+    let mut nets = Networks::init(config.model.base_width, device);
+    if let Some(w) = &config.model.imagenet_weights {
+        model::weights::load_resnet_encoder(&mut nets.depth.encoder, w)?;
+        model::weights::load_resnet_encoder(&mut nets.pose.encoder, w)?;
+    }
+    if let Some(folder) = &config.model.init_weights {
+        model::weights::load_resnet_encoder(&mut nets.depth.encoder, &folder.join("encoder.pth"))?;
+        model::weights::load_depth_decoder(&mut nets.depth.decoder, &folder.join("depth.pth"))?;
+        model::weights::load_resnet_encoder(&mut nets.pose.encoder, &folder.join("pose_encoder.pth"))?;
+        model::weights::load_pose_decoder(&mut nets.pose.decoder, &folder.join("pose.pth"))?;
+    }
+    Ok(nets)
+}
+
+fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
+    match config.schedule.optimizer {
+        Optimizer::Adam => AdamConfig::new().init(),
+        Optimizer::Adamw => AdamWConfig::new().with_weight_decay(config.schedule.weight_decay as f32).init(),
+    }
+}
+
+/// Plans every sample of an epoch: `(index, frames to load)` for the loader and the plans.
+fn plan_epoch(
+    curriculum: &Curriculum,
+    dataset: &Dataset,
+    config: &TrainConfig,
+    epoch: usize,
+    steps: usize,
+) -> Result<(Vec<(usize, FrameRequest)>, Vec<SamplePlan>)> {
+    let b = config.run.batch_size;
+    let order = shuffled_indices(dataset.len(), config.run.seed, epoch as u64);
+    let mut requests = Vec::with_capacity(steps * b);
+    let mut plans = Vec::with_capacity(steps * b);
+    for (pos, &index) in order.iter().take(steps * b).enumerate() {
+        let progress = (pos / b) as f64 / steps.max(1) as f64;
+        let ep = curriculum.epoch_plan(epoch, progress);
+        let avail = dataset.available_offsets(index);
+        let ctx = SampleContext {
+            baseline: dataset.baseline(index).map(f64::from),
+            room: SequenceRoom {
+                backward: avail.max_backward().max(0) as usize,
+                forward: avail.max_forward().max(0) as usize,
+            },
+            stereo_available: avail.stereo,
+        };
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(mix(config.run.seed, epoch as u64, pos as u64));
+        let plan = curriculum.plan_sample(&ep, &ctx, &mut rng)?;
+        let (offsets, stereo) = plan.sources.frames_to_load();
+        requests.push((index, FrameRequest { offsets, stereo }));
+        plans.push(plan);
+    }
+    Ok((requests, plans))
+}
+
+/// Trains `config` as `opts` says; see the crate docs.
+pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
+    config.validate()?;
+    prepare_run_dir(config, opts)?;
+    let curriculum = Curriculum::new(config)?;
+    let device = &opts.device;
+    let (w, h) = (config.data.width, config.data.height);
+    let mut data_cfg = DatasetConfig::train(w, h, config.run.seed);
+    data_cfg.augment = config.data.augment;
+    data_cfg.jitter_mode = match config.method.color_jitter {
+        curriculum::config::ColorJitter::PerSample => JitterMode::Shared,
+        curriculum::config::ColorJitter::PerFrame => JitterMode::PerFrame,
+    };
+    let dataset = Arc::new(Dataset::new(&config.data.root, &config.data.train_split, data_cfg)?);
+    let num_scales = model::depth_decoder::NUM_SCALES;
+
+    let mut nets = init_networks(config, device)?;
+    let mut optim = optimizer(config);
+    let checkpoints = Checkpoints::new(&opts.run_dir);
+    let mut pos = Position { epoch: curriculum.epochs().start, step_in_epoch: 0, global_step: 0 };
+    if opts.resume
+        && let Some(dir) = checkpoints.latest()?
+    {
+        let (o, p) = Checkpoints::load(&dir, &mut nets, optim)?;
+        optim = o;
+        pos = p;
+        tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "resumed");
+    }
+    let mut log = MetricsLog::open(&opts.run_dir)?;
+    let warper = InverseWarp::new(h, w, device)?;
+    let full_batches = dataset.len() / config.run.batch_size;
+    let steps_per_epoch = config.schedule.max_steps_per_epoch.map_or(full_batches, |m| m.min(full_batches));
+    if steps_per_epoch == 0 {
+        return Err(TrainError::Config(format!(
+            "{}: {} samples make no batch of {}",
+            config.data.train_split.display(),
+            dataset.len(),
+            config.run.batch_size
+        )));
+    }
+    let total_steps = steps_per_epoch * curriculum.epochs().len();
+    let bar = if opts.progress {
+        let bar = indicatif::ProgressBar::new(total_steps as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {elapsed} elapsed, ETA {eta} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_position(pos.global_step as u64);
+        bar
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+
+    let mut losses_seen = Vec::new();
+    let mut validation = Vec::new();
+    let sharing = noise_sharing(config.method.identity_noise);
+    for epoch in pos.epoch..curriculum.epochs().end {
+        let epoch_plan = curriculum.epoch_plan(epoch, 0.0);
+        let (requests, plans) = plan_epoch(&curriculum, &dataset, config, epoch, steps_per_epoch)?;
+        let skip = if epoch == pos.epoch { pos.step_in_epoch } else { 0 };
+        let b = config.run.batch_size;
+        let loader_cfg = LoaderConfig { batch_size: b, drop_last: true, prefetch: 2, workers: 2 };
+        let loader = Loader::spawn(dataset.clone(), requests[skip * b..].to_vec(), epoch as u64, &loader_cfg)?;
+        let mut plan_chunks = plans[skip * b..].chunks(b);
+        for (i, samples) in loader.enumerate() {
+            let step_in_epoch = skip + i;
+            let started = Instant::now();
+            let samples = samples?;
+            let batch_plans = plan_chunks.next().map(<[SamplePlan]>::to_vec).unwrap_or_default();
+            let step_plan = curriculum.epoch_plan(epoch, step_in_epoch as f64 / steps_per_epoch as f64);
+            let mut k_histogram = vec![0usize; MAX_K + 1];
+            for p in &batch_plans {
+                k_histogram[p.selection.k.min(MAX_K)] += 1;
+            }
+            let (batch, images) = collate(&samples, batch_plans, num_scales, device)?;
+            let disps = nets.depth.forward(batch.target_aug.clone());
+            let poses = slot_poses(&nets.pose, &batch, &images, device)?;
+            let settings = LossSettings {
+                scales: step_plan.scales.clone(),
+                smoothness: config.loss.smoothness,
+                min_depth: config.loss.min_depth as f32,
+                max_depth: config.loss.max_depth as f32,
+                sharing,
+                noise_seed: mix(config.run.seed, epoch as u64, (1 << 32) + step_in_epoch as u64),
+            };
+            let out = batch_loss(&disps, &batch, &poses, &warper, &settings)?;
+            let value = out.total.clone().into_scalar::<f32>();
+            let step = pos.global_step + 1;
+            if !value.is_finite() {
+                return Err(TrainError::NonFinite { value, epoch, step, frames: batch.names.join(", ") });
+            }
+            let grads = GradientsParams::from_grads(out.total.backward(), &nets);
+            nets = optim.step(epoch_plan.lr, nets, grads);
+            pos = Position { epoch, step_in_epoch: step_in_epoch + 1, global_step: step };
+            losses_seen.push(value);
+            log.write(&StepRecord {
+                kind: "step",
+                epoch,
+                step,
+                loss: value,
+                loss_per_scale: out.per_scale.iter().map(|t| t.clone().into_scalar::<f32>()).collect(),
+                lr: epoch_plan.lr,
+                tau: step_plan.tau,
+                k_histogram,
+                automask_share: out.automask_share.into_scalar::<f32>(),
+                step_ms: started.elapsed().as_secs_f64() * 1e3,
+            })?;
+            bar.set_position(step as u64);
+            bar.set_message(format!("epoch {epoch} loss {value:.4}"));
+            if config.run.checkpoint_every_steps.is_some_and(|n| step % n == 0) {
+                checkpoints.save(&format!("step-{step:07}"), &nets, &optim, pos)?;
+            }
+            if opts.stop_after_steps == Some(step) {
+                bar.abandon_with_message("stopped");
+                return Ok(TrainSummary { run_dir: opts.run_dir.clone(), steps: step, losses: losses_seen, validation, networks: nets });
+            }
+        }
+        pos = Position { epoch: epoch + 1, step_in_epoch: 0, global_step: pos.global_step };
+        checkpoints.save(&format!("epoch-{epoch:03}"), &nets, &optim, pos)?;
+        if opts.validate {
+            let score = score_split(
+                &nets.depth.valid(),
+                &config.data.root,
+                &config.data.val_split,
+                (w, h),
+                (config.loss.min_depth as f32, config.loss.max_depth as f32),
+                Some(VAL_IMAGES_PER_EPOCH),
+                &device.clone().inner(),
+            )?;
+            tracing::info!(epoch, abs_rel = score.model.abs_rel, a1 = score.model.a1, "validation");
+            log.write(&serde_json::json!({ "kind": "validation", "epoch": epoch, "score": score }))?;
+            validation.push((epoch, score));
+        }
+    }
+    bar.finish_with_message("done");
+    save_final(&opts.run_dir, &nets)?;
+    plot_loss_curve(log.path(), &opts.run_dir.join("loss_curve.png"))?;
+    Ok(TrainSummary { run_dir: opts.run_dir.clone(), steps: pos.global_step, losses: losses_seen, validation, networks: nets })
+}
+
+/// Writes the final depth and pose networks as `depth.bpk` / `pose.bpk` (burn) and
+/// `depth.safetensors` / `pose.safetensors` (PyTorch names); replaces earlier finals of the run.
+fn save_final(run: &Path, nets: &Networks) -> Result<()> {
+    for (name, ext) in [("depth", "bpk"), ("pose", "bpk"), ("depth", "safetensors"), ("pose", "safetensors")] {
+        let path = run.join(format!("{name}.{ext}"));
+        if path.exists() {
+            std::fs::remove_file(&path).map_err(|e| TrainError::io(&path, e))?;
+        }
+        match (name, ext) {
+            ("depth", "bpk") => model::weights::save_burnpack(&nets.depth, &path, false)?,
+            ("pose", "bpk") => model::weights::save_burnpack(&nets.pose, &path, false)?,
+            ("depth", _) => model::weights::save_safetensors(&nets.depth, &path)?,
+            _ => model::weights::save_safetensors(&nets.pose, &path)?,
+        }
+    }
+    Ok(())
+}

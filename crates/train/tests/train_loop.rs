@@ -1,0 +1,111 @@
+//! The training loop end to end on a tiny synthetic world (ResNet width 8, 64x32 input):
+//! training lowers the loss, and an interrupted-then-resumed run equals an uninterrupted one
+//! bit for bit on flex.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use burn::prelude::*;
+use curriculum::TrainConfig;
+use data::SynthConfig;
+use train::{TrainOptions, train};
+
+/// One tiny dataset for all tests of this binary (generated once; tests run in parallel).
+fn dataset() -> &'static (PathBuf, data::Manifest) {
+    static DATA: OnceLock<(PathBuf, data::Manifest)> = OnceLock::new();
+    DATA.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("baseboost-train-test-{}", std::process::id()));
+        let cfg = SynthConfig {
+            drives: 3,
+            frames: 20,
+            width: 128,
+            height: 64,
+            lidar: false,
+            odometry_drives: 0,
+            syns_scenes: 0,
+            ..SynthConfig::default()
+        };
+        let m = data::ensure_dataset(&dir, &cfg).expect("synthetic dataset");
+        (dir, m)
+    })
+}
+
+fn tiny_config(steps: usize, epochs: usize) -> TrainConfig {
+    let (dir, m) = dataset();
+    let mut c = TrainConfig::default();
+    c.name = "tiny".into();
+    c.model.base_width = 8;
+    c.data.root = m.kitti_root(dir);
+    c.data.train_split = m.split_file(dir, "train_baselines");
+    c.data.val_split = m.split_file(dir, "val");
+    c.data.width = 64;
+    c.data.height = 32;
+    c.schedule.epochs = epochs;
+    c.schedule.warmup_epochs = epochs.div_ceil(2);
+    c.schedule.tau_per_step = true;
+    c.schedule.max_steps_per_epoch = Some(steps);
+    c.schedule.lr_milestones = vec![];
+    c.schedule.learning_rate = 1e-3;
+    c.run.batch_size = 2;
+    c.run.checkpoint_every_steps = Some(2);
+    c
+}
+
+fn options(run: &Path) -> TrainOptions {
+    TrainOptions {
+        run_dir: run.to_path_buf(),
+        resume: false,
+        device: Device::flex().autodiff(),
+        stop_after_steps: None,
+        progress: false,
+        validate: false,
+    }
+}
+
+fn weights(nets: &train::Networks) -> Vec<f32> {
+    let x = Tensor::<4>::ones([1, 3, 32, 64], &Device::flex().autodiff());
+    nets.depth.valid().forward(x.inner()).swap_remove(0).into_data().try_to_vec::<f32>().expect("f32")
+}
+
+#[test]
+fn a_few_dozen_steps_lower_the_loss() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(12, 2);
+    let mut opts = options(&tmp.path().join("run"));
+    opts.validate = true;
+    let summary = train(&cfg, &opts).expect("training runs");
+    assert_eq!(summary.steps, 24);
+    let l = &summary.losses;
+    let first: f32 = l[..4].iter().sum::<f32>() / 4.0;
+    let last: f32 = l[l.len() - 4..].iter().sum::<f32>() / 4.0;
+    assert!(l.iter().all(|v| v.is_finite()));
+    assert!(last < first, "loss did not go down: first {first}, last {last} ({l:?})");
+    let run = &summary.run_dir;
+    for f in ["config.toml", "metrics.jsonl", "loss_curve.png", "depth.bpk", "depth.safetensors", "pose.bpk"] {
+        assert!(run.join(f).exists(), "{f} missing");
+    }
+    assert_eq!(summary.validation.len(), 2);
+    // A second run into the same folder is refused instead of overwriting it.
+    let again = train(&cfg, &opts).expect_err("run folder exists");
+    assert!(again.to_string().contains("--resume"), "{again}");
+}
+
+#[test]
+fn interrupted_and_resumed_run_equals_uninterrupted_bit_for_bit() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(3, 2);
+
+    let whole = train(&cfg, &options(&tmp.path().join("whole"))).expect("uninterrupted");
+
+    let run = tmp.path().join("split");
+    let mut first = options(&run);
+    first.stop_after_steps = Some(4); // killed after step 4 (epoch 1, step 1; checkpoint at step 4)
+    let stopped = train(&cfg, &first).expect("first part");
+    assert_eq!(stopped.steps, 4);
+    let mut second = options(&run);
+    second.resume = true;
+    let resumed = train(&cfg, &second).expect("resumed");
+    assert_eq!(resumed.steps, 6);
+    assert_eq!(resumed.losses, whole.losses[4..].to_vec());
+    assert_eq!(weights(&resumed.networks), weights(&whole.networks));
+}
