@@ -27,6 +27,12 @@ enum Command {
     Synth(cmd::synth::Args),
     /// Export the ground-truth depth of a test split to one safetensors file.
     ExportGt(cmd::export_gt::Args),
+    /// Evaluate depth or pose networks: KITTI Eigen, SYNS, odometry ATE.
+    Eval(cmd::eval::Args),
+    /// Depth of your own images: colour disparity PNG, depth .npy, optional PLY.
+    Infer(cmd::infer::Args),
+    /// Train a depth network (default: the synthetic world with configs/default.toml).
+    Train(cmd::train::Args),
 }
 
 fn main() -> ExitCode {
@@ -53,5 +59,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => cmd::train::run(args),
         Command::Synth(args) => cmd::synth::run(args),
         Command::ExportGt(args) => cmd::export_gt::run(args),
+        Command::Eval(args) => cmd::eval::run(args),
+        Command::Infer(args) => cmd::infer::run(args),
     }
 }

@@ -60,14 +60,17 @@ fn stack(images: &[&Image], device: &Device) -> Tensor<4> {
 }
 
 fn mat_batch(mats: &[[[f32; 4]; 4]], device: &Device) -> Tensor<3> {
-    let data: Vec<f32> = mats.iter().flat_map(|m| m.iter().flatten().copied()).collect();
+    let data: Vec<f32> = mats
+        .iter()
+        .flat_map(|m| m.iter().flatten().copied())
+        .collect();
     Tensor::from_data(TensorData::new(data, [mats.len(), 4, 4]), device)
 }
 
 fn frame<'a>(sample: &'a Sample, id: FrameId, name: &str) -> Result<&'a data::SampleFrame> {
-    sample
-        .frame(id)
-        .ok_or_else(|| TrainError::Config(format!("{name}: the loader did not provide frame {id:?}")))
+    sample.frame(id).ok_or_else(|| {
+        TrainError::Config(format!("{name}: the loader did not provide frame {id:?}"))
+    })
 }
 
 /// Stacks `samples` (with their `plans`) into a [`Batch`] on `device`, and keeps the augmented
@@ -85,11 +88,23 @@ pub fn collate(
         .map(|(s, n)| frame(s, FrameId::Offset(0), n))
         .collect::<Result<_>>()?;
     let target = (0..num_scales)
-        .map(|s| stack(&targets.iter().map(|f| &f.color[s]).collect::<Vec<_>>(), device))
+        .map(|s| {
+            stack(
+                &targets.iter().map(|f| &f.color[s]).collect::<Vec<_>>(),
+                device,
+            )
+        })
         .collect();
-    let target_aug = stack(&targets.iter().map(|f| &f.color_aug[0]).collect::<Vec<_>>(), device);
+    let target_aug = stack(
+        &targets.iter().map(|f| &f.color_aug[0]).collect::<Vec<_>>(),
+        device,
+    );
 
-    let num_slots = plans.iter().map(|p| p.sources.sources.len()).max().unwrap_or(0);
+    let num_slots = plans
+        .iter()
+        .map(|p| p.sources.sources.len())
+        .max()
+        .unwrap_or(0);
     let mut slots = Vec::with_capacity(num_slots);
     let mut valid = Vec::with_capacity(num_slots);
     for slot in 0..num_slots {
@@ -115,9 +130,24 @@ pub fn collate(
         valid.push(ok);
     }
 
-    let k = mat_batch(&samples.iter().map(|s| s.intrinsics[0].k).collect::<Vec<_>>(), device);
-    let inv_k = mat_batch(&samples.iter().map(|s| s.intrinsics[0].inv_k).collect::<Vec<_>>(), device);
-    let stereo_t = mat_batch(&samples.iter().map(|s| s.stereo_t).collect::<Vec<_>>(), device);
+    let k = mat_batch(
+        &samples
+            .iter()
+            .map(|s| s.intrinsics[0].k)
+            .collect::<Vec<_>>(),
+        device,
+    );
+    let inv_k = mat_batch(
+        &samples
+            .iter()
+            .map(|s| s.intrinsics[0].inv_k)
+            .collect::<Vec<_>>(),
+        device,
+    );
+    let stereo_t = mat_batch(
+        &samples.iter().map(|s| s.stereo_t).collect::<Vec<_>>(),
+        device,
+    );
 
     let frames = samples
         .iter()

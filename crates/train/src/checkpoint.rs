@@ -39,11 +39,19 @@ pub struct Checkpoints {
 impl Checkpoints {
     /// `run/checkpoints`.
     pub fn new(run: &Path) -> Self {
-        Self { dir: run.join("checkpoints") }
+        Self {
+            dir: run.join("checkpoints"),
+        }
     }
 
     /// Writes a checkpoint named `name` and points `LATEST` at it.
-    pub fn save(&self, name: &str, nets: &Networks, optim: &ModuleOptimizer, pos: Position) -> Result<PathBuf> {
+    pub fn save(
+        &self,
+        name: &str,
+        nets: &Networks,
+        optim: &ModuleOptimizer,
+        pos: Position,
+    ) -> Result<PathBuf> {
         std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, e))?;
         let final_dir = self.dir.join(name);
         let tmp = self.dir.join(format!(".{name}.tmp"));
@@ -52,8 +60,11 @@ impl Checkpoints {
         }
         std::fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
         model::weights::save_burnpack(nets, &tmp.join(NETWORKS), false)?;
-        optim.save(tmp.join(OPTIMIZER)).map_err(|e| TrainError::io(tmp.join(OPTIMIZER), format!("{e:?}")))?;
-        let state = serde_json::to_string_pretty(&pos).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
+        optim
+            .save(tmp.join(OPTIMIZER))
+            .map_err(|e| TrainError::io(tmp.join(OPTIMIZER), format!("{e:?}")))?;
+        let state =
+            serde_json::to_string_pretty(&pos).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
         std::fs::write(tmp.join(STATE), state).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
         if final_dir.exists() {
             // Same name again (re-running a step after resume): replace the old copy.
@@ -62,7 +73,8 @@ impl Checkpoints {
         std::fs::rename(&tmp, &final_dir).map_err(|e| TrainError::io(&final_dir, e))?;
         let ptr_tmp = self.dir.join(".LATEST.tmp");
         std::fs::write(&ptr_tmp, name).map_err(|e| TrainError::io(&ptr_tmp, e))?;
-        std::fs::rename(&ptr_tmp, self.dir.join(LATEST)).map_err(|e| TrainError::io(self.dir.join(LATEST), e))?;
+        std::fs::rename(&ptr_tmp, self.dir.join(LATEST))
+            .map_err(|e| TrainError::io(self.dir.join(LATEST), e))?;
         Ok(final_dir)
     }
 
@@ -75,18 +87,26 @@ impl Checkpoints {
         let name = std::fs::read_to_string(&ptr).map_err(|e| TrainError::io(&ptr, e))?;
         let dir = self.dir.join(name.trim());
         if !dir.join(STATE).exists() {
-            return Err(TrainError::io(&dir, "LATEST points at an incomplete checkpoint"));
+            return Err(TrainError::io(
+                &dir,
+                "LATEST points at an incomplete checkpoint",
+            ));
         }
         Ok(Some(dir))
     }
 
     /// Loads a checkpoint folder into `nets` and `optim`.
-    pub fn load(dir: &Path, nets: &mut Networks, optim: ModuleOptimizer) -> Result<(ModuleOptimizer, Position)> {
+    pub fn load(
+        dir: &Path,
+        nets: &mut Networks,
+        optim: ModuleOptimizer,
+    ) -> Result<(ModuleOptimizer, Position)> {
         model::weights::load_burnpack(nets, &dir.join(NETWORKS), "networks")?;
         let optim = optim
             .load(dir.join(OPTIMIZER))
             .map_err(|e| TrainError::io(dir.join(OPTIMIZER), format!("{e:?}")))?;
-        let text = std::fs::read_to_string(dir.join(STATE)).map_err(|e| TrainError::io(dir.join(STATE), e))?;
+        let text = std::fs::read_to_string(dir.join(STATE))
+            .map_err(|e| TrainError::io(dir.join(STATE), e))?;
         let pos = serde_json::from_str(&text).map_err(|e| TrainError::io(dir.join(STATE), e))?;
         Ok((optim, pos))
     }

@@ -36,7 +36,9 @@ pub enum TrainError {
         frames: String,
     },
     /// The run folder exists and `--resume` was not asked for.
-    #[error("{path}: a run is already there; pass --resume {path} to continue it, or choose another --out")]
+    #[error(
+        "{path}: a run is already there; pass --resume {path} to continue it, or choose another --out"
+    )]
     RunExists {
         /// The run folder.
         path: PathBuf,

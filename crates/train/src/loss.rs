@@ -47,7 +47,13 @@ fn planned(batch: &Batch, kind: Planned, slot: usize) -> Vec<bool> {
         .plans
         .iter()
         .zip(&batch.valid[slot])
-        .map(|(p, &ok)| ok && p.sources.candidates.iter().any(|c| c.kind == kind && c.slot == slot))
+        .map(|(p, &ok)| {
+            ok && p
+                .sources
+                .candidates
+                .iter()
+                .any(|c| c.kind == kind && c.slot == slot)
+        })
         .collect()
 }
 
@@ -76,7 +82,11 @@ pub fn batch_loss(
     let mut automask_share = None;
     for &s in &settings.scales {
         let disp = disps[s].clone();
-        let full = if s == 0 { disp.clone() } else { upsample_bilinear(disp.clone(), [h, w])? };
+        let full = if s == 0 {
+            disp.clone()
+        } else {
+            upsample_bilinear(disp.clone(), [h, w])?
+        };
         let (_, depth) = model::disp_to_depth(full, settings.min_depth, settings.max_depth);
         let points = warper.points(depth, batch.inv_k.clone())?;
 
@@ -96,7 +106,11 @@ pub fn batch_loss(
                     poses.reprojection[slot].clone(),
                     batch.k.clone(),
                 )?;
-                stack.push(CandidateKind::Reprojection, photometric_error(warped, target.clone())?, &valid)?;
+                stack.push(
+                    CandidateKind::Reprojection,
+                    photometric_error(warped, target.clone())?,
+                    &valid,
+                )?;
             }
             let valid = planned(batch, Planned::ErrorInduced, slot);
             if valid.iter().any(|&v| v) {
@@ -106,7 +120,11 @@ pub fn batch_loss(
                     poses.error_induced[slot].clone(),
                     batch.k.clone(),
                 )?;
-                stack.push(CandidateKind::ErrorInduced, photometric_error(warped, target.clone())?, &valid)?;
+                stack.push(
+                    CandidateKind::ErrorInduced,
+                    photometric_error(warped, target.clone())?,
+                    &valid,
+                )?;
             }
         }
         let noise = IdentityNoise::Seeded {
@@ -118,11 +136,17 @@ pub fn batch_loss(
             automask_share = Some(min.identity_won().float().mean());
         }
         let photometric = min.min.mean();
-        let smooth = smooth_loss(disp, batch.target[s].clone())? * (settings.smoothness / f64::from(1u32 << s)) as f32;
+        let smooth = smooth_loss(disp, batch.target[s].clone())?
+            * (settings.smoothness / f64::from(1u32 << s)) as f32;
         per_scale.push(photometric + smooth);
     }
     let n = per_scale.len() as f32;
-    let total = per_scale.iter().cloned().reduce(|a, b| a + b).expect("at least one scale") / n;
+    let total = per_scale
+        .iter()
+        .cloned()
+        .reduce(|a, b| a + b)
+        .expect("at least one scale")
+        / n;
     Ok(LossOutput {
         total,
         per_scale,

@@ -70,7 +70,8 @@ pub fn plot_loss_curve(metrics: &Path, out: &Path) -> Result<()> {
     let text = std::fs::read_to_string(metrics).map_err(|e| TrainError::io(metrics, e))?;
     let mut points: Vec<(usize, f32, usize)> = Vec::new();
     for line in text.lines() {
-        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| TrainError::io(metrics, e))?;
+        let v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| TrainError::io(metrics, e))?;
         if v["kind"] == "step" {
             let step = v["step"].as_u64().unwrap_or(0) as usize;
             let loss = v["loss"].as_f64().unwrap_or(f64::NAN) as f32;

@@ -16,8 +16,12 @@ impl Networks {
     /// Fresh networks of the given width (64 = the real ResNet-18).
     pub fn init(base_width: usize, device: &Device) -> Self {
         Self {
-            depth: DepthNetConfig::new().with_base_width(base_width).init(device),
-            pose: PoseNetConfig::new().with_base_width(base_width).init(device),
+            depth: DepthNetConfig::new()
+                .with_base_width(base_width)
+                .init(device),
+            pose: PoseNetConfig::new()
+                .with_base_width(base_width)
+                .init(device),
         }
     }
 }

@@ -39,7 +39,10 @@ impl TensorAlgebra {
         }
         let translation = Tensor::<3>::from_data(TensorData::new(t.to_vec(), [1, 4, 4]), device);
         let keep_rotation = translation.clone().neg() + 1.0;
-        Self { keep_rotation, translation }
+        Self {
+            keep_rotation,
+            translation,
+        }
     }
 }
 
@@ -72,7 +75,12 @@ fn identity(device: &Device) -> Tensor<3> {
 ///
 /// # Shapes
 /// -> per slot `[B, 4, 4]` reprojection and error-induced poses.
-pub fn slot_poses(pose_net: &PoseNet, batch: &Batch, images: &PoseImages, device: &Device) -> Result<SlotPoses> {
+pub fn slot_poses(
+    pose_net: &PoseNet,
+    batch: &Batch,
+    images: &PoseImages,
+    device: &Device,
+) -> Result<SlotPoses> {
     // Every (sample, pair) the plans read, in a fixed order.
     let mut entries: Vec<(usize, PosePair)> = Vec::new();
     for (b, plan) in batch.plans.iter().enumerate() {
@@ -80,7 +88,8 @@ pub fn slot_poses(pose_net: &PoseNet, batch: &Batch, images: &PoseImages, device
             entries.push((b, pair));
         }
     }
-    let index: HashMap<(usize, PosePair), usize> = entries.iter().enumerate().map(|(i, e)| (*e, i)).collect();
+    let index: HashMap<(usize, PosePair), usize> =
+        entries.iter().enumerate().map(|(i, e)| (*e, i)).collect();
 
     let (forward, inverse) = if entries.is_empty() {
         (None, None)
@@ -93,7 +102,10 @@ pub fn slot_poses(pose_net: &PoseNet, batch: &Batch, images: &PoseImages, device
         for (b, pair) in &entries {
             for off in [pair.earlier, pair.later] {
                 let im = images.get(*b, off).ok_or_else(|| {
-                    TrainError::Config(format!("{}: frame {off:+} needed by the pose plan was not loaded", batch.names[*b]))
+                    TrainError::Config(format!(
+                        "{}: frame {off:+} needed by the pose plan was not loaded",
+                        batch.names[*b]
+                    ))
                 })?;
                 data.extend_from_slice(&im.data);
             }
@@ -114,12 +126,21 @@ pub fn slot_poses(pose_net: &PoseNet, batch: &Batch, images: &PoseImages, device
             let (rep, err) = match plan.sources.sources.get(slot) {
                 Some(Source::Mono(j)) => {
                     let sp = plan.pose.source(*j).ok_or_else(|| {
-                        TrainError::Config(format!("{}: no pose plan for source {j:+}", batch.names[b]))
+                        TrainError::Config(format!(
+                            "{}: no pose plan for source {j:+}",
+                            batch.names[b]
+                        ))
                     })?;
                     let mut factor = |f: &curriculum::PoseFactor| {
                         let i = index[&(b, f.pair)];
-                        let src = if f.invert { inverse.as_ref() } else { forward.as_ref() };
-                        src.expect("pairs exist when a plan reads them").clone().narrow(0, i, 1)
+                        let src = if f.invert {
+                            inverse.as_ref()
+                        } else {
+                            forward.as_ref()
+                        };
+                        src.expect("pairs exist when a plan reads them")
+                            .clone()
+                            .narrow(0, i, 1)
                     };
                     let rep = execute(&sp.pose, &mut algebra, &mut factor);
                     let err = match &sp.error_induced {
@@ -136,7 +157,13 @@ pub fn slot_poses(pose_net: &PoseNet, batch: &Batch, images: &PoseImages, device
         }
     }
     Ok(SlotPoses {
-        reprojection: reprojection.into_iter().map(|v| Tensor::cat(v, 0)).collect(),
-        error_induced: error_induced.into_iter().map(|v| Tensor::cat(v, 0)).collect(),
+        reprojection: reprojection
+            .into_iter()
+            .map(|v| Tensor::cat(v, 0))
+            .collect(),
+        error_induced: error_induced
+            .into_iter()
+            .map(|v| Tensor::cat(v, 0))
+            .collect(),
     })
 }

@@ -11,7 +11,9 @@ use burn::prelude::*;
 use curriculum::config::Optimizer;
 use curriculum::tri_min::IdentityNoise as NoiseName;
 use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom, TrainConfig};
-use data::{Dataset, DatasetConfig, FrameRequest, JitterMode, Loader, LoaderConfig, shuffled_indices};
+use data::{
+    Dataset, DatasetConfig, FrameRequest, JitterMode, Loader, LoaderConfig, shuffled_indices,
+};
 use losses::{InverseWarp, NoiseSharing};
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
@@ -72,7 +74,8 @@ fn noise_sharing(n: NoiseName) -> NoiseSharing {
 /// A seed for `(seed, epoch, position)` so every random choice is a pure function of the
 /// position in the schedule (SplitMix64 finaliser).
 fn mix(seed: u64, a: u64, b: u64) -> u64 {
-    let mut z = seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    let mut z =
+        seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
@@ -95,16 +98,28 @@ fn prepare_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
         return Ok(());
     }
     if opts.resume {
-        return Err(TrainError::io(dir, "--resume names a folder without a run (no config.toml)"));
+        return Err(TrainError::io(
+            dir,
+            "--resume names a folder without a run (no config.toml)",
+        ));
     }
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     let text = config.to_toml()?;
     std::fs::write(&cfg_path, text).map_err(|e| TrainError::io(&cfg_path, e))
 }
 
+/// burn's parameter initialisation draws from the backend's global generator; holding this lock
+/// between seeding and initialising keeps concurrent runs in one process deterministic.
+static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn init_networks(config: &TrainConfig, device: &Device) -> Result<Networks> {
-    device.seed(config.run.seed);
-    let mut nets = Networks::init(config.model.base_width, device);
+    let mut nets = {
+        let _guard = INIT_LOCK
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        device.seed(config.run.seed);
+        Networks::init(config.model.base_width, device)
+    };
     if let Some(w) = &config.model.imagenet_weights {
         model::weights::load_resnet_encoder(&mut nets.depth.encoder, w)?;
         model::weights::load_resnet_encoder(&mut nets.pose.encoder, w)?;
@@ -112,7 +127,10 @@ fn init_networks(config: &TrainConfig, device: &Device) -> Result<Networks> {
     if let Some(folder) = &config.model.init_weights {
         model::weights::load_resnet_encoder(&mut nets.depth.encoder, &folder.join("encoder.pth"))?;
         model::weights::load_depth_decoder(&mut nets.depth.decoder, &folder.join("depth.pth"))?;
-        model::weights::load_resnet_encoder(&mut nets.pose.encoder, &folder.join("pose_encoder.pth"))?;
+        model::weights::load_resnet_encoder(
+            &mut nets.pose.encoder,
+            &folder.join("pose_encoder.pth"),
+        )?;
         model::weights::load_pose_decoder(&mut nets.pose.decoder, &folder.join("pose.pth"))?;
     }
     Ok(nets)
@@ -121,7 +139,9 @@ fn init_networks(config: &TrainConfig, device: &Device) -> Result<Networks> {
 fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
     match config.schedule.optimizer {
         Optimizer::Adam => AdamConfig::new().init(),
-        Optimizer::Adamw => AdamWConfig::new().with_weight_decay(config.schedule.weight_decay as f32).init(),
+        Optimizer::Adamw => AdamWConfig::new()
+            .with_weight_decay(config.schedule.weight_decay as f32)
+            .init(),
     }
 }
 
@@ -149,7 +169,8 @@ fn plan_epoch(
             },
             stereo_available: avail.stereo,
         };
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(mix(config.run.seed, epoch as u64, pos as u64));
+        let mut rng =
+            Xoshiro256PlusPlus::seed_from_u64(mix(config.run.seed, epoch as u64, pos as u64));
         let plan = curriculum.plan_sample(&ep, &ctx, &mut rng)?;
         let (offsets, stereo) = plan.sources.frames_to_load();
         requests.push((index, FrameRequest { offsets, stereo }));
@@ -171,13 +192,21 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         curriculum::config::ColorJitter::PerSample => JitterMode::Shared,
         curriculum::config::ColorJitter::PerFrame => JitterMode::PerFrame,
     };
-    let dataset = Arc::new(Dataset::new(&config.data.root, &config.data.train_split, data_cfg)?);
+    let dataset = Arc::new(Dataset::new(
+        &config.data.root,
+        &config.data.train_split,
+        data_cfg,
+    )?);
     let num_scales = model::depth_decoder::NUM_SCALES;
 
     let mut nets = init_networks(config, device)?;
     let mut optim = optimizer(config);
     let checkpoints = Checkpoints::new(&opts.run_dir);
-    let mut pos = Position { epoch: curriculum.epochs().start, step_in_epoch: 0, global_step: 0 };
+    let mut pos = Position {
+        epoch: curriculum.epochs().start,
+        step_in_epoch: 0,
+        global_step: 0,
+    };
     if opts.resume
         && let Some(dir) = checkpoints.latest()?
     {
@@ -189,7 +218,10 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
     let mut log = MetricsLog::open(&opts.run_dir)?;
     let warper = InverseWarp::new(h, w, device)?;
     let full_batches = dataset.len() / config.run.batch_size;
-    let steps_per_epoch = config.schedule.max_steps_per_epoch.map_or(full_batches, |m| m.min(full_batches));
+    let steps_per_epoch = config
+        .schedule
+        .max_steps_per_epoch
+        .map_or(full_batches, |m| m.min(full_batches));
     if steps_per_epoch == 0 {
         return Err(TrainError::Config(format!(
             "{}: {} samples make no batch of {}",
@@ -202,8 +234,10 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
     let bar = if opts.progress {
         let bar = indicatif::ProgressBar::new(total_steps as u64);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {elapsed} elapsed, ETA {eta} {msg}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} steps, {elapsed} elapsed, ETA {eta} {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         bar.set_position(pos.global_step as u64);
         bar
@@ -217,17 +251,35 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
     for epoch in pos.epoch..curriculum.epochs().end {
         let epoch_plan = curriculum.epoch_plan(epoch, 0.0);
         let (requests, plans) = plan_epoch(&curriculum, &dataset, config, epoch, steps_per_epoch)?;
-        let skip = if epoch == pos.epoch { pos.step_in_epoch } else { 0 };
+        let skip = if epoch == pos.epoch {
+            pos.step_in_epoch
+        } else {
+            0
+        };
         let b = config.run.batch_size;
-        let loader_cfg = LoaderConfig { batch_size: b, drop_last: true, prefetch: 2, workers: 2 };
-        let loader = Loader::spawn(dataset.clone(), requests[skip * b..].to_vec(), epoch as u64, &loader_cfg)?;
+        let loader_cfg = LoaderConfig {
+            batch_size: b,
+            drop_last: true,
+            prefetch: 2,
+            workers: 2,
+        };
+        let loader = Loader::spawn(
+            dataset.clone(),
+            requests[skip * b..].to_vec(),
+            epoch as u64,
+            &loader_cfg,
+        )?;
         let mut plan_chunks = plans[skip * b..].chunks(b);
         for (i, samples) in loader.enumerate() {
             let step_in_epoch = skip + i;
             let started = Instant::now();
             let samples = samples?;
-            let batch_plans = plan_chunks.next().map(<[SamplePlan]>::to_vec).unwrap_or_default();
-            let step_plan = curriculum.epoch_plan(epoch, step_in_epoch as f64 / steps_per_epoch as f64);
+            let batch_plans = plan_chunks
+                .next()
+                .map(<[SamplePlan]>::to_vec)
+                .unwrap_or_default();
+            let step_plan =
+                curriculum.epoch_plan(epoch, step_in_epoch as f64 / steps_per_epoch as f64);
             let mut k_histogram = vec![0usize; MAX_K + 1];
             for p in &batch_plans {
                 k_histogram[p.selection.k.min(MAX_K)] += 1;
@@ -241,24 +293,41 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 min_depth: config.loss.min_depth as f32,
                 max_depth: config.loss.max_depth as f32,
                 sharing,
-                noise_seed: mix(config.run.seed, epoch as u64, (1 << 32) + step_in_epoch as u64),
+                noise_seed: mix(
+                    config.run.seed,
+                    epoch as u64,
+                    (1 << 32) + step_in_epoch as u64,
+                ),
             };
             let out = batch_loss(&disps, &batch, &poses, &warper, &settings)?;
             let value = out.total.clone().into_scalar::<f32>();
             let step = pos.global_step + 1;
             if !value.is_finite() {
-                return Err(TrainError::NonFinite { value, epoch, step, frames: batch.names.join(", ") });
+                return Err(TrainError::NonFinite {
+                    value,
+                    epoch,
+                    step,
+                    frames: batch.names.join(", "),
+                });
             }
             let grads = GradientsParams::from_grads(out.total.backward(), &nets);
             nets = optim.step(epoch_plan.lr, nets, grads);
-            pos = Position { epoch, step_in_epoch: step_in_epoch + 1, global_step: step };
+            pos = Position {
+                epoch,
+                step_in_epoch: step_in_epoch + 1,
+                global_step: step,
+            };
             losses_seen.push(value);
             log.write(&StepRecord {
                 kind: "step",
                 epoch,
                 step,
                 loss: value,
-                loss_per_scale: out.per_scale.iter().map(|t| t.clone().into_scalar::<f32>()).collect(),
+                loss_per_scale: out
+                    .per_scale
+                    .iter()
+                    .map(|t| t.clone().into_scalar::<f32>())
+                    .collect(),
                 lr: epoch_plan.lr,
                 tau: step_plan.tau,
                 k_histogram,
@@ -267,15 +336,29 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
             })?;
             bar.set_position(step as u64);
             bar.set_message(format!("epoch {epoch} loss {value:.4}"));
-            if config.run.checkpoint_every_steps.is_some_and(|n| step % n == 0) {
+            if config
+                .run
+                .checkpoint_every_steps
+                .is_some_and(|n| step % n == 0)
+            {
                 checkpoints.save(&format!("step-{step:07}"), &nets, &optim, pos)?;
             }
             if opts.stop_after_steps == Some(step) {
                 bar.abandon_with_message("stopped");
-                return Ok(TrainSummary { run_dir: opts.run_dir.clone(), steps: step, losses: losses_seen, validation, networks: nets });
+                return Ok(TrainSummary {
+                    run_dir: opts.run_dir.clone(),
+                    steps: step,
+                    losses: losses_seen,
+                    validation,
+                    networks: nets,
+                });
             }
         }
-        pos = Position { epoch: epoch + 1, step_in_epoch: 0, global_step: pos.global_step };
+        pos = Position {
+            epoch: epoch + 1,
+            step_in_epoch: 0,
+            global_step: pos.global_step,
+        };
         checkpoints.save(&format!("epoch-{epoch:03}"), &nets, &optim, pos)?;
         if opts.validate {
             let score = score_split(
@@ -287,21 +370,39 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 Some(VAL_IMAGES_PER_EPOCH),
                 &device.clone().inner(),
             )?;
-            tracing::info!(epoch, abs_rel = score.model.abs_rel, a1 = score.model.a1, "validation");
-            log.write(&serde_json::json!({ "kind": "validation", "epoch": epoch, "score": score }))?;
+            tracing::info!(
+                epoch,
+                abs_rel = score.model.abs_rel,
+                a1 = score.model.a1,
+                "validation"
+            );
+            log.write(
+                &serde_json::json!({ "kind": "validation", "epoch": epoch, "score": score }),
+            )?;
             validation.push((epoch, score));
         }
     }
     bar.finish_with_message("done");
     save_final(&opts.run_dir, &nets)?;
     plot_loss_curve(log.path(), &opts.run_dir.join("loss_curve.png"))?;
-    Ok(TrainSummary { run_dir: opts.run_dir.clone(), steps: pos.global_step, losses: losses_seen, validation, networks: nets })
+    Ok(TrainSummary {
+        run_dir: opts.run_dir.clone(),
+        steps: pos.global_step,
+        losses: losses_seen,
+        validation,
+        networks: nets,
+    })
 }
 
 /// Writes the final depth and pose networks as `depth.bpk` / `pose.bpk` (burn) and
 /// `depth.safetensors` / `pose.safetensors` (PyTorch names); replaces earlier finals of the run.
 fn save_final(run: &Path, nets: &Networks) -> Result<()> {
-    for (name, ext) in [("depth", "bpk"), ("pose", "bpk"), ("depth", "safetensors"), ("pose", "safetensors")] {
+    for (name, ext) in [
+        ("depth", "bpk"),
+        ("pose", "bpk"),
+        ("depth", "safetensors"),
+        ("pose", "safetensors"),
+    ] {
         let path = run.join(format!("{name}.{ext}"));
         if path.exists() {
             std::fs::remove_file(&path).map_err(|e| TrainError::io(&path, e))?;

@@ -10,7 +10,10 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use data::gt_export::{GtSource, collect_gt};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
-use eval::{DepthMap, EigenMetrics, KittiProtocol, KittiSplit, Scaling, evaluate_kitti_image, summarize_kitti};
+use eval::{
+    DepthMap, EigenMetrics, KittiProtocol, KittiSplit, Scaling, evaluate_kitti_image,
+    summarize_kitti,
+};
 use model::DepthNet;
 
 use crate::error::{Result, TrainError};
@@ -44,9 +47,15 @@ pub fn score_split(
     let protocol = KittiProtocol::md2(KittiSplit::EigenBenchmark, Scaling::Median);
     let n = limit.map_or(dataset.len(), |l| l.min(dataset.len()));
     if n == 0 {
-        return Err(TrainError::Config(format!("{}: the split is empty", split.display())));
+        return Err(TrainError::Config(format!(
+            "{}: the split is empty",
+            split.display()
+        )));
     }
-    let request = FrameRequest { offsets: vec![0], stereo: false };
+    let request = FrameRequest {
+        offsets: vec![0],
+        stereo: false,
+    };
     let mut model_results = Vec::with_capacity(n);
     let mut floor_results = Vec::with_capacity(n);
     for i in 0..n {
@@ -55,19 +64,35 @@ pub fn score_split(
             .frame(FrameId::Offset(0))
             .ok_or_else(|| TrainError::Config(format!("{}: target frame missing", sample.line)))?;
         let img = &frame.color[0];
-        let x = Tensor::<4>::from_data(TensorData::new(img.data.clone(), [1, 3, img.height, img.width]), device);
+        let x = Tensor::<4>::from_data(
+            TensorData::new(img.data.clone(), [1, 3, img.height, img.width]),
+            device,
+        );
         let disp = net.forward(x).swap_remove(0);
         let (scaled, _) = model::disp_to_depth(disp, depth_range.0, depth_range.1);
-        let values = scaled.into_data().try_to_vec::<f32>().map_err(|e| TrainError::Config(format!("{e:?}")))?;
+        let values = scaled
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| TrainError::Config(format!("{e:?}")))?;
         let id = sample.line.to_string();
         let map = |v: Vec<f32>| DepthMap::new("prediction", img.width, img.height, v);
         let g = &gt.depths[i];
         let gt_map = DepthMap::new("ground truth", g.width, g.height, g.data.clone())?;
-        model_results.push(evaluate_kitti_image(&id, &map(values)?, &gt_map, &protocol)?);
+        model_results.push(evaluate_kitti_image(
+            &id,
+            &map(values)?,
+            &gt_map,
+            &protocol,
+        )?);
         let flat = map(vec![1.0; img.width * img.height])?;
         floor_results.push(evaluate_kitti_image(&id, &flat, &gt_map, &protocol)?);
     }
     let model = summarize_kitti(&protocol, model_results).mean;
     let constant_floor = summarize_kitti(&protocol, floor_results).mean;
-    Ok(SplitScore { images: n, model, constant_floor, protocol: protocol.describe() })
+    Ok(SplitScore {
+        images: n,
+        model,
+        constant_floor,
+        protocol: protocol.describe(),
+    })
 }

@@ -1,4 +1,4 @@
-//! The training loop end to end on a tiny synthetic world (ResNet width 8, 64x32 input):
+//! The training loop end to end on a tiny synthetic world (ResNet width 8, 96x64 input):
 //! training lowers the loss, and an interrupted-then-resumed run equals an uninterrupted one
 //! bit for bit on flex.
 
@@ -30,6 +30,16 @@ fn dataset() -> &'static (PathBuf, data::Manifest) {
     })
 }
 
+/// Two trainings running at once in one process are not bit-reproducible (shared backend
+/// state), so the tests of this file run one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn tiny_config(steps: usize, epochs: usize) -> TrainConfig {
     let (dir, m) = dataset();
     let mut c = TrainConfig::default();
@@ -38,8 +48,8 @@ fn tiny_config(steps: usize, epochs: usize) -> TrainConfig {
     c.data.root = m.kitti_root(dir);
     c.data.train_split = m.split_file(dir, "train_baselines");
     c.data.val_split = m.split_file(dir, "val");
-    c.data.width = 64;
-    c.data.height = 32;
+    c.data.width = 96;
+    c.data.height = 64;
     c.schedule.epochs = epochs;
     c.schedule.warmup_epochs = epochs.div_ceil(2);
     c.schedule.tau_per_step = true;
@@ -62,13 +72,27 @@ fn options(run: &Path) -> TrainOptions {
     }
 }
 
-fn weights(nets: &train::Networks) -> Vec<f32> {
-    let x = Tensor::<4>::ones([1, 3, 32, 64], &Device::flex().autodiff());
-    nets.depth.valid().forward(x.inner()).swap_remove(0).into_data().try_to_vec::<f32>().expect("f32")
+/// Every trained parameter of both networks (BN running statistics excluded), by name.
+fn weights(nets: &train::Networks) -> Vec<(String, Vec<f32>)> {
+    use burn::store::ModuleSnapshot;
+    nets.collect(None, None, true)
+        .into_iter()
+        .filter(|t| !t.name.contains("running_"))
+        .map(|t| {
+            let name = t.name.clone();
+            let bytes = t.to_bytes().expect("tensor bytes");
+            let data = bytes
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            (name, data)
+        })
+        .collect()
 }
 
 #[test]
 fn a_few_dozen_steps_lower_the_loss() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
     let cfg = tiny_config(12, 2);
     let mut opts = options(&tmp.path().join("run"));
@@ -79,9 +103,19 @@ fn a_few_dozen_steps_lower_the_loss() {
     let first: f32 = l[..4].iter().sum::<f32>() / 4.0;
     let last: f32 = l[l.len() - 4..].iter().sum::<f32>() / 4.0;
     assert!(l.iter().all(|v| v.is_finite()));
-    assert!(last < first, "loss did not go down: first {first}, last {last} ({l:?})");
+    assert!(
+        last < first,
+        "loss did not go down: first {first}, last {last} ({l:?})"
+    );
     let run = &summary.run_dir;
-    for f in ["config.toml", "metrics.jsonl", "loss_curve.png", "depth.bpk", "depth.safetensors", "pose.bpk"] {
+    for f in [
+        "config.toml",
+        "metrics.jsonl",
+        "loss_curve.png",
+        "depth.bpk",
+        "depth.safetensors",
+        "pose.bpk",
+    ] {
         assert!(run.join(f).exists(), "{f} missing");
     }
     assert_eq!(summary.validation.len(), 2);
@@ -92,6 +126,7 @@ fn a_few_dozen_steps_lower_the_loss() {
 
 #[test]
 fn interrupted_and_resumed_run_equals_uninterrupted_bit_for_bit() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
     let cfg = tiny_config(3, 2);
 
@@ -102,10 +137,28 @@ fn interrupted_and_resumed_run_equals_uninterrupted_bit_for_bit() {
     first.stop_after_steps = Some(4); // killed after step 4 (epoch 1, step 1; checkpoint at step 4)
     let stopped = train(&cfg, &first).expect("first part");
     assert_eq!(stopped.steps, 4);
+    assert_eq!(
+        stopped.losses,
+        whole.losses[..4].to_vec(),
+        "training itself is deterministic"
+    );
     let mut second = options(&run);
     second.resume = true;
     let resumed = train(&cfg, &second).expect("resumed");
     assert_eq!(resumed.steps, 6);
     assert_eq!(resumed.losses, whole.losses[4..].to_vec());
-    assert_eq!(weights(&resumed.networks), weights(&whole.networks));
+    let (a, b) = (weights(&resumed.networks), weights(&whole.networks));
+    let differ: Vec<&String> = a
+        .iter()
+        .zip(&b)
+        .filter(|(x, y)| x != y)
+        .map(|(x, _)| &x.0)
+        .collect();
+    assert!(
+        differ.is_empty(),
+        "{} of {} tensors differ: {:?}",
+        differ.len(),
+        a.len(),
+        &differ[..differ.len().min(8)]
+    );
 }

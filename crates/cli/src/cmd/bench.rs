@@ -19,6 +19,10 @@ const PYTORCH_DEPTH_NET_MS: [(usize, usize, f64, f64); 2] =
 pub enum What {
     /// Depth network forward (eval) and forward + backward at 192x640 and 96x320.
     Forward,
+    /// SYNS metrics (edges + point clouds) of one 376x1242 image, beside the Python reference.
+    Eval,
+    /// The full loss of one 1x3x192x640 target with 6 sources (18 candidates), fwd and fwd+bwd.
+    Loss,
 }
 
 /// Depth backbone to measure.
@@ -71,6 +75,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.backends.clone()
     };
     match args.what {
+        What::Eval => super::bench_eval::run(args.reps)?,
+        What::Loss => {
+            for b in backends {
+                super::bench_loss::run(&b.autodiff_device()?, b.name(), args.reps)?;
+            }
+        }
         What::Forward => {
             println!(
                 "depth network ({:?}), batch 1, median of {} after {} warm-up",

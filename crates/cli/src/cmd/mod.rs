@@ -1,7 +1,11 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(args) -> anyhow::Result<()>`.
 
 pub mod bench;
+pub mod bench_eval;
+pub mod bench_loss;
+pub mod eval;
 pub mod export_gt;
+pub mod infer;
 pub mod inspect_weights;
-pub mod train;
 pub mod synth;
+pub mod train;

@@ -73,18 +73,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (mut config, run_dir, resume) = match &args.resume {
         Some(run) => {
             let cfg = run.join("config.toml");
-            (TrainConfig::load(&cfg).with_context(|| format!("resuming {}", run.display()))?, run.clone(), true)
+            (
+                TrainConfig::load(&cfg).with_context(|| format!("resuming {}", run.display()))?,
+                run.clone(),
+                true,
+            )
         }
         None => {
             let mut config = load_config(&args)?;
             resolve_data(&mut config, args.data.as_deref())?;
-            let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&config.name));
+            let out = args
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("runs").join(&config.name));
             (config, out, false)
         }
     };
     if resume && matches!(config.data.dataset, DatasetKind::Synthetic) {
         // The dataset must still be there and unchanged (the manifest check refuses otherwise).
-        let dir = config.data.root.parent().map(Path::to_path_buf).context("dataset root has no parent")?;
+        let dir = config
+            .data
+            .root
+            .parent()
+            .map(Path::to_path_buf)
+            .context("dataset root has no parent")?;
         data::ensure_dataset(&dir, &SynthConfig::default())?;
     }
     let device = args.backend.autodiff_device()?;
@@ -124,11 +136,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::write(&results_path, serde_json::to_string_pretty(&results)?)
         .with_context(|| format!("writing {}", results_path.display()))?;
     write_depth_pngs(&net, &config, &test_split, &run_dir.join("depth"), &plain)?;
-    println!("run: {} ({} steps, {minutes:.1} min)", run_dir.display(), summary.steps);
-    println!("test split: {} images, protocol: {}", score.images, score.protocol);
+    println!(
+        "run: {} ({} steps, {minutes:.1} min)",
+        run_dir.display(),
+        summary.steps
+    );
+    println!(
+        "test split: {} images, protocol: {}",
+        score.images, score.protocol
+    );
     println!("| prediction | AbsRel | SqRel | RMSE | RMSE log | δ<1.25 | δ<1.25² | δ<1.25³ |");
     println!("|---|---|---|---|---|---|---|---|");
-    for (name, m) in [(config.name.as_str(), &score.model), ("constant (median-scaled)", &score.constant_floor)] {
+    for (name, m) in [
+        (config.name.as_str(), &score.model),
+        ("constant (median-scaled)", &score.constant_floor),
+    ] {
         println!(
             "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
             m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3
@@ -138,19 +160,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// A few test images with their predicted disparity (grey, normalised per image) beside them.
-fn write_depth_pngs(net: &model::DepthNet, config: &TrainConfig, split: &Path, out: &Path, device: &Device) -> anyhow::Result<()> {
+fn write_depth_pngs(
+    net: &model::DepthNet,
+    config: &TrainConfig,
+    split: &Path,
+    out: &Path,
+    device: &Device,
+) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (w, h) = (config.data.width, config.data.height);
     let dataset = Dataset::new(&config.data.root, split, DatasetConfig::eval(w, h))?;
-    let request = FrameRequest { offsets: vec![0], stereo: false };
+    let request = FrameRequest {
+        offsets: vec![0],
+        stereo: false,
+    };
     let n = dataset.len().min(4);
     for i in 0..n {
         let idx = i * dataset.len() / n;
         let sample = dataset.sample(idx, &request, 0)?;
-        let img = &sample.frame(FrameId::Offset(0)).context("target frame")?.color[0];
+        let img = &sample
+            .frame(FrameId::Offset(0))
+            .context("target frame")?
+            .color[0];
         let x = Tensor::<4>::from_data(TensorData::new(img.data.clone(), [1, 3, h, w]), device);
-        let disp: Vec<f32> = net.forward(x).swap_remove(0).into_data().try_to_vec::<f32>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let (lo, hi) = disp.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let disp: Vec<f32> = net
+            .forward(x)
+            .swap_remove(0)
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let (lo, hi) = disp
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
         let mut canvas = image::RgbImage::new(w as u32, 2 * h as u32);
         for y in 0..h {
             for x in 0..w {
@@ -160,8 +203,13 @@ fn write_depth_pngs(net: &model::DepthNet, config: &TrainConfig, split: &Path, o
                 canvas.put_pixel(x as u32, (y + h) as u32, image::Rgb([d, d, d]));
             }
         }
-        let path = out.join(format!("{i:02}_{}.png", sample.line.to_string().replace(['/', ' '], "_")));
-        canvas.save(&path).with_context(|| format!("writing {}", path.display()))?;
+        let path = out.join(format!(
+            "{i:02}_{}.png",
+            sample.line.to_string().replace(['/', ' '], "_")
+        ));
+        canvas
+            .save(&path)
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

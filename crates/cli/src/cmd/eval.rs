@@ -1,0 +1,582 @@
+//! `cli eval kitti|syns|pose`: runs the networks over a test set and hands their outputs to the
+//! `eval` crate, which computes every metric (KITTI Eigen, SYNS image/edge/point-cloud, pose ATE).
+//!
+//! Weights (`--weights`) are one of: a Monodepth2 / BaseBoostDepth folder (`encoder.pth`,
+//! `depth.pth`, and for pose `pose_encoder.pth`, `pose.pth`; the network size is read from
+//! `encoder.pth`), one of our run folders (`config.toml`, `depth.bpk`, `pose.bpk`) or a single
+//! depth `.bpk` file (with `config.toml` beside it, or `--base-width`). The small predictor here is
+//! shared with `cli infer`.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, bail};
+use burn::prelude::*;
+use burn::store::pytorch_reader::{PickleValue, PytorchReader};
+use burn::tensor::TensorData;
+use data::gt_export::{GtSource, collect_gt, read_gt};
+use data::odometry::KittiOdometry;
+use data::syns::{SynsLayout, read_syns_split};
+use data::{Dataset, DatasetConfig, FrameId, FrameRequest, Image, Rgb8};
+use eval::{
+    DepthMap, EdgeMap, EdgeRecipe, KittiProtocol, KittiSplit, Scaling, SynsProtocol,
+    evaluate_kitti_image, evaluate_syns_image, summarize_kitti, summarize_syns,
+};
+use model::{DepthNet, DepthNetConfig, PoseNet, PoseNetConfig};
+
+use crate::backend::Backend;
+
+/// Network input size when neither the weights nor the flags give one (Monodepth2's 640 x 192).
+const DEFAULT_SIZE: (usize, usize) = (640, 192);
+/// Input sizes must be multiples of this (five stride-2 stages of the ResNet encoder).
+const SIZE_MULTIPLE: usize = 32;
+/// Default ResNet width of a bare `.bpk` file with no `config.toml` beside it.
+const DEFAULT_BASE_WIDTH: usize = 64;
+
+/// Arguments of `cli eval`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// What to evaluate.
+    #[command(subcommand)]
+    pub which: Which,
+}
+
+/// The evaluations.
+#[derive(clap::Subcommand, Debug)]
+pub enum Which {
+    /// KITTI Eigen / Eigen-benchmark depth metrics.
+    Kitti(KittiArgs),
+    /// SYNS image, edge and point-cloud metrics.
+    Syns(SynsArgs),
+    /// Pose ATE on KITTI odometry snippets against frame separation.
+    Pose(PoseArgs),
+}
+
+/// Where the weights are and how to run them (shared by `eval` and `infer`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct WeightsArgs {
+    /// MD2/BBD weights folder, run folder (`config.toml` + `depth.bpk`) or a depth `.bpk` file.
+    #[arg(long)]
+    pub weights: PathBuf,
+    /// Network input height (default: the weights' own size, else 192).
+    #[arg(long)]
+    pub height: Option<usize>,
+    /// Network input width (default: the weights' own size, else 640).
+    #[arg(long)]
+    pub width: Option<usize>,
+    /// ResNet width of a bare `.bpk` file (default: `config.toml` beside it, else 64).
+    #[arg(long)]
+    pub base_width: Option<usize>,
+    /// Backend to run on.
+    #[arg(long, value_enum, default_value = "flex")]
+    pub backend: Backend,
+}
+
+/// Arguments of `cli eval kitti`.
+#[derive(clap::Args, Debug)]
+pub struct KittiArgs {
+    #[command(flatten)]
+    pub weights: WeightsArgs,
+    /// KITTI raw root (synthetic world: `<DIR>/kitti`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// `eigen` (velodyne GT) or `eigen_benchmark` (improved GT).
+    #[arg(long, default_value = "eigen")]
+    pub split: String,
+    /// Protocol preset: `md2` or `bbd`.
+    #[arg(long, default_value = "md2")]
+    pub protocol: String,
+    /// Scale alignment: `median`, `stereo` or `none`.
+    #[arg(long, default_value = "median")]
+    pub scaling: String,
+    /// Split file (default: `<data>/../splits/<split>/test_files.txt`).
+    #[arg(long)]
+    pub split_file: Option<PathBuf>,
+    /// Ground truth exported by `cli export-gt` (default: computed from the tree).
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// Write the report (mean and per-image values) as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// Arguments of `cli eval syns`.
+#[derive(clap::Args, Debug)]
+pub struct SynsArgs {
+    #[command(flatten)]
+    pub weights: WeightsArgs,
+    /// SYNS root: BBD layout (has `images/`) or SYNS-Patches devkit layout.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Split file (default: `<data>/splits/test_files.txt`).
+    #[arg(long)]
+    pub split_file: Option<PathBuf>,
+    /// Edge recipe: `bbd-sobel` or `mdb-canny` (which uses the devkit's GT edges when present).
+    #[arg(long, default_value = "bbd-sobel")]
+    pub edges: String,
+    /// Depth cap in metres: 125 (BaseBoostDepth) or 100 (monodepth_benchmark).
+    #[arg(long, default_value_t = eval::syns::SYNS_MAX_DEPTH_BBD)]
+    pub cap: f32,
+    /// Scale alignment: `median`, `stereo` or `none`.
+    #[arg(long, default_value = "median")]
+    pub scaling: String,
+    /// Skip the (expensive) point-cloud metrics.
+    #[arg(long)]
+    pub no_point_cloud: bool,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// Arguments of `cli eval pose`.
+#[derive(clap::Args, Debug)]
+pub struct PoseArgs {
+    #[command(flatten)]
+    pub weights: WeightsArgs,
+    /// KITTI odometry root (holding `sequences/` and `poses/`; synthetic: `<DIR>/odometry`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Sequence number (9 or 10 in the paper).
+    #[arg(long)]
+    pub seq: u32,
+    /// Largest frame separation in the table.
+    #[arg(long, default_value_t = 4)]
+    pub max_separation: usize,
+    /// Frames per snippet.
+    #[arg(long, default_value_t = eval::pose::SNIPPET_FRAMES)]
+    pub snippet_frames: usize,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// Runs `cli eval`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.which {
+        Which::Kitti(a) => run_kitti(a),
+        Which::Syns(a) => run_syns(a),
+        Which::Pose(a) => run_pose(a),
+    }
+}
+
+/// A loaded depth network and its input size.
+pub(crate) struct DepthPredictor {
+    net: DepthNet,
+    device: Device,
+    /// Network input width.
+    pub width: usize,
+    /// Network input height.
+    pub height: usize,
+}
+
+/// The weights' own network size, if they record one.
+fn md2_stored_size(encoder: &Path) -> Option<(usize, usize)> {
+    let PickleValue::Dict(d) = PytorchReader::read_pickle_data(encoder, None).ok()? else {
+        return None;
+    };
+    match (d.get("width"), d.get("height")) {
+        (Some(PickleValue::Int(w)), Some(PickleValue::Int(h))) if *w > 0 && *h > 0 => {
+            Some((*w as usize, *h as usize))
+        }
+        _ => None,
+    }
+}
+
+/// How a `--weights` path is laid out.
+enum WeightsLayout {
+    /// Monodepth2 folder.
+    Md2(PathBuf),
+    /// Our burnpack files: the file (depth or pose) and the run config, when there is one.
+    Burnpack {
+        dir: PathBuf,
+        file: Option<PathBuf>,
+        config: Option<curriculum::TrainConfig>,
+    },
+}
+
+fn layout(w: &WeightsArgs) -> anyhow::Result<WeightsLayout> {
+    let p = &w.weights;
+    if !p.exists() {
+        bail!(
+            "{}: weights not found (no such file or directory)",
+            p.display()
+        );
+    }
+    if p.is_dir() && p.join("encoder.pth").is_file() {
+        return Ok(WeightsLayout::Md2(p.clone()));
+    }
+    let (dir, file) = if p.is_dir() {
+        (p.clone(), None)
+    } else {
+        let dir = p.parent().map(Path::to_path_buf).unwrap_or_default();
+        (dir, Some(p.clone()))
+    };
+    let cfg_path = dir.join("config.toml");
+    let config = if cfg_path.is_file() {
+        Some(curriculum::TrainConfig::load(&cfg_path)?)
+    } else {
+        None
+    };
+    Ok(WeightsLayout::Burnpack { dir, file, config })
+}
+
+fn checked_size(w: &WeightsArgs, stored: Option<(usize, usize)>) -> anyhow::Result<(usize, usize)> {
+    let (sw, sh) = stored.unwrap_or(DEFAULT_SIZE);
+    let (width, height) = (w.width.unwrap_or(sw), w.height.unwrap_or(sh));
+    if width == 0 || height == 0 || width % SIZE_MULTIPLE != 0 || height % SIZE_MULTIPLE != 0 {
+        bail!("network size {width} x {height} must be positive multiples of {SIZE_MULTIPLE}");
+    }
+    Ok((width, height))
+}
+
+impl DepthPredictor {
+    /// Loads the depth network named by `w`.
+    pub(crate) fn load(w: &WeightsArgs) -> anyhow::Result<Self> {
+        let device = w.backend.device()?;
+        let (net, stored) = match layout(w)? {
+            WeightsLayout::Md2(dir) => {
+                let net = model::weights::load_md2_depth(&dir, &device)?;
+                (net, md2_stored_size(&dir.join("encoder.pth")))
+            }
+            WeightsLayout::Burnpack { dir, file, config } => {
+                let file = file.unwrap_or_else(|| dir.join("depth.bpk"));
+                let base = w
+                    .base_width
+                    .or(config.as_ref().map(|c| c.model.base_width))
+                    .unwrap_or(DEFAULT_BASE_WIDTH);
+                let mut net = DepthNetConfig::new().with_base_width(base).init(&device);
+                model::weights::load_burnpack(&mut net, &file, "depth network")?;
+                (net, config.map(|c| (c.data.width, c.data.height)))
+            }
+        };
+        let (width, height) = checked_size(w, stored)?;
+        Ok(Self {
+            net,
+            device,
+            width,
+            height,
+        })
+    }
+
+    /// The image at the network size (PIL-exact Lanczos, as Monodepth2 resizes).
+    pub(crate) fn prepare(&self, rgb: &Rgb8) -> Image {
+        if rgb.width == self.width && rgb.height == self.height {
+            rgb.to_image()
+        } else {
+            data::lanczos::resize_lanczos(rgb, self.width, self.height).to_image()
+        }
+    }
+
+    /// Scaled disparity (Monodepth2 `disp_to_depth` with depth range 0.1..100) of each image.
+    ///
+    /// # Shapes
+    /// Each image `[3, height, width]` in [0, 1] -> each map `[height, width]`.
+    pub(crate) fn predict(&self, images: &[&Image]) -> anyhow::Result<Vec<DepthMap>> {
+        let (w, h) = (self.width, self.height);
+        let mut buf = Vec::with_capacity(images.len() * 3 * w * h);
+        for im in images {
+            if im.width != w || im.height != h {
+                bail!(
+                    "image is {} x {}, the network takes {w} x {h}",
+                    im.width,
+                    im.height
+                );
+            }
+            buf.extend_from_slice(&im.data);
+        }
+        let x = Tensor::<4>::from_data(TensorData::new(buf, [images.len(), 3, h, w]), &self.device);
+        let disp = self.net.forward(x).swap_remove(0);
+        let (scaled, _) = model::disp_to_depth(disp, model::MIN_DEPTH, model::MAX_DEPTH);
+        let v = scaled
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| anyhow::anyhow!("reading the prediction: {e:?}"))?;
+        v.chunks(w * h)
+            .map(|c| Ok(DepthMap::new("prediction", w, h, c.to_vec())?))
+            .collect()
+    }
+}
+
+fn progress(n: usize, what: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(n as u64);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ({eta})")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn method_name(w: &WeightsArgs) -> String {
+    w.weights
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| w.weights.display().to_string())
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    tracing::info!(out = %path.display(), "JSON report written");
+    Ok(())
+}
+
+fn parse_scaling(s: &str) -> anyhow::Result<Scaling> {
+    Scaling::parse(s)
+        .with_context(|| format!("--scaling must be median, stereo or none, got {s:?}"))
+}
+
+fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
+    let (split, source) = match a.split.as_str() {
+        "eigen" => (KittiSplit::Eigen, GtSource::Velodyne),
+        "eigen_benchmark" => (KittiSplit::EigenBenchmark, GtSource::Improved),
+        other => bail!("--split must be eigen or eigen_benchmark, got {other:?}"),
+    };
+    let scaling = parse_scaling(&a.scaling)?;
+    let protocol = KittiProtocol::from_name(&a.protocol, split, scaling)
+        .with_context(|| format!("--protocol must be md2 or bbd, got {:?}", a.protocol))?;
+    let split_file = a.split_file.clone().unwrap_or_else(|| {
+        a.data
+            .join("..")
+            .join("splits")
+            .join(split.name())
+            .join("test_files.txt")
+    });
+    let gt = match &a.gt {
+        Some(f) => read_gt(f).with_context(|| format!("reading ground truth {}", f.display()))?,
+        None => collect_gt(&a.data, &split_file, source).with_context(|| {
+            format!(
+                "collecting {} ground truth of {}",
+                source.as_str(),
+                split_file.display()
+            )
+        })?,
+    };
+    let pred = DepthPredictor::load(&a.weights)?;
+    let dataset = Dataset::new(
+        &a.data,
+        &split_file,
+        DatasetConfig::eval(pred.width, pred.height),
+    )?;
+    if gt.lines.as_slice() != dataset.lines() {
+        bail!(
+            "ground truth ({} images) does not list the images of {} ({})",
+            gt.lines.len(),
+            split_file.display(),
+            dataset.len()
+        );
+    }
+    let request = FrameRequest {
+        offsets: vec![0],
+        stereo: false,
+    };
+    let pb = progress(dataset.len(), "kitti");
+    let mut results = Vec::with_capacity(dataset.len());
+    for (i, g) in gt.depths.iter().enumerate() {
+        let sample = dataset.sample(i, &request, 0)?;
+        let frame = sample
+            .frame(FrameId::Offset(0))
+            .with_context(|| format!("{}: target frame missing", sample.line))?;
+        let disp = pred.predict(&[&frame.color[0]])?.swap_remove(0);
+        let id = sample.line.to_string();
+        let gt_map = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data.clone())?;
+        results.push(evaluate_kitti_image(&id, &disp, &gt_map, &protocol)?);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let report = summarize_kitti(&protocol, results);
+    println!("{}", report.markdown(&method_name(&a.weights)));
+    if let Some(p) = &a.json {
+        write_json(p, &report)?;
+    }
+    Ok(())
+}
+
+fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
+    let edges = EdgeRecipe::parse(&a.edges)
+        .with_context(|| format!("--edges must be bbd-sobel or mdb-canny, got {:?}", a.edges))?;
+    if !(a.cap > eval::syns::SYNS_MIN_DEPTH) {
+        bail!(
+            "--cap must be above {} m, got {}",
+            eval::syns::SYNS_MIN_DEPTH,
+            a.cap
+        );
+    }
+    let protocol = SynsProtocol {
+        scaling: parse_scaling(&a.scaling)?,
+        max_depth: a.cap,
+        edges,
+        point_cloud: !a.no_point_cloud,
+        ..SynsProtocol::default()
+    };
+    let layout = if a.data.join("images").is_dir() {
+        SynsLayout::Bbd {
+            syns_path: a.data.clone(),
+            data_path: a.data.clone(),
+        }
+    } else {
+        SynsLayout::Patches {
+            root: a.data.clone(),
+        }
+    };
+    let split_file = a
+        .split_file
+        .clone()
+        .unwrap_or_else(|| a.data.join("splits").join("test_files.txt"));
+    let items = read_syns_split(&split_file)?;
+    if items.is_empty() {
+        bail!("{}: the split is empty", split_file.display());
+    }
+    let pred = DepthPredictor::load(&a.weights)?;
+    let pb = progress(items.len(), "syns");
+    let mut results = Vec::with_capacity(items.len());
+    for it in &items {
+        let id = format!("{} {}", it.scene, it.item);
+        let rgb = layout.load_image(it)?;
+        let disp = pred.predict(&[&pred.prepare(&rgb)])?.swap_remove(0);
+        let g = layout.load_depth(it)?;
+        let gt = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data)?;
+        let gt_edges = match (edges, layout.load_edges(it)?) {
+            (EdgeRecipe::MdbCanny, Some(e)) => Some(EdgeMap::new(
+                &format!("{id} gt edges"),
+                g.width,
+                g.height,
+                e,
+            )?),
+            _ => None,
+        };
+        results.push(evaluate_syns_image(
+            &id,
+            &disp,
+            &gt,
+            gt_edges.as_ref(),
+            &protocol,
+            None,
+        )?);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let report = summarize_syns(&protocol, results);
+    println!("{}", report.markdown(&method_name(&a.weights)));
+    if let Some(p) = &a.json {
+        write_json(p, &report)?;
+    }
+    Ok(())
+}
+
+/// Loads the pose network of `w` and the depth network's input size.
+fn load_pose(w: &WeightsArgs, device: &Device) -> anyhow::Result<(PoseNet, (usize, usize))> {
+    let (net, stored) = match layout(w)? {
+        WeightsLayout::Md2(dir) => (
+            model::weights::load_md2_pose(&dir, device)?,
+            md2_stored_size(&dir.join("encoder.pth")),
+        ),
+        WeightsLayout::Burnpack { dir, file, config } => {
+            let file = match file {
+                Some(f) if f.file_name().is_some_and(|n| n == "depth.bpk") => dir.join("pose.bpk"),
+                Some(f) => f,
+                None => dir.join("pose.bpk"),
+            };
+            let base = w
+                .base_width
+                .or(config.as_ref().map(|c| c.model.base_width))
+                .unwrap_or(DEFAULT_BASE_WIDTH);
+            let mut net = PoseNetConfig::new().with_base_width(base).init(device);
+            model::weights::load_burnpack(&mut net, &file, "pose network")?;
+            (net, config.map(|c| (c.data.width, c.data.height)))
+        }
+    };
+    Ok((net, checked_size(w, stored)?))
+}
+
+/// `P(i → j)` for frame `i` and each later frame `js` (Monodepth2 `evaluate_pose.py`: the pair in
+/// temporal order, `transformation_from_parameters` of the first output).
+fn pair_poses(
+    net: &PoseNet,
+    first: &Image,
+    later: &[&Image],
+    device: &Device,
+) -> anyhow::Result<Vec<eval::Pose>> {
+    let (w, h) = (first.width, first.height);
+    let n = later.len();
+    let stack = |imgs: Vec<&Image>| {
+        let mut buf = Vec::with_capacity(n * 3 * w * h);
+        for im in imgs {
+            buf.extend_from_slice(&im.data);
+        }
+        Tensor::<4>::from_data(TensorData::new(buf, [n, 3, h, w]), device)
+    };
+    let a = stack(vec![first; n]);
+    let b = stack(later.to_vec());
+    let (axisangle, translation) = net.forward_pair(a, b);
+    let m = losses::geometry::transformation_from_parameters(axisangle, translation, false)?;
+    let v = m
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("reading the poses: {e:?}"))?;
+    Ok(v.chunks(16)
+        .map(|c| std::array::from_fn(|r| std::array::from_fn(|col| f64::from(c[r * 4 + col]))))
+        .collect())
+}
+
+fn run_pose(a: PoseArgs) -> anyhow::Result<()> {
+    if a.max_separation == 0 {
+        bail!("--max-separation must be at least 1");
+    }
+    let device = a.weights.backend.device()?;
+    let (net, (w, h)) = load_pose(&a.weights, &device)?;
+    let odo = KittiOdometry::new(&a.data);
+    let gt = odo.poses(a.seq)?;
+    let n = odo.num_frames(a.seq, 2)?;
+    if n != gt.len() {
+        bail!(
+            "sequence {:02}: {} images in image_2 but {} poses in {}",
+            a.seq,
+            n,
+            gt.len(),
+            odo.poses_path(a.seq).display()
+        );
+    }
+    let load = |i: usize| -> anyhow::Result<Image> {
+        let p = odo.find_image(a.seq, 2, i as u32)?;
+        let rgb = Rgb8::load(&p)?;
+        Ok(data::lanczos::resize_lanczos(&rgb, w, h).to_image())
+    };
+    let k_max = a.max_separation;
+    // direct[k-1][i] = P(i -> i+k); steps = direct[0].
+    let mut direct: Vec<Vec<eval::Pose>> = vec![Vec::new(); k_max];
+    let mut window: VecDeque<Image> = VecDeque::new();
+    for j in 0..n.min(k_max + 1) {
+        window.push_back(load(j)?);
+    }
+    let pb = progress(n.saturating_sub(1), "pose");
+    for i in 0..n.saturating_sub(1) {
+        let later: Vec<&Image> = window.iter().skip(1).collect();
+        let poses = pair_poses(&net, &window[0], &later, &device)?;
+        for (k, p) in poses.into_iter().enumerate() {
+            direct[k].push(p);
+        }
+        window.pop_front();
+        if i + k_max + 1 < n {
+            window.push_back(load(i + k_max + 1)?);
+        }
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let steps = direct[0].clone();
+    let direct: Vec<Option<Vec<eval::Pose>>> = direct.into_iter().map(Some).collect();
+    let report = eval::separation_table(
+        &format!("{:02}", a.seq),
+        &steps,
+        &direct,
+        &gt,
+        k_max,
+        a.snippet_frames,
+    )?;
+    println!("{}", report.markdown());
+    if let Some(p) = &a.json {
+        write_json(p, &report)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,168 @@
+//! Ground-truth depth of a test split in one file (`cli export-gt`), the replacement for MD2's
+//! `gt_depths.npz`.
+//!
+//! # File format (safetensors)
+//! - tensors `gt_depth_00000`, `gt_depth_00001`, ... in split order: f32 `[H, W]` metres, 0 = no
+//!   ground truth (sizes may differ between drives, as in KITTI);
+//! - metadata: `format` = `baseboost-gt-depth-v1`, `source` = `velodyne` | `improved`,
+//!   `split` = the split file, `count`, and `lines` = JSON array of the split lines.
+//!
+//! `velodyne` is MD2's Eigen export: `generate_depth_map(calib, velo, cam, vel_depth = true)`;
+//! `improved` reads `proj_depth/groundtruth/image_0X/<%010d>.png / 256` (eigen_benchmark).
+//! The camera is the split line's side (MD2 hard-codes 2; test splits are all `l`).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use safetensors::{Dtype, SafeTensors, serialize_to_file, tensor::TensorView};
+
+use crate::error::{DataError, Result};
+use crate::kitti_raw::{ImageExt, KittiRaw};
+use crate::split::{SplitLine, parse_line, read_split};
+use crate::velodyne::{DepthMap, generate_depth_map, read_depth_png, read_velodyne};
+
+/// Format tag stored in the metadata.
+pub const GT_FORMAT: &str = "baseboost-gt-depth-v1";
+
+/// Where ground truth comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum GtSource {
+    /// Projected velodyne (Eigen split protocol, velodyne x as depth).
+    Velodyne,
+    /// KITTI's improved ground truth PNGs (Eigen benchmark).
+    Improved,
+}
+
+impl GtSource {
+    /// Name used in metadata and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            GtSource::Velodyne => "velodyne",
+            GtSource::Improved => "improved",
+        }
+    }
+}
+
+/// Ground truth of a split.
+#[derive(Debug, Clone)]
+pub struct GtDepths {
+    /// Source.
+    pub source: GtSource,
+    /// The split lines, in order.
+    pub lines: Vec<SplitLine>,
+    /// One depth map per line.
+    pub depths: Vec<DepthMap>,
+}
+
+/// Computes the ground truth of every line of `split_file` over the KITTI raw tree `root`.
+pub fn collect_gt(root: &Path, split_file: &Path, source: GtSource) -> Result<GtDepths> {
+    let lines = read_split(split_file)?;
+    let kitti = KittiRaw::new(root, ImageExt::Png);
+    let depths = lines
+        .par_iter()
+        .map(|l| match source {
+            GtSource::Velodyne => {
+                let (c2c, v2c) = kitti.read_calib(&l.folder)?;
+                let pts = read_velodyne(&kitti.velodyne_path(&l.folder, l.frame))?;
+                Ok(generate_depth_map(&c2c, &v2c, &pts, l.side.camera(), true))
+            }
+            GtSource::Improved => {
+                read_depth_png(&kitti.improved_gt_path(&l.folder, l.frame, l.side))
+            }
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(GtDepths {
+        source,
+        lines,
+        depths,
+    })
+}
+
+/// Writes ground truth to a safetensors file (format in the module doc).
+pub fn write_gt(path: &Path, split_file: &Path, gt: &GtDepths) -> Result<()> {
+    let bytes: Vec<Vec<u8>> = gt
+        .depths
+        .iter()
+        .map(|d| d.data.iter().flat_map(|v| v.to_le_bytes()).collect())
+        .collect();
+    let mut views = Vec::with_capacity(gt.depths.len());
+    for (i, (d, b)) in gt.depths.iter().zip(&bytes).enumerate() {
+        let v = TensorView::new(Dtype::F32, vec![d.height, d.width], b)
+            .map_err(|e| DataError::format(path, e.to_string()))?;
+        views.push((format!("gt_depth_{i:05}"), v));
+    }
+    let lines: Vec<String> = gt.lines.iter().map(ToString::to_string).collect();
+    let meta = HashMap::from([
+        ("format".to_string(), GT_FORMAT.to_string()),
+        ("source".to_string(), gt.source.as_str().to_string()),
+        ("split".to_string(), split_file.display().to_string()),
+        ("count".to_string(), gt.depths.len().to_string()),
+        (
+            "lines".to_string(),
+            serde_json::to_string(&lines).map_err(|e| DataError::Config(e.to_string()))?,
+        ),
+    ]);
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| DataError::io(parent, e))?;
+    }
+    serialize_to_file(views, Some(meta), path).map_err(|e| DataError::format(path, e.to_string()))
+}
+
+/// Reads a file written by [`write_gt`].
+pub fn read_gt(path: &Path) -> Result<GtDepths> {
+    let buf = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    let (_, meta) =
+        SafeTensors::read_metadata(&buf).map_err(|e| DataError::format(path, e.to_string()))?;
+    let st = SafeTensors::deserialize(&buf).map_err(|e| DataError::format(path, e.to_string()))?;
+    let m = meta.metadata().clone().unwrap_or_default();
+    if m.get("format").map(String::as_str) != Some(GT_FORMAT) {
+        return Err(DataError::format(path, format!("not a {GT_FORMAT} file")));
+    }
+    let source = match m.get("source").map(String::as_str) {
+        Some("velodyne") => GtSource::Velodyne,
+        Some("improved") => GtSource::Improved,
+        other => return Err(DataError::format(path, format!("unknown source {other:?}"))),
+    };
+    let line_strs: Vec<String> = serde_json::from_str(m.get("lines").map_or("[]", String::as_str))
+        .map_err(|e| DataError::format(path, format!("bad `lines` metadata: {e}")))?;
+    let pb = PathBuf::from(path);
+    let lines = line_strs
+        .iter()
+        .enumerate()
+        .map(|(i, l)| parse_line(&pb, i + 1, l))
+        .collect::<Result<Vec<_>>>()?;
+    let mut depths = Vec::with_capacity(lines.len());
+    for i in 0..lines.len() {
+        let t = st
+            .tensor(&format!("gt_depth_{i:05}"))
+            .map_err(|e| DataError::format(path, e.to_string()))?;
+        let (h, w) = match t.shape() {
+            [h, w] if t.dtype() == Dtype::F32 => (*h, *w),
+            s => {
+                return Err(DataError::format(
+                    path,
+                    format!(
+                        "gt_depth_{i:05} must be f32 [H, W], found {:?} {s:?}",
+                        t.dtype()
+                    ),
+                ));
+            }
+        };
+        let data = t
+            .data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        depths.push(DepthMap {
+            width: w,
+            height: h,
+            data,
+        });
+    }
+    Ok(GtDepths {
+        source,
+        lines,
+        depths,
+    })
+}

@@ -1,0 +1,159 @@
+//! The tie-breaking noise of auto-masking: every identity (unwarped source) loss gets
+//! `1e-5 · N(0, 1)` added before the per-pixel minimum (Monodepth2 trainer), so a static pixel
+//! whose identity loss equals a reprojection loss does not always pick the same candidate.
+//!
+//! Noise is drawn on the host from a small counter-free generator (SplitMix64 + Box–Muller) so the
+//! same seed gives bit-identical noise on every backend and thread count, or is passed in
+//! explicitly.
+
+use burn::prelude::*;
+
+use crate::error::{LossError, Result, check_shape};
+
+/// Standard deviation of the identity-loss noise (Monodepth2's `torch.randn(...) * 0.00001`).
+pub const IDENTITY_NOISE_STD: f64 = 1e-5;
+
+/// Which identity terms share one noise map.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum NoiseSharing {
+    /// An independent map per identity term (Monodepth2; the BaseBoost default, facts §7 item 4).
+    #[default]
+    PerTerm,
+    /// One map per identity group, shared by its terms (BaseBoostDepth's tri-minimization code
+    /// draws one per k-group).
+    PerGroup,
+}
+
+/// Where the identity noise comes from.
+#[derive(Clone, Debug)]
+pub enum IdentityNoise {
+    /// No noise (ties go to the lowest candidate index).
+    Off,
+    /// `N(0, 1)` maps drawn on the host from `seed`, one per term or per group, in the order the
+    /// terms (groups) were first pushed; reproducible across backends.
+    Seeded {
+        /// Seed of the generator; use a different one per step.
+        seed: u64,
+        /// Per-term or per-group maps.
+        sharing: NoiseSharing,
+    },
+    /// Explicit `N(0, 1)` draws `[B, M, H, W]`, channel `m` for the `m`-th identity term in push
+    /// order (any sharing is already in the tensor); scaled by [`IDENTITY_NOISE_STD`] here.
+    Explicit(Box<Tensor<4>>),
+}
+
+/// SplitMix64: a tiny, well-mixed 64-bit generator whose output is fixed by its definition.
+#[derive(Clone, Debug)]
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `(0, 1]`, 53 random bits.
+    fn next_open01(&mut self) -> f64 {
+        ((self.next_u64() >> 11) + 1) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+}
+
+/// `len` standard-normal samples from `seed` (Box–Muller, both outputs used).
+pub fn standard_normal(seed: u64, len: usize) -> Vec<f32> {
+    let mut rng = SplitMix64(seed);
+    let mut out = Vec::with_capacity(len + 1);
+    while out.len() < len {
+        let r = (-2.0 * rng.next_open01().ln()).sqrt();
+        let phi = std::f64::consts::TAU * rng.next_open01();
+        out.push((r * phi.cos()) as f32);
+        out.push((r * phi.sin()) as f32);
+    }
+    out.truncate(len);
+    out
+}
+
+/// The noise to add to each identity term: one `[B, 1, H, W]` map (already scaled by
+/// [`IDENTITY_NOISE_STD`]) per entry of `groups` (the group id of each identity term in push
+/// order), or `None` when the noise is off.
+pub(crate) fn identity_noise_maps(
+    noise: &IdentityNoise,
+    groups: &[usize],
+    shape: [usize; 4],
+    device: &Device,
+) -> Result<Option<Vec<Tensor<4>>>> {
+    let [b, _, h, w] = shape;
+    let m = groups.len();
+    match noise {
+        IdentityNoise::Off => Ok(None),
+        IdentityNoise::Explicit(t) => {
+            let notation = format!("[{b}, {m}, {h}, {w}] (one channel per identity term)");
+            check_shape(
+                "IdentityNoise::Explicit",
+                "noise",
+                &t.dims(),
+                &[Some(b), Some(m), Some(h), Some(w)],
+                &notation,
+            )?;
+            let t = (**t).clone() * IDENTITY_NOISE_STD;
+            Ok(Some((0..m).map(|i| t.clone().narrow(1, i, 1)).collect()))
+        }
+        IdentityNoise::Seeded { seed, sharing } => {
+            let n = b * h * w;
+            // Map index of every term: its own, or the first-seen order of its group.
+            let mut order: Vec<usize> = Vec::new();
+            let slots: Vec<usize> = match sharing {
+                NoiseSharing::PerTerm => (0..m).collect(),
+                NoiseSharing::PerGroup => groups
+                    .iter()
+                    .map(|g| match order.iter().position(|o| o == g) {
+                        Some(p) => p,
+                        None => {
+                            order.push(*g);
+                            order.len() - 1
+                        }
+                    })
+                    .collect(),
+            };
+            let maps = slots.iter().copied().max().map_or(0, |s| s + 1);
+            if n == 0 {
+                return Err(LossError::Empty {
+                    op: "IdentityNoise::Seeded",
+                    what: "the candidate map",
+                });
+            }
+            let draws = standard_normal(*seed, maps * n);
+            let scaled: Vec<f32> = draws
+                .iter()
+                .map(|v| (*v as f64 * IDENTITY_NOISE_STD) as f32)
+                .collect();
+            let all = Tensor::<4>::from_data(TensorData::new(scaled, [maps, b, h, w]), device);
+            Ok(Some(
+                slots
+                    .iter()
+                    .map(|&s| all.clone().narrow(0, s, 1).reshape([b, 1, h, w]))
+                    .collect(),
+            ))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::standard_normal;
+
+    #[test]
+    fn standard_normal_is_reproducible_and_has_unit_moments() {
+        let a = standard_normal(7, 20_001);
+        assert_eq!(a, standard_normal(7, 20_001));
+        assert_ne!(a[..8], standard_normal(8, 8)[..]);
+        let n = a.len() as f64;
+        let mean = a.iter().map(|v| *v as f64).sum::<f64>() / n;
+        let var = a.iter().map(|v| (*v as f64 - mean).powi(2)).sum::<f64>() / n;
+        // 20k samples: standard errors 0.007 (mean) and 0.01 (variance).
+        assert!(mean.abs() < 0.03, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.05, "variance {var}");
+    }
+}
