@@ -46,7 +46,9 @@ impl Backend {
         match self {
             #[cfg(feature = "flex")]
             Backend::Flex => Ok(Device::flex()),
+            // Deprecated upstream, but the design card's CPU backend for forward parity.
             #[cfg(feature = "ndarray")]
+            #[allow(deprecated)]
             Backend::Ndarray => Ok(Device::ndarray()),
             #[cfg(feature = "wgpu")]
             Backend::Wgpu => Ok(Device::wgpu(Default::default())),

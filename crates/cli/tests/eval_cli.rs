@@ -37,7 +37,7 @@ fn first_row_numbers(table: &str) -> Vec<f64> {
         .nth(1)
         .unwrap_or_else(|| panic!("no table row in:\n{table}"));
     row.split('|')
-        .filter_map(|c| c.trim().split_whitespace().next()?.parse::<f64>().ok())
+        .filter_map(|c| c.split_whitespace().next()?.parse::<f64>().ok())
         .collect()
 }
 

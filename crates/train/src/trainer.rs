@@ -152,7 +152,7 @@ fn plan_epoch(
     config: &TrainConfig,
     epoch: usize,
     steps: usize,
-) -> Result<(Vec<(usize, FrameRequest)>, Vec<SamplePlan>)> {
+) -> Result<(data::Plan, Vec<SamplePlan>)> {
     let b = config.run.batch_size;
     let order = shuffled_indices(dataset.len(), config.run.seed, epoch as u64);
     let mut requests = Vec::with_capacity(steps * b);
@@ -339,7 +339,7 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
             if config
                 .run
                 .checkpoint_every_steps
-                .is_some_and(|n| step % n == 0)
+                .is_some_and(|n| step.is_multiple_of(n))
             {
                 checkpoints.save(&format!("step-{step:07}"), &nets, &optim, pos)?;
             }

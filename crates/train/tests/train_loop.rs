@@ -42,8 +42,10 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 
 fn tiny_config(steps: usize, epochs: usize) -> TrainConfig {
     let (dir, m) = dataset();
-    let mut c = TrainConfig::default();
-    c.name = "tiny".into();
+    let mut c = TrainConfig {
+        name: "tiny".into(),
+        ..TrainConfig::default()
+    };
     c.model.base_width = 8;
     c.data.root = m.kitti_root(dir);
     c.data.train_split = m.split_file(dir, "train_baselines");

@@ -183,6 +183,8 @@ fn md2_stored_size(encoder: &Path) -> Option<(usize, usize)> {
 }
 
 /// How a `--weights` path is laid out.
+// Built once per command; the size difference between variants does not matter.
+#[allow(clippy::large_enum_variant)]
 enum WeightsLayout {
     /// Monodepth2 folder.
     Md2(PathBuf),
@@ -396,7 +398,7 @@ fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
 fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
     let edges = EdgeRecipe::parse(&a.edges)
         .with_context(|| format!("--edges must be bbd-sobel or mdb-canny, got {:?}", a.edges))?;
-    if !(a.cap > eval::syns::SYNS_MIN_DEPTH) {
+    if a.cap.is_nan() || a.cap <= eval::syns::SYNS_MIN_DEPTH {
         bail!(
             "--cap must be above {} m, got {}",
             eval::syns::SYNS_MIN_DEPTH,

@@ -225,13 +225,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             depth_npy: args.out.join(format!("{stem}_depth.npy")),
             ply: args.ply.then(|| args.out.join(format!("{stem}.ply"))),
         };
-        if !args.overwrite {
-            if let Some(e) = o.all().into_iter().find(|f| f.exists()) {
-                bail!(
-                    "{}: already exists; not overwriting (pass --overwrite)",
-                    e.display()
-                );
-            }
+        if !args.overwrite
+            && let Some(e) = o.all().into_iter().find(|f| f.exists())
+        {
+            bail!(
+                "{}: already exists; not overwriting (pass --overwrite)",
+                e.display()
+            );
         }
         outputs.push(o);
     }
