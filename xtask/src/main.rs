@@ -28,7 +28,10 @@ enum Task {
         /// Backends to compile in and measure (comma separated). wgpu adds a long first build.
         #[arg(long, default_value = "flex,ndarray")]
         backends: String,
-        /// Extra arguments for `cli bench <what>`, e.g. `--backbone monovit`.
+        /// Depth backbone of `forward`: resnet18 or monovit.
+        #[arg(long)]
+        backbone: Option<String>,
+        /// Extra arguments for `cli bench <what>`, e.g. `--reps 3`.
         #[arg(last = true)]
         rest: Vec<String>,
     },
@@ -40,6 +43,9 @@ enum Task {
         /// SYNS root (BBD or SYNS-Patches layout).
         #[arg(long)]
         data: PathBuf,
+        /// Backends to compile in (the same list as a bench build reuses its binary).
+        #[arg(long, default_value = "flex,ndarray")]
+        backends: String,
         /// Extra arguments for `cli eval syns`.
         #[arg(last = true)]
         rest: Vec<String>,
@@ -79,27 +85,42 @@ fn cargo_cli(features: &str, args: &[String]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The comma-separated backend list, checked.
+fn backend_list(s: &str) -> anyhow::Result<Vec<String>> {
+    let list: Vec<String> = s
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(String::from)
+        .collect();
+    for b in &list {
+        if !["flex", "ndarray", "wgpu"].contains(&b.as_str()) {
+            bail!("unknown backend `{b}` (expected flex, ndarray or wgpu)");
+        }
+    }
+    if list.is_empty() {
+        bail!("no backend named");
+    }
+    Ok(list)
+}
+
 fn run(x: Xtask) -> anyhow::Result<()> {
     match x.task {
         Task::Bench {
             what,
             backends,
+            backbone,
             rest,
         } => {
-            let list: Vec<&str> = backends
-                .split(',')
-                .map(str::trim)
-                .filter(|s| !s.is_empty())
-                .collect();
-            for b in &list {
-                if !["flex", "ndarray", "wgpu"].contains(b) {
-                    bail!("unknown backend `{b}` (expected flex, ndarray or wgpu)");
-                }
-            }
+            let list = backend_list(&backends)?;
             let mut args = vec!["bench".to_string(), what];
             for b in &list {
                 args.push("--backend".into());
-                args.push((*b).into());
+                args.push(b.clone());
+            }
+            if let Some(bb) = backbone {
+                args.push("--backbone".into());
+                args.push(bb);
             }
             args.extend(rest);
             cargo_cli(&list.join(","), &args)
@@ -107,6 +128,7 @@ fn run(x: Xtask) -> anyhow::Result<()> {
         Task::EvalSyns {
             weights,
             data,
+            backends,
             rest,
         } => {
             let mut args = vec![
@@ -118,7 +140,7 @@ fn run(x: Xtask) -> anyhow::Result<()> {
                 data.display().to_string(),
             ];
             args.extend(rest);
-            cargo_cli("flex", &args)
+            cargo_cli(&backend_list(&backends)?.join(","), &args)
         }
         Task::Fixtures => {
             let python = std::env::var("BASEBOOST_PYTHON").unwrap_or_else(|_| "python3".into());

@@ -31,6 +31,8 @@ enum Command {
     Eval(cmd::eval::Args),
     /// Depth of your own images: colour disparity PNG, depth .npy, optional PLY.
     Infer(cmd::infer::Args),
+    /// Per-frame baselines of a split from a pose network (the curriculum's fifth column).
+    Baselines(cmd::baselines::Args),
     /// Train a depth network (default: the synthetic world with configs/default.toml).
     Train(cmd::train::Args),
 }
@@ -56,6 +58,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::InspectWeights(args) => cmd::inspect_weights::run(args),
         Command::Bench(args) => cmd::bench::run(args),
+        Command::Baselines(args) => cmd::baselines::run(args),
         Command::Train(args) => cmd::train::run(args),
         Command::Synth(args) => cmd::synth::run(args),
         Command::ExportGt(args) => cmd::export_gt::run(args),

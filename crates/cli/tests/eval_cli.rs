@@ -143,3 +143,145 @@ fn eval_and_infer_run_on_the_synthetic_world() {
     ]);
     assert!(!ok && err.contains("/no/such/image.png"), "{err}");
 }
+
+/// A two-step training config on the test world (ResNet width 8, or MonoViT's reduced preset).
+fn tiny_run_config(dir: &Path, name: &str, backbone: &str) -> PathBuf {
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let text = format!(
+        r#"name = "{name}"
+[model]
+backbone = "{backbone}"
+base_width = 8
+[data]
+dataset = "kitti"
+root = "{root}"
+train_split = "{train}"
+val_split = "{val}"
+width = 128
+height = 64
+[schedule]
+epochs = 1
+warmup_epochs = 1
+max_steps_per_epoch = 2
+lr_milestones = []
+[run]
+batch_size = 2
+"#,
+        root = s(dir.join("kitti")),
+        train = s(dir.join("splits/synth/train_files_baselines.txt")),
+        val = s(dir.join("splits/synth/val_files.txt")),
+    );
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).expect("config written");
+    path
+}
+
+#[test]
+fn baselines_reports_and_trained_run_folders_work_end_to_end() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let kitti = s(dir.join("kitti"));
+    let test_split = s(dir.join("splits/synth/test_files.txt"));
+
+    // `cli baselines`: one non-negative b per split line, in a new five-column file.
+    let train_split = dir.join("splits/synth/train_files.txt");
+    let out = dir.join("generated_baselines.txt");
+    let _ = std::fs::remove_file(&out);
+    let args = [
+        "baselines",
+        "--pose-weights",
+        WEIGHTS,
+        "--split",
+        &s(train_split.clone()),
+        "--data",
+        &kitti,
+        "--out",
+        &s(out.clone()),
+        "--width",
+        "128",
+        "--height",
+        "64",
+    ];
+    let (ok, stdout, err) = cli(&args);
+    assert!(ok, "baselines failed: {err}");
+    assert!(stdout.contains("stereo = 0.1"), "{stdout}");
+    let lines = std::fs::read_to_string(&train_split).expect("split").lines().count();
+    let written = std::fs::read_to_string(&out).expect("baselines written");
+    assert_eq!(written.lines().count(), lines);
+    for l in written.lines() {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        assert_eq!(f.len(), 5, "{l}");
+        assert_eq!(f[3], "kt");
+        let b: f64 = f[4].parse().expect("number");
+        assert!(b.is_finite() && b >= 0.0, "{l}");
+    }
+    let (ok, _, err) = cli(&args);
+    assert!(!ok && err.contains("not overwriting"), "{err}");
+
+    // `--report`: HTML with the table and example images; `--plot` for pose.
+    let report = dir.join("report_kitti");
+    let _ = std::fs::remove_dir_all(&report);
+    let (ok, _, err) = cli(&[
+        "eval", "kitti", "--weights", WEIGHTS, "--data", &kitti, "--split-file", &test_split,
+        "--report", &s(report.clone()),
+    ]);
+    assert!(ok, "eval kitti --report failed: {err}");
+    let html = std::fs::read_to_string(report.join("index.html")).expect("index.html");
+    assert!(html.contains("<table>") && html.contains("AbsRel"), "{html}");
+    assert!(report.join("img_003.png").is_file(), "input | prediction | GT row");
+    let plot = dir.join("pose_plot.png");
+    let pose_report = dir.join("report_pose");
+    let _ = std::fs::remove_file(&plot);
+    let _ = std::fs::remove_dir_all(&pose_report);
+    let (ok, _, err) = cli(&[
+        "eval", "pose", "--weights", WEIGHTS, "--data", &s(dir.join("odometry")), "--seq", "9",
+        "--plot", &s(plot.clone()), "--report", &s(pose_report.clone()),
+    ]);
+    assert!(ok, "eval pose --plot failed: {err}");
+    let png = image::open(&plot).expect("plot is a PNG");
+    assert_eq!((png.width(), png.height()), (640, 360));
+    assert!(pose_report.join("index.html").is_file());
+
+    // Our own run folders (burnpack + config.toml), ResNet-18 and MonoViT, through the same
+    // commands.
+    let img = s(dir.join("kitti").join(
+        std::fs::read_to_string(&test_split)
+            .expect("split")
+            .split_whitespace()
+            .next()
+            .expect("line"),
+    ));
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(format!("{img}/image_02/data"))
+        .expect("image folder")
+        .map(|e| e.expect("entry").path())
+        .collect();
+    frames.sort();
+    let image = s(frames[0].clone());
+    for backbone in ["resnet18", "monovit"] {
+        let name = format!("tiny_{backbone}");
+        let config = tiny_run_config(&dir, &name, backbone);
+        let run = dir.join(format!("run_{backbone}"));
+        let _ = std::fs::remove_dir_all(&run);
+        let (ok, stdout, err) = cli(&[
+            "train", "--config", &s(config), "--out", &s(run.clone()), "--quiet",
+        ]);
+        assert!(ok, "{backbone}: train failed: {err}");
+        assert!(stdout.contains("AbsRel"), "{stdout}");
+        for f in ["depth.bpk", "pose.bpk", "results.json", "loss_curve.png"] {
+            assert!(run.join(f).is_file(), "{backbone}: {f} missing");
+        }
+        let (ok, out, err) = cli(&[
+            "eval", "kitti", "--weights", &s(run.clone()), "--data", &kitti, "--split-file",
+            &test_split,
+        ]);
+        assert!(ok, "{backbone}: eval of the run folder failed: {err}");
+        assert!(first_row_numbers(&out).iter().all(|v| v.is_finite()), "{out}");
+        let out_dir = dir.join(format!("infer_{backbone}"));
+        let _ = std::fs::remove_dir_all(&out_dir);
+        let (ok, _, err) = cli(&[
+            "infer", "--weights", &s(run.join("depth.bpk")), &image, "--out", &s(out_dir.clone()),
+        ]);
+        assert!(ok, "{backbone}: infer with depth.bpk failed: {err}");
+        assert_eq!(std::fs::read_dir(&out_dir).expect("out").count(), 2, "png + npy");
+    }
+}

@@ -141,8 +141,11 @@ pub struct ModelConfig {
     pub backbone: Backbone,
     /// ResNet width (64 = the real ResNet-18; smaller keeps the topology for quick runs/tests).
     pub base_width: usize,
-    /// ImageNet weights for the encoders (depth and pose); none = random initialisation.
+    /// ImageNet ResNet-18 weights (torchvision) for the ResNet encoders (depth and pose); none =
+    /// random initialisation.
     pub imagenet_weights: Option<PathBuf>,
+    /// ImageNet MPViT-small weights (`mpvit_small.pth`) for the MonoViT depth encoder.
+    pub mpvit_imagenet_weights: Option<PathBuf>,
     /// Trained weights to start from (`BaseBoostDepth_pre`: Monodepth2 mono+stereo 640×192).
     pub init_weights: Option<PathBuf>,
 }
@@ -153,6 +156,7 @@ impl Default for ModelConfig {
             backbone: Backbone::default(),
             base_width: 64,
             imagenet_weights: None,
+            mpvit_imagenet_weights: None,
             init_weights: None,
         }
     }

@@ -34,6 +34,7 @@ pub mod image_metrics;
 pub mod kitti;
 pub mod nearest;
 pub mod opencv_filters;
+pub mod plot;
 pub mod point_cloud;
 pub mod pose;
 pub mod resize;

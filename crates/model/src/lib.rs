@@ -4,11 +4,13 @@
 //! - Monodepth2 ResNet-18 depth network ([`DepthNet`] = [`ResnetEncoder`] + [`DepthDecoder`]) and
 //!   pose network ([`PoseNet`] = two-image [`ResnetEncoder`] + [`PoseDecoder`]).
 //! - MonoViT (MPViT-small encoder + HR-Depth-style decoder) in [`monovit`].
+//! - [`DepthModel`]: either depth network, as training, evaluation and inference hold it.
 //! - Weights: Monodepth2 / torchvision `.pth` files, our own checkpoints and safetensors in
 //!   [`weights`].
 
 pub mod conv_block;
 pub mod depth_decoder;
+pub mod depth_model;
 pub mod depth_net;
 pub mod monovit;
 pub mod pose_decoder;
@@ -17,6 +19,7 @@ pub mod resnet_encoder;
 pub mod weights;
 
 pub use depth_decoder::{DepthDecoder, DepthDecoderConfig};
+pub use depth_model::{Backbone, DepthModel, MonovitDepthNet};
 pub use depth_net::{DepthNet, DepthNetConfig, MAX_DEPTH, MIN_DEPTH, disp_to_depth};
 pub use pose_decoder::{PoseDecoder, PoseDecoderConfig};
 pub use pose_net::{PoseNet, PoseNetConfig};

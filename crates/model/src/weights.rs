@@ -78,6 +78,9 @@ pub enum WeightsError {
     },
 }
 
+/// At most this many keys of each kind are spelled out in an error message.
+const MAX_LISTED: usize = 20;
+
 fn list_problems(missing: &[String], unexpected: &[String], mismatched: &[String]) -> String {
     let mut s = String::new();
     for (label, items) in [
@@ -85,8 +88,14 @@ fn list_problems(missing: &[String], unexpected: &[String], mismatched: &[String
         ("unexpected", unexpected),
         ("wrong shape", mismatched),
     ] {
-        for item in items {
+        for item in items.iter().take(MAX_LISTED) {
             s.push_str(&format!("\n  {label}: {item}"));
+        }
+        if items.len() > MAX_LISTED {
+            s.push_str(&format!(
+                "\n  ... and {} more {label}",
+                items.len() - MAX_LISTED
+            ));
         }
     }
     s
@@ -124,7 +133,7 @@ fn is_ignored(key: &str) -> bool {
         || IGNORED_KEYS[2..].contains(&key)
 }
 
-fn must_exist(path: &Path) -> Result<()> {
+pub(crate) fn must_exist(path: &Path) -> Result<()> {
     if path.exists() {
         Ok(())
     } else {
@@ -429,7 +438,8 @@ pub fn load_burnpack<M: ModuleSnapshot>(
 
 /// Which of our modules a Monodepth2-style `.pth` file fits, judged by keys and shapes (for
 /// `inspect-weights`): one of "ResNet encoder (1 image)", "ResNet encoder (2 images)",
-/// "depth decoder", "pose decoder", or `None`.
+/// "depth decoder", "pose decoder", "MonoViT encoder (MPViT-small)", "MonoViT depth decoder",
+/// or `None`.
 pub fn identify_pth(path: &Path, device: &Device) -> Result<Option<String>> {
     let width = pth_base_width(path).ok();
     if let Some(w) = width {
@@ -453,6 +463,21 @@ pub fn identify_pth(path: &Path, device: &Device) -> Result<Option<String>> {
         return Ok(None);
     }
     let keys: Vec<String> = read_pth(path)?.keys();
+    let nested = keys.iter().any(|k| k.starts_with("model.patch_embed_stages."));
+    if nested || keys.iter().any(|k| k.starts_with("patch_embed_stages.")) {
+        let mut enc = crate::monovit::MpvitConfig::small().init(device);
+        let fits = if nested {
+            crate::monovit::load_mpvit_imagenet(&mut enc, path).is_ok()
+        } else {
+            crate::monovit::load_monovit_encoder(&mut enc, path).is_ok()
+        };
+        return Ok(fits.then(|| "MonoViT encoder (MPViT-small)".to_string()));
+    }
+    if keys.iter().any(|k| k.starts_with("convs.X_")) {
+        let mut dec = crate::monovit::HrDecoderConfig::monovit().init(device);
+        let fits = crate::monovit::load_monovit_decoder(&mut dec, path).is_ok();
+        return Ok(fits.then(|| "MonoViT depth decoder".to_string()));
+    }
     if keys.iter().any(|k| k.starts_with("decoder.")) {
         // The first decoder conv consumes the encoder's last feature: 8w channels.
         let r = read_pth(path)?;

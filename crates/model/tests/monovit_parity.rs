@@ -15,8 +15,9 @@ use burn::prelude::*;
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot};
 use burn::tensor::TensorData;
 use model::monovit::weights::{
-    MonovitLoadError, load_monovit_decoder, load_monovit_encoder, load_mpvit_imagenet, module_path,
+    load_monovit_decoder, load_monovit_encoder, load_mpvit_imagenet, module_path,
 };
+use model::WeightsError;
 use model::monovit::{HrDecoderConfig, MpvitConfig};
 
 /// Parity tolerance: absolute plus relative.
@@ -262,9 +263,9 @@ fn wrong_file_gives_one_error_listing_the_keys() {
     let mut encoder = MpvitConfig::tiny().init(&device);
     let path = fixture("tiny_depth.pth");
     match load_monovit_encoder(&mut encoder, &path) {
-        Err(e @ MonovitLoadError::Mismatch { .. }) => {
+        Err(e @ WeightsError::Mismatch { .. }) => {
             let msg = e.to_string();
-            let MonovitLoadError::Mismatch {
+            let WeightsError::Mismatch {
                 missing,
                 unexpected,
                 ..
@@ -294,7 +295,7 @@ fn wrong_shapes_are_reported() {
         .with_embed_dims(vec![16, 16, 24, 32])
         .init(&device);
     match load_monovit_encoder(&mut encoder, &fixture("tiny_encoder.pth")) {
-        Err(MonovitLoadError::Mismatch {
+        Err(WeightsError::Mismatch {
             missing,
             unexpected,
             mismatched,
@@ -320,7 +321,7 @@ fn missing_file_is_named() {
     let device = Device::flex();
     let mut decoder = HrDecoderConfig::tiny().init(&device);
     let err = load_monovit_decoder(&mut decoder, &fixture("no_such_depth.pth")).unwrap_err();
-    assert!(matches!(err, MonovitLoadError::NotFound { .. }));
+    assert!(matches!(err, WeightsError::NotFound { .. }));
     assert!(err.to_string().contains("no_such_depth.pth"));
 }
 
@@ -331,7 +332,7 @@ fn imagenet_checkpoint_is_read_under_model_and_head_is_not_an_error() {
     // The fixture holds only the stem: the stem loads from `model.stem.*`, everything else is
     // reported missing, and the head is not among the complaints.
     match load_mpvit_imagenet(&mut encoder, &fixture("tiny_imagenet_stem.pth")) {
-        Err(MonovitLoadError::Mismatch {
+        Err(WeightsError::Mismatch {
             missing,
             unexpected,
             mismatched,

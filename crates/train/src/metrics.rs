@@ -64,53 +64,40 @@ impl MetricsLog {
     }
 }
 
-/// Draws the step losses of `metrics.jsonl` as a PNG line plot (log-free, min-max scaled; grey
-/// vertical lines mark epochs).
+/// Draws the step losses of `metrics.jsonl` as an 800x400 PNG line plot (min-max scaled; grey
+/// vertical lines mark epoch boundaries).
 pub fn plot_loss_curve(metrics: &Path, out: &Path) -> Result<()> {
     let text = std::fs::read_to_string(metrics).map_err(|e| TrainError::io(metrics, e))?;
-    let mut points: Vec<(usize, f32, usize)> = Vec::new();
+    let mut points = Vec::new();
+    let mut vlines = Vec::new();
+    let mut last_epoch = None;
     for line in text.lines() {
         let v: serde_json::Value =
             serde_json::from_str(line).map_err(|e| TrainError::io(metrics, e))?;
         if v["kind"] == "step" {
-            let step = v["step"].as_u64().unwrap_or(0) as usize;
-            let loss = v["loss"].as_f64().unwrap_or(f64::NAN) as f32;
-            let epoch = v["epoch"].as_u64().unwrap_or(0) as usize;
-            points.push((step, loss, epoch));
+            let step = v["step"].as_u64().unwrap_or(0) as f64;
+            let loss = v["loss"].as_f64().unwrap_or(f64::NAN);
+            let epoch = v["epoch"].as_u64();
+            if last_epoch.is_some() && epoch != last_epoch {
+                vlines.push(step);
+            }
+            last_epoch = epoch;
+            points.push((step, loss));
         }
     }
-    let (w, h, m) = (800u32, 400u32, 20u32);
-    let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
-    if points.len() >= 2 {
-        let (s0, s1) = (points[0].0 as f32, points[points.len() - 1].0 as f32);
-        let lo = points.iter().map(|p| p.1).fold(f32::INFINITY, f32::min);
-        let hi = points.iter().map(|p| p.1).fold(f32::NEG_INFINITY, f32::max);
-        let span = (hi - lo).max(1e-12);
-        let to_px = |s: usize, l: f32| {
-            let x = m as f32 + (s as f32 - s0) / (s1 - s0).max(1.0) * (w - 2 * m) as f32;
-            let y = (h - m) as f32 - (l - lo) / span * (h - 2 * m) as f32;
-            (x, y)
-        };
-        for pair in points.windows(2) {
-            if pair[1].2 != pair[0].2 {
-                let (x, _) = to_px(pair[1].0, lo);
-                for y in m..h - m {
-                    img.put_pixel(x as u32, y, image::Rgb([200, 200, 200]));
-                }
-            }
-        }
-        for pair in points.windows(2) {
-            let (x0, y0) = to_px(pair[0].0, pair[0].1);
-            let (x1, y1) = to_px(pair[1].0, pair[1].1);
-            let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
-            for i in 0..=n {
-                let t = i as f32 / n as f32;
-                let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
-                if x >= 0.0 && y >= 0.0 && (x as u32) < w && (y as u32) < h {
-                    img.put_pixel(x as u32, y as u32, image::Rgb([30, 90, 200]));
-                }
-            }
-        }
-    }
+    let plot = eval::plot::Plot {
+        width: 800,
+        height: 400,
+        series: vec![eval::plot::Series {
+            points,
+            color: [30, 90, 200],
+            marker: 0,
+        }],
+        vlines,
+        y_from_zero: false,
+    };
+    let r = plot.render();
+    let img = image::RgbImage::from_raw(r.width, r.height, r.rgb)
+        .ok_or_else(|| TrainError::io(out, "plot buffer has the wrong size"))?;
     img.save(out).map_err(|e| TrainError::io(out, e))
 }

@@ -1,26 +1,33 @@
 //! The trained modules as one burn module, so one optimiser and one checkpoint cover both.
 
 use burn::prelude::*;
-use model::{DepthNet, DepthNetConfig, PoseNet, PoseNetConfig};
+use curriculum::config::{Backbone as BackboneName, ModelConfig};
+use model::{Backbone, DepthModel, PoseNet, PoseNetConfig};
 
 /// Depth and pose networks trained together.
 #[derive(Module, Debug)]
 pub struct Networks {
-    /// The depth network.
-    pub depth: DepthNet,
-    /// The two-frame pose network.
+    /// The depth network (ResNet-18 or MonoViT).
+    pub depth: DepthModel,
+    /// The two-frame pose network (always ResNet-18, as in the paper).
     pub pose: PoseNet,
 }
 
+/// The model crate's name of a config's backbone.
+pub fn backbone(name: BackboneName) -> Backbone {
+    match name {
+        BackboneName::Resnet18 => Backbone::Resnet18,
+        BackboneName::Monovit => Backbone::Monovit,
+    }
+}
+
 impl Networks {
-    /// Fresh networks of the given width (64 = the real ResNet-18).
-    pub fn init(base_width: usize, device: &Device) -> Self {
+    /// Fresh networks as `model` describes them (`base_width` 64 = the real networks).
+    pub fn init(model: &ModelConfig, device: &Device) -> Self {
         Self {
-            depth: DepthNetConfig::new()
-                .with_base_width(base_width)
-                .init(device),
+            depth: DepthModel::init(backbone(model.backbone), model.base_width, device),
             pose: PoseNetConfig::new()
-                .with_base_width(base_width)
+                .with_base_width(model.base_width)
                 .init(device),
         }
     }

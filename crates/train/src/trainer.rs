@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
 use burn::optim::{AdamConfig, AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use curriculum::config::Optimizer;
@@ -15,6 +16,7 @@ use data::{
     Dataset, DatasetConfig, FrameRequest, JitterMode, Loader, LoaderConfig, shuffled_indices,
 };
 use losses::{InverseWarp, NoiseSharing};
+use model::DepthModel;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 
@@ -118,15 +120,29 @@ fn init_networks(config: &TrainConfig, device: &Device) -> Result<Networks> {
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         device.seed(config.run.seed);
-        Networks::init(config.model.base_width, device)
+        Networks::init(&config.model, device)
     };
-    if let Some(w) = &config.model.imagenet_weights {
-        model::weights::load_resnet_encoder(&mut nets.depth.encoder, w)?;
+    let m = &config.model;
+    if let Some(w) = &m.imagenet_weights {
+        if let DepthModel::Resnet(depth) = &mut nets.depth {
+            model::weights::load_resnet_encoder(&mut depth.encoder, w)?;
+        }
         model::weights::load_resnet_encoder(&mut nets.pose.encoder, w)?;
     }
-    if let Some(folder) = &config.model.init_weights {
-        model::weights::load_resnet_encoder(&mut nets.depth.encoder, &folder.join("encoder.pth"))?;
-        model::weights::load_depth_decoder(&mut nets.depth.decoder, &folder.join("depth.pth"))?;
+    if let (Some(w), DepthModel::Monovit(depth)) = (&m.mpvit_imagenet_weights, &mut nets.depth) {
+        model::monovit::load_mpvit_imagenet(&mut depth.encoder, w)?;
+    }
+    if let Some(folder) = &m.init_weights {
+        let depth = DepthModel::load_folder(folder, device)?;
+        if depth.backbone() != nets.depth.backbone() {
+            return Err(TrainError::Config(format!(
+                "{}: holds {:?} depth weights but model.backbone is {:?}",
+                folder.display(),
+                depth.backbone(),
+                nets.depth.backbone()
+            )));
+        }
+        nets.depth = depth;
         model::weights::load_resnet_encoder(
             &mut nets.pose.encoder,
             &folder.join("pose_encoder.pth"),
@@ -143,6 +159,18 @@ fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
             .with_weight_decay(config.schedule.weight_decay as f32)
             .init(),
     }
+}
+
+/// The step's learning rates: `lr` for every parameter, and when the config gives the encoder
+/// its own rate (MonoViT: 5e-5 beside 1e-4), that rate times the same schedule factor for the
+/// depth encoder's parameters.
+fn learning_rates(config: &TrainConfig, nets: &Networks, lr: f64) -> ModuleLearningRate {
+    let mut sched = ModuleLrScheduler::new(lr);
+    if let Some(enc) = config.schedule.encoder_learning_rate {
+        let factor = lr / config.schedule.learning_rate;
+        sched = sched.with_group(nets.depth.encoder_params(), enc * factor);
+    }
+    sched.step()
 }
 
 /// Plans every sample of an epoch: `(index, frames to load)` for the loader and the plans.
@@ -311,7 +339,8 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 });
             }
             let grads = GradientsParams::from_grads(out.total.backward(), &nets);
-            nets = optim.step(epoch_plan.lr, nets, grads);
+            let lrs = learning_rates(config, &nets, epoch_plan.lr);
+            nets = optim.step(lrs, nets, grads);
             pos = Position {
                 epoch,
                 step_in_epoch: step_in_epoch + 1,

@@ -14,7 +14,7 @@ use eval::{
     DepthMap, EigenMetrics, KittiProtocol, KittiSplit, Scaling, evaluate_kitti_image,
     summarize_kitti,
 };
-use model::DepthNet;
+use model::DepthModel;
 
 use crate::error::{Result, TrainError};
 
@@ -34,7 +34,7 @@ pub struct SplitScore {
 /// Runs `net` (in eval mode, on `device`) over `split` of the KITTI-layout tree `root` and scores
 /// it; `limit` caps the number of images (validation during training).
 pub fn score_split(
-    net: &DepthNet,
+    net: &DepthModel,
     root: &Path,
     split: &Path,
     (width, height): (usize, usize),

@@ -164,3 +164,84 @@ fn interrupted_and_resumed_run_equals_uninterrupted_bit_for_bit() {
         &differ[..differ.len().min(8)]
     );
 }
+
+#[test]
+fn monovit_backbone_trains_with_its_own_encoder_learning_rate() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let mut cfg = tiny_config(2, 1);
+    cfg.model.backbone = curriculum::config::Backbone::Monovit; // width 8: the reduced preset
+    cfg.schedule.optimizer = curriculum::config::Optimizer::Adamw;
+    cfg.schedule.weight_decay = 0.01;
+    // The encoder group's rate is a millionth of the rest: its weights must barely move.
+    cfg.schedule.encoder_learning_rate = Some(1e-9);
+    let device = Device::flex().autodiff();
+    device.seed(cfg.run.seed);
+    let init = weights(&train::Networks::init(&cfg.model, &device));
+    let summary = train(&cfg, &options(&tmp.path().join("run"))).expect("MonoViT trains");
+    assert_eq!(summary.steps, 2);
+    assert!(summary.losses.iter().all(|v| v.is_finite()));
+    assert_eq!(summary.networks.depth.backbone(), model::Backbone::Monovit);
+    let after = weights(&summary.networks);
+    let change = |prefix: &str| -> f32 {
+        let mut seen = 0;
+        let mut max = 0.0f32;
+        for ((name, a), (name_b, b)) in init.iter().zip(&after) {
+            assert_eq!(name, name_b);
+            if name.starts_with(prefix) {
+                seen += 1;
+                for (x, y) in a.iter().zip(b) {
+                    max = max.max((x - y).abs());
+                }
+            }
+        }
+        assert!(seen > 0, "no parameter under {prefix}");
+        max
+    };
+    let enc = change("depth.Monovit.encoder.");
+    let dec = change("depth.Monovit.decoder.");
+    let pose = change("pose.");
+    assert!(enc < 1e-6, "encoder moved by {enc} at lr 1e-9");
+    assert!(dec > 1e-4, "decoder moved only {dec} at lr 1e-3");
+    assert!(pose > 1e-4, "pose net moved only {pose} at lr 1e-3");
+}
+
+#[test]
+fn monodepth2_rows_of_the_ablation_table_train() {
+    let _serial = serial();
+    let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    for name in ["md2_skip1", "md2_skip4", "md2_wide4"] {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let row = TrainConfig::load(&configs.join(format!("{name}.toml"))).expect("config loads");
+        let mut cfg = tiny_config(2, 1);
+        cfg.name = name.into();
+        cfg.method = row.method.clone();
+        let summary = train(&cfg, &options(&tmp.path().join("run")))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(summary.steps, 2, "{name}");
+        assert!(
+            summary.losses.iter().all(|v| v.is_finite() && *v > 0.0),
+            "{name}: {:?}",
+            summary.losses
+        );
+    }
+}
+
+/// A few steps on lavapipe (software Vulkan): the trainer runs on a CubeCL backend too.
+#[cfg(feature = "wgpu")]
+#[test]
+fn trains_a_few_steps_on_wgpu() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(2, 1);
+    let mut opts = options(&tmp.path().join("run"));
+    opts.device = Device::wgpu(Default::default()).autodiff();
+    let summary = train(&cfg, &opts).expect("training on wgpu");
+    assert_eq!(summary.steps, 2);
+    assert!(
+        summary.losses.iter().all(|v| v.is_finite() && *v > 0.0),
+        "{:?}",
+        summary.losses
+    );
+    assert!(summary.run_dir.join("depth.bpk").exists());
+}

@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use burn::prelude::*;
-use model::DepthNetConfig;
+use model::DepthModel;
 
 use crate::backend::Backend;
 
@@ -14,6 +14,10 @@ use crate::backend::Backend;
 const PYTORCH_DEPTH_NET_MS: [(usize, usize, f64, f64); 2] =
     [(192, 640, 108.0, 329.0), (96, 320, 32.0, 98.0)];
 
+/// MonoViT forward at 1x3x192x640 in PyTorch, when measured on this machine (see
+/// [`Backbone::pytorch_ms`]); `None` prints "not measured".
+const PYTORCH_MONOVIT_FWD_MS: Option<f64> = None;
+
 /// What to measure.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum What {
@@ -21,6 +25,8 @@ pub enum What {
     Forward,
     /// SYNS metrics (edges + point clouds) of one 376x1242 image, beside the Python reference.
     Eval,
+    /// One training step (MD2 mono at 96x320 and 192x640, BBD boosting with k = 7) at batch 1.
+    Train,
     /// The full loss of one 1x3x192x640 target with 6 sources (18 candidates), fwd and fwd+bwd.
     Loss,
 }
@@ -30,6 +36,30 @@ pub enum What {
 pub enum Backbone {
     /// Monodepth2 ResNet-18 encoder + depth decoder.
     Resnet18,
+    /// MonoViT: MPViT-small encoder + HR-Depth-style decoder.
+    Monovit,
+}
+
+impl Backbone {
+    fn model(self) -> model::Backbone {
+        match self {
+            Self::Resnet18 => model::Backbone::Resnet18,
+            Self::Monovit => model::Backbone::Monovit,
+        }
+    }
+
+    /// PyTorch 2.15 reference (H, W, forward eval ms, forward + backward ms) on this machine's
+    /// CPU: ResNet-18 from `pytorch-harness.md`, MonoViT from
+    /// `make_monovit_fixtures.py --bench` (forward only).
+    fn pytorch_ms(self) -> Vec<(usize, usize, Option<f64>, Option<f64>)> {
+        match self {
+            Self::Resnet18 => PYTORCH_DEPTH_NET_MS
+                .iter()
+                .map(|&(h, w, f, b)| (h, w, Some(f), Some(b)))
+                .collect(),
+            Self::Monovit => vec![(192, 640, PYTORCH_MONOVIT_FWD_MS, None)],
+        }
+    }
 }
 
 /// Arguments of `bench`.
@@ -49,6 +79,9 @@ pub struct Args {
     /// Depth backbone.
     #[arg(long, value_enum, default_value_t = Backbone::Resnet18)]
     pub backbone: Backbone,
+    /// Synthetic world folder for `train` (made if missing; default `data/synthetic`).
+    #[arg(long)]
+    pub data: Option<std::path::PathBuf>,
 }
 
 /// Runs `f` `warmup` times untimed, then `reps` times, and returns the median in milliseconds.
@@ -76,6 +109,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     match args.what {
         What::Eval => super::bench_eval::run(args.reps)?,
+        What::Train => {
+            super::bench_train::run(&backends, args.warmup, args.reps, args.data.as_deref())?
+        }
         What::Loss => {
             for b in backends {
                 super::bench_loss::run(&b.autodiff_device()?, b.name(), args.reps)?;
@@ -91,11 +127,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
             println!("|---|---|---|---|---|");
             for b in backends {
-                for (h, w, pt_fwd, pt_fb) in PYTORCH_DEPTH_NET_MS {
+                for (h, w, pt_fwd, pt_fb) in args.backbone.pytorch_ms() {
                     let (fwd, fb) = forward_depth_net(b, h, w, &args)?;
+                    let ms = |v: Option<f64>| v.map_or("not measured".into(), |v| format!("{v:.0}"));
                     println!(
-                        "| {} | 1x3x{h}x{w} | {fwd:.0} | {fb:.0} | {pt_fwd:.0} / {pt_fb:.0} |",
-                        b.name()
+                        "| {} | 1x3x{h}x{w} | {fwd:.0} | {fb:.0} | {} / {} |",
+                        b.name(),
+                        ms(pt_fwd),
+                        ms(pt_fb)
                     );
                 }
             }
@@ -107,7 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// Forward (eval) and forward + backward of the depth network on one backend.
 fn forward_depth_net(b: Backend, h: usize, w: usize, args: &Args) -> anyhow::Result<(f64, f64)> {
     let device = b.device()?;
-    let net = DepthNetConfig::new().init(&device).valid();
+    let net = DepthModel::init(args.backbone.model(), 64, &device).valid();
     let x = Tensor::<4>::random(
         [1, 3, h, w],
         burn::tensor::Distribution::Uniform(0.0, 1.0),
@@ -124,7 +163,7 @@ fn forward_depth_net(b: Backend, h: usize, w: usize, args: &Args) -> anyhow::Res
     });
 
     let ad = b.autodiff_device()?;
-    let net = DepthNetConfig::new().init(&ad);
+    let net = DepthModel::init(args.backbone.model(), 64, &ad);
     let x = Tensor::<4>::random(
         [1, 3, h, w],
         burn::tensor::Distribution::Uniform(0.0, 1.0),
@@ -138,13 +177,12 @@ fn forward_depth_net(b: Backend, h: usize, w: usize, args: &Args) -> anyhow::Res
             .reduce(|a, b| a + b)
             .expect("four scales");
         let grads = loss.backward();
-        let g = net
-            .encoder
-            .encoder
-            .conv1
-            .weight
-            .grad(&grads)
-            .expect("gradient reaches conv1");
+        // Reading the first layer's gradient waits for the whole backward pass.
+        let g = match &net {
+            DepthModel::Resnet(n) => n.encoder.encoder.conv1.weight.grad(&grads),
+            DepthModel::Monovit(n) => n.encoder.stem[0].conv.weight.grad(&grads),
+        }
+        .expect("gradient reaches the first layer");
         let _ = g.sum().into_scalar::<f32>();
     });
     Ok((fwd, fb))

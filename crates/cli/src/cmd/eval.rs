@@ -22,9 +22,10 @@ use eval::{
     DepthMap, EdgeMap, EdgeRecipe, KittiProtocol, KittiSplit, Scaling, SynsProtocol,
     evaluate_kitti_image, evaluate_syns_image, summarize_kitti, summarize_syns,
 };
-use model::{DepthNet, DepthNetConfig, PoseNet, PoseNetConfig};
+use model::{Backbone, DepthModel, PoseNet, PoseNetConfig};
 
 use crate::backend::Backend;
+use crate::cmd::{infer, report};
 
 /// Network input size when neither the weights nor the flags give one (Monodepth2's 640 x 192).
 const DEFAULT_SIZE: (usize, usize) = (640, 192);
@@ -98,6 +99,9 @@ pub struct KittiArgs {
     /// Write the report (mean and per-image values) as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write an HTML report (tables, example input | prediction | GT rows) into this folder.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
 }
 
 /// Arguments of `cli eval syns`.
@@ -126,6 +130,9 @@ pub struct SynsArgs {
     /// Write the report as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write an HTML report (tables, example input | prediction | GT rows) into this folder.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
 }
 
 /// Arguments of `cli eval pose`.
@@ -148,6 +155,12 @@ pub struct PoseArgs {
     /// Write the report as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write the ATE-against-separation plot as a PNG here.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Write an HTML report (table and plot) into this folder.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
 }
 
 /// Runs `cli eval`.
@@ -161,7 +174,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// A loaded depth network and its input size.
 pub(crate) struct DepthPredictor {
-    net: DepthNet,
+    net: DepthModel,
     device: Device,
     /// Network input width.
     pub width: usize,
@@ -237,7 +250,7 @@ impl DepthPredictor {
         let device = w.backend.device()?;
         let (net, stored) = match layout(w)? {
             WeightsLayout::Md2(dir) => {
-                let net = model::weights::load_md2_depth(&dir, &device)?;
+                let net = DepthModel::load_folder(&dir, &device)?;
                 (net, md2_stored_size(&dir.join("encoder.pth")))
             }
             WeightsLayout::Burnpack { dir, file, config } => {
@@ -246,7 +259,10 @@ impl DepthPredictor {
                     .base_width
                     .or(config.as_ref().map(|c| c.model.base_width))
                     .unwrap_or(DEFAULT_BASE_WIDTH);
-                let mut net = DepthNetConfig::new().with_base_width(base).init(&device);
+                let backbone = config
+                    .as_ref()
+                    .map_or(Backbone::Resnet18, |c| train::networks::backbone(c.model.backbone));
+                let mut net = DepthModel::init(backbone, base, &device);
                 model::weights::load_burnpack(&mut net, &file, "depth network")?;
                 (net, config.map(|c| (c.data.width, c.data.height)))
             }
@@ -299,7 +315,7 @@ impl DepthPredictor {
     }
 }
 
-fn progress(n: usize, what: &str) -> indicatif::ProgressBar {
+pub(crate) fn progress(n: usize, what: &str) -> indicatif::ProgressBar {
     let pb = indicatif::ProgressBar::new(n as u64);
     pb.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ({eta})")
@@ -373,6 +389,8 @@ fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
         offsets: vec![0],
         stereo: false,
     };
+    let html = open_report(a.report.as_deref(), "KITTI evaluation")?;
+    let mut examples = Vec::new();
     let pb = progress(dataset.len(), "kitti");
     let mut results = Vec::with_capacity(dataset.len());
     for (i, g) in gt.depths.iter().enumerate() {
@@ -384,15 +402,24 @@ fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
         let id = sample.line.to_string();
         let gt_map = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data.clone())?;
         results.push(evaluate_kitti_image(&id, &disp, &gt_map, &protocol)?);
+        if html.is_some() && examples.len() < report::EXAMPLE_ROWS {
+            examples.push(Example {
+                id,
+                input: report::image_to_rgb(&frame.color[0]),
+                prediction: infer::colorize(&disp),
+                gt: report::colorize_gt(&gt_map)?,
+            });
+        }
         pb.inc(1);
     }
     pb.finish_and_clear();
     let report = summarize_kitti(&protocol, results);
-    println!("{}", report.markdown(&method_name(&a.weights)));
+    let md = report.markdown(&method_name(&a.weights));
+    println!("{md}");
     if let Some(p) = &a.json {
         write_json(p, &report)?;
     }
-    Ok(())
+    finish_depth_report(html, &md, &examples)
 }
 
 fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
@@ -431,6 +458,8 @@ fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
         bail!("{}: the split is empty", split_file.display());
     }
     let pred = DepthPredictor::load(&a.weights)?;
+    let html = open_report(a.report.as_deref(), "SYNS evaluation")?;
+    let mut examples = Vec::new();
     let pb = progress(items.len(), "syns");
     let mut results = Vec::with_capacity(items.len());
     for it in &items {
@@ -456,19 +485,28 @@ fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
             &protocol,
             None,
         )?);
+        if html.is_some() && examples.len() < report::EXAMPLE_ROWS {
+            examples.push(Example {
+                id,
+                input: report::rgb8_to_image(&rgb)?,
+                prediction: infer::colorize(&disp),
+                gt: report::colorize_gt(&gt)?,
+            });
+        }
         pb.inc(1);
     }
     pb.finish_and_clear();
     let report = summarize_syns(&protocol, results);
-    println!("{}", report.markdown(&method_name(&a.weights)));
+    let md = report.markdown(&method_name(&a.weights));
+    println!("{md}");
     if let Some(p) = &a.json {
         write_json(p, &report)?;
     }
-    Ok(())
+    finish_depth_report(html, &md, &examples)
 }
 
 /// Loads the pose network of `w` and the depth network's input size.
-fn load_pose(w: &WeightsArgs, device: &Device) -> anyhow::Result<(PoseNet, (usize, usize))> {
+pub(crate) fn load_pose(w: &WeightsArgs, device: &Device) -> anyhow::Result<(PoseNet, (usize, usize))> {
     let (net, stored) = match layout(w)? {
         WeightsLayout::Md2(dir) => (
             model::weights::load_md2_pose(&dir, device)?,
@@ -576,9 +614,110 @@ fn run_pose(a: PoseArgs) -> anyhow::Result<()> {
         k_max,
         a.snippet_frames,
     )?;
-    println!("{}", report.markdown());
+    let md = report.markdown();
+    println!("{md}");
     if let Some(p) = &a.json {
         write_json(p, &report)?;
     }
+    let mut html = open_report(a.report.as_deref(), "Pose evaluation")?;
+    if a.plot.is_some() || html.is_some() {
+        let (img, caption) = pose_plot(&report)?;
+        if let Some(p) = &a.plot {
+            if p.exists() {
+                bail!("{}: already exists; not overwriting", p.display());
+            }
+            img.save(p)
+                .with_context(|| format!("writing {}", p.display()))?;
+        }
+        if let Some(h) = html.as_mut() {
+            h.heading(&format!("Sequence {}", report.sequence));
+            h.markdown(&md);
+            h.figure(&img, &caption)?;
+        }
+    }
+    if let Some(h) = html {
+        h.finish()?;
+    }
     Ok(())
+}
+
+/// One input | prediction | ground truth row of a depth report.
+struct Example {
+    id: String,
+    input: image::RgbImage,
+    prediction: image::RgbImage,
+    gt: image::RgbImage,
+}
+
+fn open_report(dir: Option<&Path>, title: &str) -> anyhow::Result<Option<report::HtmlReport>> {
+    dir.map(|d| report::HtmlReport::create(d, title)).transpose()
+}
+
+fn finish_depth_report(
+    html: Option<report::HtmlReport>,
+    md: &str,
+    examples: &[Example],
+) -> anyhow::Result<()> {
+    let Some(mut h) = html else {
+        return Ok(());
+    };
+    h.heading("Metrics");
+    h.markdown(md);
+    h.heading("Examples");
+    for e in examples {
+        h.image_row(
+            &e.id,
+            &[
+                ("input", &e.input),
+                ("prediction (disparity)", &e.prediction),
+                ("ground truth (disparity)", &e.gt),
+            ],
+        )?;
+    }
+    h.finish()?;
+    Ok(())
+}
+
+/// Mean ATE against frame separation: incremental (blue) and direct (orange) pose.
+fn pose_plot(report: &eval::PoseReport) -> anyhow::Result<(image::RgbImage, String)> {
+    use eval::plot::{Plot, Series};
+    let inc: Vec<(f64, f64)> = report
+        .rows
+        .iter()
+        .map(|r| (r.separation as f64, r.incremental_mean))
+        .collect();
+    let direct: Vec<(f64, f64)> = report
+        .rows
+        .iter()
+        .map(|r| (r.separation as f64, r.direct_mean.unwrap_or(f64::NAN)))
+        .collect();
+    let plot = Plot {
+        width: 640,
+        height: 360,
+        series: vec![
+            Series {
+                points: inc,
+                color: [31, 119, 180],
+                marker: 3,
+            },
+            Series {
+                points: direct,
+                color: [255, 127, 14],
+                marker: 3,
+            },
+        ],
+        vlines: vec![],
+        y_from_zero: true,
+    };
+    let r = plot.render();
+    let caption = match plot.ranges() {
+        Some(((x0, x1), (y0, y1))) => format!(
+            "mean ATE (y, {y0:.4} to {y1:.4} m) against frame separation (x, {x0} to {x1}); \
+             blue: incremental pose, orange: direct pose"
+        ),
+        None => "no finite ATE values".into(),
+    };
+    let img = image::RgbImage::from_raw(r.width, r.height, r.rgb)
+        .context("plot buffer has the wrong size")?;
+    Ok((img, caption))
 }

@@ -14,7 +14,7 @@ use data::{Dataset, DatasetConfig, FrameId, FrameRequest, SynthConfig};
 use crate::backend::Backend;
 
 /// The default configuration, embedded so the command works from any directory.
-const DEFAULT_CONFIG: &str = include_str!("../../../../configs/default.toml");
+pub(crate) const DEFAULT_CONFIG: &str = include_str!("../../../../configs/default.toml");
 
 /// Arguments of `train`.
 #[derive(clap::Args, Debug)]
@@ -47,7 +47,7 @@ fn load_config(args: &Args) -> anyhow::Result<TrainConfig> {
 }
 
 /// Points the configuration at the synthetic world (made or reused) or at `--data`.
-fn resolve_data(config: &mut TrainConfig, data: Option<&Path>) -> anyhow::Result<()> {
+pub(crate) fn resolve_data(config: &mut TrainConfig, data: Option<&Path>) -> anyhow::Result<()> {
     match config.data.dataset {
         DatasetKind::Synthetic => {
             let dir = data.map_or_else(|| config.data.root.clone(), Path::to_path_buf);
@@ -161,7 +161,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// A few test images with their predicted disparity (grey, normalised per image) beside them.
 fn write_depth_pngs(
-    net: &model::DepthNet,
+    net: &model::DepthModel,
     config: &TrainConfig,
     split: &Path,
     out: &Path,

@@ -34,5 +34,5 @@ pub const ADAMW_WEIGHT_DECAY: f64 = 0.01;
 pub use hr_decoder::{HrDecoderConfig, HrDepthDecoder};
 pub use mpvit::{MonovitEncoder, MpvitConfig};
 pub use weights::{
-    MonovitLoadError, load_monovit_decoder, load_monovit_encoder, load_mpvit_imagenet,
+    load_monovit_decoder, load_monovit_encoder, load_mpvit_imagenet,
 };

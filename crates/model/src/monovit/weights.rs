@@ -18,7 +18,7 @@
 //! Every other key maps to the field of the same name. BatchNorm/LayerNorm `weight`/`bias` become
 //! burn's `gamma`/`beta`, and `Linear` weights are transposed, by burn-store's PyTorch adapter.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
 use burn::store::pytorch_reader::PytorchReader;
@@ -27,6 +27,7 @@ use burn::store::{
 };
 
 use super::hr_decoder::HrDepthDecoder;
+use crate::weights::{WeightsError, must_exist};
 use super::mpvit::MonovitEncoder;
 
 /// Remaps of encoder keys (`encoder.pth`, `mpvit_small.pth`), applied in order.
@@ -51,66 +52,6 @@ pub const IGNORED_KEYS: [&str; 4] = [
 ];
 /// Top-level key of the ImageNet MPViT checkpoints.
 const IMAGENET_TOP_KEY: &str = "model";
-
-/// Errors of MonoViT weight loading; each names the file.
-#[derive(Debug, thiserror::Error)]
-pub enum MonovitLoadError {
-    /// The file or folder does not exist.
-    #[error("{path}: no such file or directory")]
-    NotFound {
-        /// The path asked for.
-        path: PathBuf,
-    },
-    /// The file could not be read as a PyTorch checkpoint.
-    #[error("{path}: not a readable PyTorch checkpoint")]
-    Pytorch {
-        /// The file.
-        path: PathBuf,
-        /// The reader's error.
-        #[source]
-        source: PytorchStoreError,
-    },
-    /// Keys or shapes of the file do not fit the module.
-    #[error(
-        "{path}: weights do not fit the {module}: {} missing, {} unexpected, {} with the wrong shape{}",
-        missing.len(), unexpected.len(), mismatched.len(), list_problems(missing, unexpected, mismatched)
-    )]
-    Mismatch {
-        /// The file.
-        path: PathBuf,
-        /// Which module was being loaded.
-        module: &'static str,
-        /// Module parameters the file lacks (burn paths).
-        missing: Vec<String>,
-        /// File tensors the module has no place for (keys after remapping).
-        unexpected: Vec<String>,
-        /// `key: expected [..], found [..]`.
-        mismatched: Vec<String>,
-    },
-}
-
-/// At most this many keys of each kind are spelled out in an error message.
-const MAX_LISTED: usize = 20;
-
-fn list_problems(missing: &[String], unexpected: &[String], mismatched: &[String]) -> String {
-    let mut s = String::new();
-    for (label, items) in [
-        ("missing", missing),
-        ("unexpected", unexpected),
-        ("wrong shape", mismatched),
-    ] {
-        for item in items.iter().take(MAX_LISTED) {
-            s.push_str(&format!("\n  {label}: {item}"));
-        }
-        if items.len() > MAX_LISTED {
-            s.push_str(&format!(
-                "\n  ... and {} more {label}",
-                items.len() - MAX_LISTED
-            ));
-        }
-    }
-    s
-}
 
 /// What a successful load did.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -154,24 +95,14 @@ fn is_ignored(key: &str) -> bool {
         .any(|(re, _)| re.is_match(key))
 }
 
-fn must_exist(path: &Path) -> Result<(), MonovitLoadError> {
-    if path.exists() {
-        Ok(())
-    } else {
-        Err(MonovitLoadError::NotFound {
-            path: path.to_path_buf(),
-        })
-    }
-}
-
-fn pytorch_err(path: &Path, e: impl Into<PytorchStoreError>) -> MonovitLoadError {
-    MonovitLoadError::Pytorch {
+fn pytorch_err(path: &Path, e: impl Into<PytorchStoreError>) -> WeightsError {
+    WeightsError::Pytorch {
         path: path.to_path_buf(),
-        source: e.into(),
+        message: e.into().to_string(),
     }
 }
 
-/// Loads `module` from `path`, then sorts the outcome into one [`MonovitLoadError::Mismatch`]
+/// Loads `module` from `path`, then sorts the outcome into one [`WeightsError::Mismatch`]
 /// or a [`LoadSummary`]. `strict = false` tolerates unexpected keys (reported in the summary).
 fn load<M: ModuleSnapshot>(
     module: &mut M,
@@ -180,7 +111,7 @@ fn load<M: ModuleSnapshot>(
     remaps: &[(&str, &str)],
     top_key: Option<&str>,
     strict: bool,
-) -> Result<LoadSummary, MonovitLoadError> {
+) -> Result<LoadSummary, WeightsError> {
     must_exist(path)?;
     let mut store = PytorchStore::from_file(path)
         .remap(compile(remaps))
@@ -225,7 +156,7 @@ fn load<M: ModuleSnapshot>(
             ignored,
         })
     } else {
-        Err(MonovitLoadError::Mismatch {
+        Err(WeightsError::Mismatch {
             path: path.to_path_buf(),
             module: name,
             missing,
@@ -239,7 +170,7 @@ fn load<M: ModuleSnapshot>(
 pub fn load_monovit_encoder(
     encoder: &mut MonovitEncoder,
     path: &Path,
-) -> Result<LoadSummary, MonovitLoadError> {
+) -> Result<LoadSummary, WeightsError> {
     load(encoder, path, "MonoViT encoder", &ENCODER_REMAP, None, true)
 }
 
@@ -247,7 +178,7 @@ pub fn load_monovit_encoder(
 pub fn load_monovit_decoder(
     decoder: &mut HrDepthDecoder,
     path: &Path,
-) -> Result<LoadSummary, MonovitLoadError> {
+) -> Result<LoadSummary, WeightsError> {
     load(
         decoder,
         path,
@@ -265,7 +196,7 @@ pub fn load_monovit_decoder(
 pub fn load_mpvit_imagenet(
     encoder: &mut MonovitEncoder,
     path: &Path,
-) -> Result<LoadSummary, MonovitLoadError> {
+) -> Result<LoadSummary, WeightsError> {
     must_exist(path)?;
     let reader = PytorchReader::new(path).map_err(|e| pytorch_err(path, e))?;
     let prefix = format!("{IMAGENET_TOP_KEY}.");
@@ -286,7 +217,7 @@ pub fn load_monovit_folder(
     encoder: &mut MonovitEncoder,
     decoder: &mut HrDepthDecoder,
     folder: &Path,
-) -> Result<(), MonovitLoadError> {
+) -> Result<(), WeightsError> {
     must_exist(folder)?;
     load_monovit_encoder(encoder, &folder.join("encoder.pth"))?;
     load_monovit_decoder(decoder, &folder.join("depth.pth"))?;

@@ -1,0 +1,160 @@
+//! `cli bench train`: the time of one training step (data already prefetched, forward of depth and
+//! pose networks, the loss, backward, Adam) as the trainer itself records it in `metrics.jsonl`.
+//! Each case runs the real trainer on the synthetic world for a few steps at batch 1.
+//!
+//! Cases: the Monodepth2 monocular step (frames −1, +1; four scales) at 96x320 and 192x640, and a
+//! BaseBoost boosting step with `k = 7` (tri-minimisation over ±7, ±6, ±5, error-induced
+//! reconstructions, partial incremental pose; scale 0) at 192x640. For the last, the split's
+//! baselines are set to 0.01 units so the curriculum reaches the largest offset; only steps
+//! whose sample got `k = 7` are timed.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, bail};
+use curriculum::TrainConfig;
+use curriculum::config::SourcesName;
+
+use crate::backend::Backend;
+use crate::cmd::train::{DEFAULT_CONFIG, resolve_data};
+
+/// PyTorch 2.15 time of the Monodepth2 mono step at batch 1 on this machine's CPU (the training
+/// issue's figures): (H, W, ms).
+const PYTORCH_MD2_STEP_MS: [(usize, usize, f64); 2] = [(96, 320, 378.0), (192, 640, 1037.0)];
+/// Baseline written into the k = 7 case's split (pose-net units; small enough for τ's minimum).
+const TINY_BASELINE: f32 = 0.01;
+/// Offset of the boosting case.
+const BOOST_K: usize = 7;
+
+struct Case {
+    name: String,
+    config: TrainConfig,
+    only_k: Option<usize>,
+    pytorch_ms: Option<f64>,
+}
+
+fn base_config(h: usize, w: usize, data: Option<&Path>) -> anyhow::Result<TrainConfig> {
+    let mut c = TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?;
+    resolve_data(&mut c, data)?;
+    c.data.height = h;
+    c.data.width = w;
+    c.run.batch_size = 1;
+    c.run.checkpoint_every_steps = None;
+    c.schedule.max_steps_per_epoch = None;
+    Ok(c)
+}
+
+fn md2_mono(h: usize, w: usize, data: Option<&Path>) -> anyhow::Result<TrainConfig> {
+    let mut c = base_config(h, w, data)?;
+    c.name = format!("bench-md2-mono-{h}x{w}");
+    let m = &mut c.method;
+    m.sources = SourcesName::Md2Skip1;
+    m.stereo = false;
+    m.trimin = false;
+    m.incremental = false;
+    m.partial_incremental = false;
+    m.error_induced = false;
+    c.schedule.epochs = 1;
+    c.schedule.warmup_epochs = 1;
+    Ok(c)
+}
+
+fn boosting(h: usize, w: usize, data: Option<&Path>, scratch: &Path) -> anyhow::Result<TrainConfig> {
+    let mut c = base_config(h, w, data)?;
+    c.name = format!("bench-bbd-boost-k{BOOST_K}-{h}x{w}");
+    c.method.random_cap = false;
+    c.schedule.epochs = 1;
+    c.schedule.warmup_epochs = 0;
+    let src = &c.data.train_split;
+    let mut lines = data::split::read_split(src)?;
+    for l in &mut lines {
+        l.baseline = Some(TINY_BASELINE);
+    }
+    let split = scratch.join("train_files_tiny_baselines.txt");
+    data::split::write_split(&split, &lines)?;
+    c.data.train_split = split;
+    Ok(c)
+}
+
+/// Step times (ms) of the steps that pass `only_k`, after the first `warmup` steps.
+fn step_times(metrics: &Path, warmup: usize, only_k: Option<usize>) -> anyhow::Result<Vec<f64>> {
+    let text = std::fs::read_to_string(metrics)
+        .with_context(|| format!("reading {}", metrics.display()))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{}: line {} is not JSON", metrics.display(), i + 1))?;
+        if v["kind"] != "step" || v["step"].as_u64().unwrap_or(0) <= warmup as u64 {
+            continue;
+        }
+        if let Some(k) = only_k {
+            let hist = v["k_histogram"].as_array().context("step without k_histogram")?;
+            if hist.get(k).and_then(serde_json::Value::as_u64) != Some(1) {
+                continue;
+            }
+        }
+        out.push(v["step_ms"].as_f64().context("step without step_ms")?);
+    }
+    Ok(out)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs the training-step benchmark on each backend.
+pub fn run(backends: &[Backend], warmup: usize, reps: usize, data: Option<&Path>) -> anyhow::Result<()> {
+    let scratch: PathBuf =
+        std::env::temp_dir().join(format!("baseboost-bench-train-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch)
+        .with_context(|| format!("creating {}", scratch.display()))?;
+    let mut cases = Vec::new();
+    for (h, w, pt) in PYTORCH_MD2_STEP_MS {
+        cases.push(Case {
+            name: format!("MD2 mono step, 1x3x{h}x{w}"),
+            config: md2_mono(h, w, data)?,
+            only_k: None,
+            pytorch_ms: Some(pt),
+        });
+    }
+    cases.push(Case {
+        name: format!("BBD boosting step k={BOOST_K} (tri-min + error-induced), 1x3x192x640"),
+        config: boosting(192, 640, data, &scratch)?,
+        only_k: Some(BOOST_K),
+        pytorch_ms: None,
+    });
+    println!("training step, batch 1, median after {warmup} warm-up steps");
+    println!("| backend | case | steps timed | step ms | PyTorch ms |");
+    println!("|---|---|---|---|---|");
+    for b in backends {
+        let device = b.autodiff_device()?;
+        for case in &cases {
+            let run_dir = scratch.join(format!("{}-{}", b.name(), case.config.name));
+            // The k = 7 case skips samples near the sequence ends; run more steps to time `reps`.
+            let steps = warmup + if case.only_k.is_some() { 2 * reps } else { reps };
+            let opts = train::TrainOptions {
+                run_dir: run_dir.clone(),
+                resume: false,
+                device: device.clone(),
+                stop_after_steps: Some(steps),
+                progress: false,
+                validate: false,
+            };
+            train::train(&case.config, &opts).with_context(|| format!("bench case {}", case.name))?;
+            let times = step_times(&run_dir.join("metrics.jsonl"), warmup, case.only_k)?;
+            if times.is_empty() {
+                bail!("{}: no step qualified for timing", case.name);
+            }
+            println!(
+                "| {} | {} | {} | {:.0} | {} |",
+                b.name(),
+                case.name,
+                times.len(),
+                median(times),
+                case.pytorch_ms.map_or("not measured".into(), |v| format!("{v:.0}"))
+            );
+        }
+    }
+    std::fs::remove_dir_all(&scratch).with_context(|| format!("removing {}", scratch.display()))?;
+    Ok(())
+}

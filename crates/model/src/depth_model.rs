@@ -1,0 +1,176 @@
+//! The depth network of a run, whichever backbone it uses: Monodepth2's ResNet-18 ([`DepthNet`])
+//! or MonoViT ([`MonovitDepthNet`]). Training, evaluation and inference hold a [`DepthModel`], so
+//! a config's `backbone` switches every command at once.
+
+use std::path::Path;
+
+use burn::module::ParamGroup;
+use burn::prelude::*;
+use burn::store::pytorch_reader::PytorchReader;
+
+use crate::depth_net::{DepthNet, DepthNetConfig};
+use crate::monovit::{HrDecoderConfig, HrDepthDecoder, MonovitEncoder, MpvitConfig};
+use crate::weights::{self, WeightsError};
+
+/// The two depth backbones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Backbone {
+    /// Monodepth2 ResNet-18 encoder + multi-scale decoder.
+    Resnet18,
+    /// MonoViT: MPViT-small encoder + HR-Depth-style decoder.
+    Monovit,
+}
+
+/// MonoViT's depth network: MPViT encoder + HR-Depth decoder.
+#[derive(Module, Debug)]
+pub struct MonovitDepthNet {
+    /// MPViT encoder (no input normalisation).
+    pub encoder: MonovitEncoder,
+    /// HR-Depth-style decoder.
+    pub decoder: HrDepthDecoder,
+}
+
+impl MonovitDepthNet {
+    /// MPViT-small + MonoViT's decoder, or with `reduced` the small test preset of the same
+    /// topology ([`MpvitConfig::tiny`] / [`HrDecoderConfig::tiny`]).
+    pub fn init(reduced: bool, device: &Device) -> Self {
+        let (enc, dec) = if reduced {
+            (MpvitConfig::tiny(), HrDecoderConfig::tiny())
+        } else {
+            (MpvitConfig::small(), HrDecoderConfig::monovit())
+        };
+        Self {
+            encoder: enc.init(device),
+            decoder: dec.init(device),
+        }
+    }
+
+    /// Sigmoid disparities at scales 0..3.
+    ///
+    /// # Shapes
+    /// `[B, 3, H, W]` (RGB in [0, 1], H and W multiples of 32) -> four `[B, 1, H/2^s, W/2^s]`.
+    pub fn forward(&self, image: Tensor<4>) -> Vec<Tensor<4>> {
+        self.decoder.forward(self.encoder.forward(image))
+    }
+}
+
+/// A depth network of either backbone.
+// One per run; boxing the larger variant would only add indirection.
+#[allow(clippy::large_enum_variant)]
+#[derive(Module, Debug)]
+pub enum DepthModel {
+    /// Monodepth2 ResNet-18.
+    Resnet(DepthNet),
+    /// MonoViT.
+    Monovit(MonovitDepthNet),
+}
+
+impl DepthModel {
+    /// A freshly initialised network. `base_width` is the ResNet width (64 = the real network);
+    /// for MonoViT, 64 selects MPViT-small and any smaller width the reduced test preset.
+    pub fn init(backbone: Backbone, base_width: usize, device: &Device) -> Self {
+        match backbone {
+            Backbone::Resnet18 => Self::Resnet(
+                DepthNetConfig::new()
+                    .with_base_width(base_width)
+                    .init(device),
+            ),
+            Backbone::Monovit => Self::Monovit(MonovitDepthNet::init(base_width < 64, device)),
+        }
+    }
+
+    /// Which backbone this is.
+    pub fn backbone(&self) -> Backbone {
+        match self {
+            Self::Resnet(_) => Backbone::Resnet18,
+            Self::Monovit(_) => Backbone::Monovit,
+        }
+    }
+
+    /// Sigmoid disparities at scales 0..3.
+    ///
+    /// # Shapes
+    /// `[B, 3, H, W]` (RGB in [0, 1], H and W multiples of 32) -> four `[B, 1, H/2^s, W/2^s]`.
+    pub fn forward(&self, image: Tensor<4>) -> Vec<Tensor<4>> {
+        match self {
+            Self::Resnet(n) => n.forward(image),
+            Self::Monovit(n) => n.forward(image),
+        }
+    }
+
+    /// The encoder's parameters, for an optimiser group with its own learning rate (MonoViT's
+    /// recipe trains the encoder at half the decoder's rate).
+    pub fn encoder_params(&self) -> ParamGroup {
+        match self {
+            Self::Resnet(n) => ParamGroup::ids_from_module(n.encoder.clone()),
+            Self::Monovit(n) => ParamGroup::ids_from_module(n.encoder.clone()),
+        }
+    }
+
+    /// Loads a released weights folder (`encoder.pth` + `depth.pth`) of Monodepth2 /
+    /// BaseBoostDepth (ResNet-18, its width read from the file) or of MonoViT, told apart by the
+    /// encoder's keys.
+    pub fn load_folder(folder: &Path, device: &Device) -> Result<Self, WeightsError> {
+        let enc = folder.join("encoder.pth");
+        weights::must_exist(&enc)?;
+        let reader = PytorchReader::new(&enc).map_err(|e| WeightsError::Pytorch {
+            path: enc.clone(),
+            message: e.to_string(),
+        })?;
+        let is_monovit = reader
+            .keys()
+            .iter()
+            .any(|k| k.starts_with("patch_embed_stages.") || k.starts_with("mhca_stages."));
+        if is_monovit {
+            let mut net = MonovitDepthNet::init(false, device);
+            crate::monovit::weights::load_monovit_folder(&mut net.encoder, &mut net.decoder, folder)?;
+            Ok(Self::Monovit(net))
+        } else {
+            Ok(Self::Resnet(weights::load_md2_depth(folder, device)?))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::module::{ModuleVisitor, Param, ParamId};
+
+    /// Parameter ids of a module.
+    #[derive(Default)]
+    struct Ids(Vec<ParamId>);
+    impl ModuleVisitor for Ids {
+        fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+            self.0.push(p.id);
+        }
+    }
+    fn ids<M: Module>(m: &M) -> Vec<ParamId> {
+        let mut v = Ids::default();
+        m.visit(&mut v);
+        v.0
+    }
+
+    #[test]
+    fn both_backbones_give_four_disparities_and_an_encoder_group() {
+        let device = Device::flex();
+        for backbone in [Backbone::Resnet18, Backbone::Monovit] {
+            let net = DepthModel::init(backbone, 8, &device);
+            assert_eq!(net.backbone(), backbone);
+            let disps = net.forward(Tensor::<4>::ones([1, 3, 64, 96], &device));
+            let shapes: Vec<[usize; 4]> = disps.iter().map(|d| d.dims()).collect();
+            assert_eq!(
+                shapes,
+                vec![[1, 1, 64, 96], [1, 1, 32, 48], [1, 1, 16, 24], [1, 1, 8, 12]],
+                "{backbone:?}"
+            );
+            let group = net.encoder_params();
+            let (enc, dec) = match &net {
+                DepthModel::Resnet(n) => (ids(&n.encoder), ids(&n.decoder)),
+                DepthModel::Monovit(n) => (ids(&n.encoder), ids(&n.decoder)),
+            };
+            assert!(!enc.is_empty() && !dec.is_empty());
+            assert!(enc.iter().all(|id| group.matches(id, None)), "{backbone:?}");
+            assert!(!dec.iter().any(|id| group.matches(id, None)), "{backbone:?}");
+        }
+    }
+}
