@@ -19,14 +19,20 @@ fn cli(args: &[&str]) -> (bool, String, String) {
     )
 }
 
+/// The tiny world, made once for all tests of this binary (they run in parallel).
 fn world() -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("eval_cli_world");
-    let d = dir.to_str().expect("utf-8 path");
-    let (ok, _, err) = cli(&[
-        "synth", "--out", d, "--drives", "3", "--frames", "12", "--size", "320x96",
-    ]);
-    assert!(ok, "synth failed: {err}");
-    dir
+    static WORLD: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    WORLD
+        .get_or_init(|| {
+            let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("eval_cli_world");
+            let d = dir.to_str().expect("utf-8 path");
+            let (ok, _, err) = cli(&[
+                "synth", "--out", d, "--drives", "3", "--frames", "12", "--size", "320x96",
+            ]);
+            assert!(ok, "synth failed: {err}");
+            dir
+        })
+        .clone()
 }
 
 /// The numbers of the first Markdown table row after the header separator.
@@ -227,7 +233,7 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
     ]);
     assert!(ok, "eval kitti --report failed: {err}");
     let html = std::fs::read_to_string(report.join("index.html")).expect("index.html");
-    assert!(html.contains("<table>") && html.contains("AbsRel"), "{html}");
+    assert!(html.contains("<table>") && html.contains("Abs Rel"), "{html}");
     assert!(report.join("img_003.png").is_file(), "input | prediction | GT row");
     let plot = dir.join("pose_plot.png");
     let pose_report = dir.join("report_pose");

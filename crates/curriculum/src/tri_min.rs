@@ -267,13 +267,12 @@ impl SourceSet {
     /// whole range, since incremental pose chains through every frame in between; 0 = the target),
     /// and whether to load the stereo image.
     pub fn frames_to_load(&self) -> (Vec<i32>, bool) {
-        let m = self
-            .mono_offsets()
-            .iter()
-            .map(|j| j.abs())
-            .max()
-            .unwrap_or(0);
-        ((-m..=m).collect(), self.has_stereo())
+        // Each side only as far as its own sources reach: the fixed Monodepth2 modes keep the
+        // sources that exist near a sequence end, so the two sides can differ.
+        let offsets = self.mono_offsets();
+        let back = offsets.iter().filter(|&&j| j < 0).map(|j| -j).max().unwrap_or(0);
+        let fwd = offsets.iter().filter(|&&j| j > 0).copied().max().unwrap_or(0);
+        ((-back..=fwd).collect(), self.has_stereo())
     }
 }
 
@@ -430,6 +429,13 @@ mod tests {
         assert_eq!(set.frames_to_load(), ((-4..=4).collect(), false));
         let set = SourceSet::new(tri_min_sources(0), true, Some(IdentityNoise::PerTerm));
         assert_eq!(set.frames_to_load(), (vec![0], true));
+        // Near a sequence end the fixed modes keep one side only.
+        let near_end = SourceSet::new(
+            vec![Source::Mono(-4), Source::Mono(-1), Source::Mono(1), Source::Mono(2)],
+            false,
+            None,
+        );
+        assert_eq!(near_end.frames_to_load(), ((-4..=2).collect(), false));
         let sets = [
             set,
             SourceSet::new(tri_min_sources(5), true, Some(IdentityNoise::PerTerm)),

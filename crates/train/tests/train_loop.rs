@@ -175,20 +175,24 @@ fn monovit_backbone_trains_with_its_own_encoder_learning_rate() {
     cfg.schedule.weight_decay = 0.01;
     // The encoder group's rate is a millionth of the rest: its weights must barely move.
     cfg.schedule.encoder_learning_rate = Some(1e-9);
-    let device = Device::flex().autodiff();
-    device.seed(cfg.run.seed);
-    let init = weights(&train::Networks::init(&cfg.model, &device));
+    cfg.run.checkpoint_every_steps = Some(1);
+
     let summary = train(&cfg, &options(&tmp.path().join("run"))).expect("MonoViT trains");
     assert_eq!(summary.steps, 2);
     assert!(summary.losses.iter().all(|v| v.is_finite()));
     assert_eq!(summary.networks.depth.backbone(), model::Backbone::Monovit);
+    // Step 2's update: the weights after step 1 (its checkpoint) against the final ones.
+    let mut step1 = train::Networks::init(&cfg.model, &Device::flex().autodiff());
+    let ckpt = summary.run_dir.join("checkpoints/step-0000001/networks.bpk");
+    model::weights::load_burnpack(&mut step1, &ckpt, "networks").expect("step-1 checkpoint");
+    let init = weights(&step1);
     let after = weights(&summary.networks);
     let change = |prefix: &str| -> f32 {
         let mut seen = 0;
         let mut max = 0.0f32;
         for ((name, a), (name_b, b)) in init.iter().zip(&after) {
             assert_eq!(name, name_b);
-            if name.starts_with(prefix) {
+            if name.replacen("depth.Monovit.", "depth.", 1).starts_with(prefix) {
                 seen += 1;
                 for (x, y) in a.iter().zip(b) {
                     max = max.max((x - y).abs());
@@ -198,8 +202,9 @@ fn monovit_backbone_trains_with_its_own_encoder_learning_rate() {
         assert!(seen > 0, "no parameter under {prefix}");
         max
     };
-    let enc = change("depth.Monovit.encoder.");
-    let dec = change("depth.Monovit.decoder.");
+    // Parameter names: `depth.[variant.]encoder.…`, `depth.[variant.]decoder.…`, `pose.…`.
+    let enc = change("depth.encoder.");
+    let dec = change("depth.decoder.");
     let pose = change("pose.");
     assert!(enc < 1e-6, "encoder moved by {enc} at lr 1e-9");
     assert!(dec > 1e-4, "decoder moved only {dec} at lr 1e-3");

@@ -38,6 +38,8 @@ fn base_config(h: usize, w: usize, data: Option<&Path>) -> anyhow::Result<TrainC
     c.data.height = h;
     c.data.width = w;
     c.run.batch_size = 1;
+    // The real networks (the default run trains a narrower ResNet).
+    c.model.base_width = 64;
     c.run.checkpoint_every_steps = None;
     c.schedule.max_steps_per_epoch = None;
     Ok(c)
