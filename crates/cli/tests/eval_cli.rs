@@ -211,7 +211,10 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
     let (ok, stdout, err) = cli(&args);
     assert!(ok, "baselines failed: {err}");
     assert!(stdout.contains("stereo = 0.1"), "{stdout}");
-    let lines = std::fs::read_to_string(&train_split).expect("split").lines().count();
+    let lines = std::fs::read_to_string(&train_split)
+        .expect("split")
+        .lines()
+        .count();
     let written = std::fs::read_to_string(&out).expect("baselines written");
     assert_eq!(written.lines().count(), lines);
     for l in written.lines() {
@@ -228,20 +231,44 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
     let report = dir.join("report_kitti");
     let _ = std::fs::remove_dir_all(&report);
     let (ok, _, err) = cli(&[
-        "eval", "kitti", "--weights", WEIGHTS, "--data", &kitti, "--split-file", &test_split,
-        "--report", &s(report.clone()),
+        "eval",
+        "kitti",
+        "--weights",
+        WEIGHTS,
+        "--data",
+        &kitti,
+        "--split-file",
+        &test_split,
+        "--report",
+        &s(report.clone()),
     ]);
     assert!(ok, "eval kitti --report failed: {err}");
     let html = std::fs::read_to_string(report.join("index.html")).expect("index.html");
-    assert!(html.contains("<table>") && html.contains("Abs Rel"), "{html}");
-    assert!(report.join("img_003.png").is_file(), "input | prediction | GT row");
+    assert!(
+        html.contains("<table>") && html.contains("Abs Rel"),
+        "{html}"
+    );
+    assert!(
+        report.join("img_003.png").is_file(),
+        "input | prediction | GT row"
+    );
     let plot = dir.join("pose_plot.png");
     let pose_report = dir.join("report_pose");
     let _ = std::fs::remove_file(&plot);
     let _ = std::fs::remove_dir_all(&pose_report);
     let (ok, _, err) = cli(&[
-        "eval", "pose", "--weights", WEIGHTS, "--data", &s(dir.join("odometry")), "--seq", "9",
-        "--plot", &s(plot.clone()), "--report", &s(pose_report.clone()),
+        "eval",
+        "pose",
+        "--weights",
+        WEIGHTS,
+        "--data",
+        &s(dir.join("odometry")),
+        "--seq",
+        "9",
+        "--plot",
+        &s(plot.clone()),
+        "--report",
+        &s(pose_report.clone()),
     ]);
     assert!(ok, "eval pose --plot failed: {err}");
     let png = image::open(&plot).expect("plot is a PNG");
@@ -269,7 +296,12 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
         let run = dir.join(format!("run_{backbone}"));
         let _ = std::fs::remove_dir_all(&run);
         let (ok, stdout, err) = cli(&[
-            "train", "--config", &s(config), "--out", &s(run.clone()), "--quiet",
+            "train",
+            "--config",
+            &s(config),
+            "--out",
+            &s(run.clone()),
+            "--quiet",
         ]);
         assert!(ok, "{backbone}: train failed: {err}");
         assert!(stdout.contains("AbsRel"), "{stdout}");
@@ -277,17 +309,35 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
             assert!(run.join(f).is_file(), "{backbone}: {f} missing");
         }
         let (ok, out, err) = cli(&[
-            "eval", "kitti", "--weights", &s(run.clone()), "--data", &kitti, "--split-file",
+            "eval",
+            "kitti",
+            "--weights",
+            &s(run.clone()),
+            "--data",
+            &kitti,
+            "--split-file",
             &test_split,
         ]);
         assert!(ok, "{backbone}: eval of the run folder failed: {err}");
-        assert!(first_row_numbers(&out).iter().all(|v| v.is_finite()), "{out}");
+        assert!(
+            first_row_numbers(&out).iter().all(|v| v.is_finite()),
+            "{out}"
+        );
         let out_dir = dir.join(format!("infer_{backbone}"));
         let _ = std::fs::remove_dir_all(&out_dir);
         let (ok, _, err) = cli(&[
-            "infer", "--weights", &s(run.join("depth.bpk")), &image, "--out", &s(out_dir.clone()),
+            "infer",
+            "--weights",
+            &s(run.join("depth.bpk")),
+            &image,
+            "--out",
+            &s(out_dir.clone()),
         ]);
         assert!(ok, "{backbone}: infer with depth.bpk failed: {err}");
-        assert_eq!(std::fs::read_dir(&out_dir).expect("out").count(), 2, "png + npy");
+        assert_eq!(
+            std::fs::read_dir(&out_dir).expect("out").count(),
+            2,
+            "png + npy"
+        );
     }
 }

@@ -270,8 +270,18 @@ impl SourceSet {
         // Each side only as far as its own sources reach: the fixed Monodepth2 modes keep the
         // sources that exist near a sequence end, so the two sides can differ.
         let offsets = self.mono_offsets();
-        let back = offsets.iter().filter(|&&j| j < 0).map(|j| -j).max().unwrap_or(0);
-        let fwd = offsets.iter().filter(|&&j| j > 0).copied().max().unwrap_or(0);
+        let back = offsets
+            .iter()
+            .filter(|&&j| j < 0)
+            .map(|j| -j)
+            .max()
+            .unwrap_or(0);
+        let fwd = offsets
+            .iter()
+            .filter(|&&j| j > 0)
+            .copied()
+            .max()
+            .unwrap_or(0);
         ((-back..=fwd).collect(), self.has_stereo())
     }
 }
@@ -431,7 +441,12 @@ mod tests {
         assert_eq!(set.frames_to_load(), (vec![0], true));
         // Near a sequence end the fixed modes keep one side only.
         let near_end = SourceSet::new(
-            vec![Source::Mono(-4), Source::Mono(-1), Source::Mono(1), Source::Mono(2)],
+            vec![
+                Source::Mono(-4),
+                Source::Mono(-1),
+                Source::Mono(1),
+                Source::Mono(2),
+            ],
             false,
             None,
         );

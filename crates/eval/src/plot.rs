@@ -128,7 +128,11 @@ impl Plot {
             }
             if s.marker > 0 {
                 let m = i64::from(s.marker);
-                for &(x, y) in s.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()) {
+                for &(x, y) in s
+                    .points
+                    .iter()
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                {
                     let (px, py) = to_px(x, y);
                     for dy in -m..=m {
                         for dx in -m..=m {

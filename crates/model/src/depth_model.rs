@@ -123,7 +123,11 @@ impl DepthModel {
             .any(|k| k.starts_with("patch_embed_stages.") || k.starts_with("mhca_stages."));
         if is_monovit {
             let mut net = MonovitDepthNet::init(false, device);
-            crate::monovit::weights::load_monovit_folder(&mut net.encoder, &mut net.decoder, folder)?;
+            crate::monovit::weights::load_monovit_folder(
+                &mut net.encoder,
+                &mut net.decoder,
+                folder,
+            )?;
             Ok(Self::Monovit(net))
         } else {
             Ok(Self::Resnet(weights::load_md2_depth(folder, device)?))
@@ -160,7 +164,12 @@ mod tests {
             let shapes: Vec<[usize; 4]> = disps.iter().map(|d| d.dims()).collect();
             assert_eq!(
                 shapes,
-                vec![[1, 1, 64, 96], [1, 1, 32, 48], [1, 1, 16, 24], [1, 1, 8, 12]],
+                vec![
+                    [1, 1, 64, 96],
+                    [1, 1, 32, 48],
+                    [1, 1, 16, 24],
+                    [1, 1, 8, 12]
+                ],
                 "{backbone:?}"
             );
             let group = net.encoder_params();
@@ -170,7 +179,10 @@ mod tests {
             };
             assert!(!enc.is_empty() && !dec.is_empty());
             assert!(enc.iter().all(|id| group.matches(id, None)), "{backbone:?}");
-            assert!(!dec.iter().any(|id| group.matches(id, None)), "{backbone:?}");
+            assert!(
+                !dec.iter().any(|id| group.matches(id, None)),
+                "{backbone:?}"
+            );
         }
     }
 }

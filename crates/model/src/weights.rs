@@ -463,7 +463,9 @@ pub fn identify_pth(path: &Path, device: &Device) -> Result<Option<String>> {
         return Ok(None);
     }
     let keys: Vec<String> = read_pth(path)?.keys();
-    let nested = keys.iter().any(|k| k.starts_with("model.patch_embed_stages."));
+    let nested = keys
+        .iter()
+        .any(|k| k.starts_with("model.patch_embed_stages."));
     if nested || keys.iter().any(|k| k.starts_with("patch_embed_stages.")) {
         let mut enc = crate::monovit::MpvitConfig::small().init(device);
         let fits = if nested {

@@ -14,10 +14,10 @@ use burn::module::Module;
 use burn::prelude::*;
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot};
 use burn::tensor::TensorData;
+use model::WeightsError;
 use model::monovit::weights::{
     load_monovit_decoder, load_monovit_encoder, load_mpvit_imagenet, module_path,
 };
-use model::WeightsError;
 use model::monovit::{HrDecoderConfig, MpvitConfig};
 
 /// Parity tolerance: absolute plus relative.

@@ -183,7 +183,9 @@ fn monovit_backbone_trains_with_its_own_encoder_learning_rate() {
     assert_eq!(summary.networks.depth.backbone(), model::Backbone::Monovit);
     // Step 2's update: the weights after step 1 (its checkpoint) against the final ones.
     let mut step1 = train::Networks::init(&cfg.model, &Device::flex().autodiff());
-    let ckpt = summary.run_dir.join("checkpoints/step-0000001/networks.bpk");
+    let ckpt = summary
+        .run_dir
+        .join("checkpoints/step-0000001/networks.bpk");
     model::weights::load_burnpack(&mut step1, &ckpt, "networks").expect("step-1 checkpoint");
     let init = weights(&step1);
     let after = weights(&summary.networks);
@@ -192,7 +194,10 @@ fn monovit_backbone_trains_with_its_own_encoder_learning_rate() {
         let mut max = 0.0f32;
         for ((name, a), (name_b, b)) in init.iter().zip(&after) {
             assert_eq!(name, name_b);
-            if name.replacen("depth.Monovit.", "depth.", 1).starts_with(prefix) {
+            if name
+                .replacen("depth.Monovit.", "depth.", 1)
+                .starts_with(prefix)
+            {
                 seen += 1;
                 for (x, y) in a.iter().zip(b) {
                     max = max.max((x - y).abs());

@@ -92,8 +92,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             side: side(l.side),
         })
         .collect();
-    let path_of =
-        |k: &FrameKey, frame: u32| kitti.image_path(&k.folder, frame, data_side(k.side));
+    let path_of = |k: &FrameKey, frame: u32| kitti.image_path(&k.folder, frame, data_side(k.side));
     for k in &keys {
         let p = path_of(k, k.frame);
         if !p.is_file() {

@@ -14,9 +14,9 @@ use crate::backend::Backend;
 const PYTORCH_DEPTH_NET_MS: [(usize, usize, f64, f64); 2] =
     [(192, 640, 108.0, 329.0), (96, 320, 32.0, 98.0)];
 
-/// MonoViT forward at 1x3x192x640 in PyTorch, when measured on this machine (see
-/// [`Backbone::pytorch_ms`]); `None` prints "not measured".
-const PYTORCH_MONOVIT_FWD_MS: Option<f64> = None;
+/// MonoViT forward at 1x3x192x640 in PyTorch 2.15 on this machine's CPU (2 threads, eval):
+/// `make_monovit_fixtures.py --bench`, median of 8 runs, measured 2026-12-16 on an idle machine.
+const PYTORCH_MONOVIT_FWD_MS: Option<f64> = Some(358.0);
 
 /// What to measure.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -129,7 +129,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             for b in backends {
                 for (h, w, pt_fwd, pt_fb) in args.backbone.pytorch_ms() {
                     let (fwd, fb) = forward_depth_net(b, h, w, &args)?;
-                    let ms = |v: Option<f64>| v.map_or("not measured".into(), |v| format!("{v:.0}"));
+                    let ms =
+                        |v: Option<f64>| v.map_or("not measured".into(), |v| format!("{v:.0}"));
                     println!(
                         "| {} | 1x3x{h}x{w} | {fwd:.0} | {fb:.0} | {} / {} |",
                         b.name(),

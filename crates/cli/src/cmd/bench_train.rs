@@ -60,7 +60,12 @@ fn md2_mono(h: usize, w: usize, data: Option<&Path>) -> anyhow::Result<TrainConf
     Ok(c)
 }
 
-fn boosting(h: usize, w: usize, data: Option<&Path>, scratch: &Path) -> anyhow::Result<TrainConfig> {
+fn boosting(
+    h: usize,
+    w: usize,
+    data: Option<&Path>,
+    scratch: &Path,
+) -> anyhow::Result<TrainConfig> {
     let mut c = base_config(h, w, data)?;
     c.name = format!("bench-bbd-boost-k{BOOST_K}-{h}x{w}");
     c.method.random_cap = false;
@@ -89,7 +94,9 @@ fn step_times(metrics: &Path, warmup: usize, only_k: Option<usize>) -> anyhow::R
             continue;
         }
         if let Some(k) = only_k {
-            let hist = v["k_histogram"].as_array().context("step without k_histogram")?;
+            let hist = v["k_histogram"]
+                .as_array()
+                .context("step without k_histogram")?;
             if hist.get(k).and_then(serde_json::Value::as_u64) != Some(1) {
                 continue;
             }
@@ -105,11 +112,15 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Runs the training-step benchmark on each backend.
-pub fn run(backends: &[Backend], warmup: usize, reps: usize, data: Option<&Path>) -> anyhow::Result<()> {
+pub fn run(
+    backends: &[Backend],
+    warmup: usize,
+    reps: usize,
+    data: Option<&Path>,
+) -> anyhow::Result<()> {
     let scratch: PathBuf =
         std::env::temp_dir().join(format!("baseboost-bench-train-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch)
-        .with_context(|| format!("creating {}", scratch.display()))?;
+    std::fs::create_dir_all(&scratch).with_context(|| format!("creating {}", scratch.display()))?;
     let mut cases = Vec::new();
     for (h, w, pt) in PYTORCH_MD2_STEP_MS {
         cases.push(Case {
@@ -133,7 +144,12 @@ pub fn run(backends: &[Backend], warmup: usize, reps: usize, data: Option<&Path>
         for case in &cases {
             let run_dir = scratch.join(format!("{}-{}", b.name(), case.config.name));
             // The k = 7 case skips samples near the sequence ends; run more steps to time `reps`.
-            let steps = warmup + if case.only_k.is_some() { 2 * reps } else { reps };
+            let steps = warmup
+                + if case.only_k.is_some() {
+                    2 * reps
+                } else {
+                    reps
+                };
             let opts = train::TrainOptions {
                 run_dir: run_dir.clone(),
                 resume: false,
@@ -142,7 +158,8 @@ pub fn run(backends: &[Backend], warmup: usize, reps: usize, data: Option<&Path>
                 progress: false,
                 validate: false,
             };
-            train::train(&case.config, &opts).with_context(|| format!("bench case {}", case.name))?;
+            train::train(&case.config, &opts)
+                .with_context(|| format!("bench case {}", case.name))?;
             let times = step_times(&run_dir.join("metrics.jsonl"), warmup, case.only_k)?;
             if times.is_empty() {
                 bail!("{}: no step qualified for timing", case.name);
@@ -153,7 +170,8 @@ pub fn run(backends: &[Backend], warmup: usize, reps: usize, data: Option<&Path>
                 case.name,
                 times.len(),
                 median(times),
-                case.pytorch_ms.map_or("not measured".into(), |v| format!("{v:.0}"))
+                case.pytorch_ms
+                    .map_or("not measured".into(), |v| format!("{v:.0}"))
             );
         }
     }

@@ -259,9 +259,9 @@ impl DepthPredictor {
                     .base_width
                     .or(config.as_ref().map(|c| c.model.base_width))
                     .unwrap_or(DEFAULT_BASE_WIDTH);
-                let backbone = config
-                    .as_ref()
-                    .map_or(Backbone::Resnet18, |c| train::networks::backbone(c.model.backbone));
+                let backbone = config.as_ref().map_or(Backbone::Resnet18, |c| {
+                    train::networks::backbone(c.model.backbone)
+                });
                 let mut net = DepthModel::init(backbone, base, &device);
                 model::weights::load_burnpack(&mut net, &file, "depth network")?;
                 (net, config.map(|c| (c.data.width, c.data.height)))
@@ -506,7 +506,10 @@ fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
 }
 
 /// Loads the pose network of `w` and the depth network's input size.
-pub(crate) fn load_pose(w: &WeightsArgs, device: &Device) -> anyhow::Result<(PoseNet, (usize, usize))> {
+pub(crate) fn load_pose(
+    w: &WeightsArgs,
+    device: &Device,
+) -> anyhow::Result<(PoseNet, (usize, usize))> {
     let (net, stored) = match layout(w)? {
         WeightsLayout::Md2(dir) => (
             model::weights::load_md2_pose(&dir, device)?,
@@ -650,7 +653,8 @@ struct Example {
 }
 
 fn open_report(dir: Option<&Path>, title: &str) -> anyhow::Result<Option<report::HtmlReport>> {
-    dir.map(|d| report::HtmlReport::create(d, title)).transpose()
+    dir.map(|d| report::HtmlReport::create(d, title))
+        .transpose()
 }
 
 fn finish_depth_report(

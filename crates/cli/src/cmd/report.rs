@@ -52,9 +52,7 @@ pub(crate) fn markdown_to_html(md: &str) -> String {
             let mut header = true;
             while i < lines.len() && lines[i].trim().starts_with('|') {
                 let row = lines[i].trim();
-                let is_rule = row
-                    .chars()
-                    .all(|c| matches!(c, '|' | '-' | ':' | ' '));
+                let is_rule = row.chars().all(|c| matches!(c, '|' | '-' | ':' | ' '));
                 if !is_rule {
                     let tag = if header { "th" } else { "td" };
                     out.push_str("<tr>");
@@ -96,7 +94,11 @@ pub(crate) fn rgb8_to_image(rgb: &Rgb8) -> anyhow::Result<image::RgbImage> {
 /// Ground-truth depth coloured like a prediction (as disparity `1/d`; pixels without ground
 /// truth stay black).
 pub(crate) fn colorize_gt(gt: &DepthMap) -> anyhow::Result<image::RgbImage> {
-    let valid: Vec<f32> = gt.data.iter().map(|&d| if d > 0.0 { 1.0 / d } else { 0.0 }).collect();
+    let valid: Vec<f32> = gt
+        .data
+        .iter()
+        .map(|&d| if d > 0.0 { 1.0 / d } else { 0.0 })
+        .collect();
     let mut img = colorize(&DepthMap::new("gt disparity", gt.width, gt.height, valid)?);
     for (p, &d) in img.pixels_mut().zip(&gt.data) {
         if d <= 0.0 {
@@ -111,7 +113,10 @@ impl HtmlReport {
     pub(crate) fn create(dir: &Path, title: &str) -> anyhow::Result<Self> {
         let index = dir.join("index.html");
         if index.exists() {
-            bail!("{}: a report is already there; not overwriting", index.display());
+            bail!(
+                "{}: a report is already there; not overwriting",
+                index.display()
+            );
         }
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         Ok(Self {
@@ -161,7 +166,11 @@ impl HtmlReport {
         caption: &str,
         images: &[(&str, &image::RgbImage)],
     ) -> anyhow::Result<()> {
-        let _ = writeln!(self.body, "<p class=\"row\">{}</p><div class=\"row\">", escape(caption));
+        let _ = writeln!(
+            self.body,
+            "<p class=\"row\">{}</p><div class=\"row\">",
+            escape(caption)
+        );
         for (label, img) in images {
             let name = self.save(img)?;
             let _ = writeln!(

@@ -33,6 +33,4 @@ pub const ADAMW_WEIGHT_DECAY: f64 = 0.01;
 
 pub use hr_decoder::{HrDecoderConfig, HrDepthDecoder};
 pub use mpvit::{MonovitEncoder, MpvitConfig};
-pub use weights::{
-    load_monovit_decoder, load_monovit_encoder, load_mpvit_imagenet,
-};
+pub use weights::{load_monovit_decoder, load_monovit_encoder, load_mpvit_imagenet};

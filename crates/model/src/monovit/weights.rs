@@ -27,8 +27,8 @@ use burn::store::{
 };
 
 use super::hr_decoder::HrDepthDecoder;
-use crate::weights::{WeightsError, must_exist};
 use super::mpvit::MonovitEncoder;
+use crate::weights::{WeightsError, must_exist};
 
 /// Remaps of encoder keys (`encoder.pth`, `mpvit_small.pth`), applied in order.
 pub const ENCODER_REMAP: [(&str, &str); 2] = [
