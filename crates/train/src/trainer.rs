@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+use burn::module::ParamGroup;
 use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
 use burn::optim::{AdamConfig, AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
@@ -163,12 +164,16 @@ fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
 
 /// The step's learning rates: `lr` for every parameter, and when the config gives the encoder
 /// its own rate (MonoViT: 5e-5 beside 1e-4), that rate times the same schedule factor for the
-/// depth encoder's parameters.
-fn learning_rates(config: &TrainConfig, nets: &Networks, lr: f64) -> ModuleLearningRate {
+/// parameters of `encoder` (the depth encoder's group, built once per run).
+fn learning_rates(
+    config: &TrainConfig,
+    encoder: Option<&ParamGroup>,
+    lr: f64,
+) -> ModuleLearningRate {
     let mut sched = ModuleLrScheduler::new(lr);
-    if let Some(enc) = config.schedule.encoder_learning_rate {
+    if let (Some(enc), Some(group)) = (config.schedule.encoder_learning_rate, encoder) {
         let factor = lr / config.schedule.learning_rate;
-        sched = sched.with_group(nets.depth.encoder_params(), enc * factor);
+        sched = sched.with_group(group.clone(), enc * factor);
     }
     sched.step()
 }
@@ -243,6 +248,11 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         pos = p;
         tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "resumed");
     }
+    // Parameter ids survive optimiser steps, so the encoder's group is built once.
+    let encoder_group = config
+        .schedule
+        .encoder_learning_rate
+        .map(|_| nets.depth.encoder_params());
     let mut log = MetricsLog::open(&opts.run_dir)?;
     let warper = InverseWarp::new(h, w, device)?;
     let full_batches = dataset.len() / config.run.batch_size;
@@ -339,7 +349,7 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 });
             }
             let grads = GradientsParams::from_grads(out.total.backward(), &nets);
-            let lrs = learning_rates(config, &nets, epoch_plan.lr);
+            let lrs = learning_rates(config, encoder_group.as_ref(), epoch_plan.lr);
             nets = optim.step(lrs, nets, grads);
             pos = Position {
                 epoch,

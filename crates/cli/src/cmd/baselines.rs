@@ -6,15 +6,13 @@
 use std::path::PathBuf;
 
 use anyhow::{Context as _, bail};
-use burn::prelude::*;
-use burn::tensor::TensorData;
 use curriculum::baselines::{Baselines, FrameKey, Side, baseline_pairs};
 use data::Rgb8;
 use data::kitti_raw::KittiRaw;
 use data::split::read_split;
 
 use crate::backend::Backend;
-use crate::cmd::eval::{WeightsArgs, load_pose, progress};
+use crate::cmd::eval::{WeightsArgs, load_pose, progress, stack_images};
 
 /// Arguments of `cli baselines`.
 #[derive(clap::Args, Debug)]
@@ -43,15 +41,6 @@ pub struct Args {
     /// Backend to run on.
     #[arg(long, value_enum, default_value = "flex")]
     pub backend: Backend,
-}
-
-fn stack(images: &[data::Image], device: &Device) -> Tensor<4> {
-    let (w, h) = (images[0].width, images[0].height);
-    let mut buf = Vec::with_capacity(images.len() * 3 * w * h);
-    for im in images {
-        buf.extend_from_slice(&im.data);
-    }
-    Tensor::<4>::from_data(TensorData::new(buf, [images.len(), 3, h, w]), device)
 }
 
 /// Runs `cli baselines`.
@@ -114,7 +103,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             earlier.push(load(&p.key, p.earlier)?);
             later.push(load(&p.key, p.later)?);
         }
-        let (_, t) = net.forward_pair(stack(&earlier, &device), stack(&later, &device));
+        let (earlier, later): (Vec<&data::Image>, Vec<&data::Image>) =
+            (earlier.iter().collect(), later.iter().collect());
+        let (_, t) = net.forward_pair(
+            stack_images(&earlier, &device),
+            stack_images(&later, &device),
+        );
         let v = t
             .into_data()
             .try_to_vec::<f32>()

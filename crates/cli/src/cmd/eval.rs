@@ -533,6 +533,19 @@ pub(crate) fn load_pose(
     Ok((net, checked_size(w, stored)?))
 }
 
+/// Network-size images as one batch.
+///
+/// # Shapes
+/// `N` images `[3, H, W]` (all the same size) -> `[N, 3, H, W]`.
+pub(crate) fn stack_images(images: &[&Image], device: &Device) -> Tensor<4> {
+    let (w, h) = (images[0].width, images[0].height);
+    let mut buf = Vec::with_capacity(images.len() * 3 * w * h);
+    for im in images {
+        buf.extend_from_slice(&im.data);
+    }
+    Tensor::<4>::from_data(TensorData::new(buf, [images.len(), 3, h, w]), device)
+}
+
 /// `P(i → j)` for frame `i` and each later frame `js` (Monodepth2 `evaluate_pose.py`: the pair in
 /// temporal order, `transformation_from_parameters` of the first output).
 fn pair_poses(
@@ -541,17 +554,9 @@ fn pair_poses(
     later: &[&Image],
     device: &Device,
 ) -> anyhow::Result<Vec<eval::Pose>> {
-    let (w, h) = (first.width, first.height);
     let n = later.len();
-    let stack = |imgs: Vec<&Image>| {
-        let mut buf = Vec::with_capacity(n * 3 * w * h);
-        for im in imgs {
-            buf.extend_from_slice(&im.data);
-        }
-        Tensor::<4>::from_data(TensorData::new(buf, [n, 3, h, w]), device)
-    };
-    let a = stack(vec![first; n]);
-    let b = stack(later.to_vec());
+    let a = stack_images(&vec![first; n], device);
+    let b = stack_images(later, device);
     let (axisangle, translation) = net.forward_pair(a, b);
     let m = losses::geometry::transformation_from_parameters(axisangle, translation, false)?;
     let v = m
