@@ -10,8 +10,8 @@
 //! | `Project3D` | [`Project3D`] | `project.rs` |
 //! | inverse warping (Eq. 1-2) | [`inverse_warp`], [`InverseWarp`], [`sample_bilinear_border`] | `warp.rs` |
 //! | disparity upsampling (bilinear, `align_corners = false`) | [`upsample_bilinear`] | `upsample.rs` |
-//! | SSIM | [`ssim()`] | `ssim.rs` |
-//! | photometric error `pe` (Eq. 3) | [`photometric_error`] | `photometric.rs` |
+//! | SSIM | [`ssim()`], [`SsimTarget`] | `ssim.rs` |
+//! | photometric error `pe` (Eq. 3) | [`photometric_error`], [`PhotometricTarget`] | `photometric.rs` |
 //! | per-pixel minimum, auto-masking, tri-minimization stack (Eq. 5) | [`CandidateStack`], [`min_over_candidates`], [`CandidateMask`] | `min_reprojection.rs` |
 //! | identity-loss noise `1e-5·N(0,1)` | [`IdentityNoise`], [`NoiseSharing`] | `identity_noise.rs` |
 //! | edge-aware smoothness (Eq. 4) | [`smooth_loss`], [`edge_aware_smoothness`] | `smoothness.rs` |
@@ -83,9 +83,9 @@ pub use min_reprojection::{
     CandidateKind, CandidateMask, CandidateMin, CandidateStack, MinReprojection,
     min_over_candidates,
 };
-pub use photometric::{SSIM_WEIGHT, photometric_error};
+pub use photometric::{PhotometricTarget, SSIM_WEIGHT, photometric_error};
 pub use project::Project3D;
 pub use smoothness::{DISPARITY_SMOOTHNESS, edge_aware_smoothness, smooth_loss};
-pub use ssim::ssim;
+pub use ssim::{SsimTarget, ssim};
 pub use upsample::upsample_bilinear;
 pub use warp::{InverseWarp, inverse_warp, sample_bilinear_border};

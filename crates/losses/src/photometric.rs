@@ -4,14 +4,44 @@
 use burn::prelude::*;
 
 use crate::error::{Result, check_shape};
-use crate::ssim::ssim;
+use crate::ssim::SsimTarget;
 
 /// Weight `α` of the SSIM term (the L1 term gets `1 − α`).
 pub const SSIM_WEIGHT: f64 = 0.85;
 
+/// A target image prepared for many photometric comparisons: its SSIM statistics are pooled once
+/// (see [`SsimTarget`]), which is what the per-pixel minimum over up to 18 candidates needs.
+#[derive(Debug, Clone)]
+pub struct PhotometricTarget {
+    ssim: SsimTarget,
+}
+
+impl PhotometricTarget {
+    /// Prepares `target`.
+    ///
+    /// # Shapes
+    /// `target`: `[B, C, H, W]` (`H, W ≥ 2`).
+    pub fn new(target: Tensor<4>) -> Result<Self> {
+        Ok(Self {
+            ssim: SsimTarget::new(target)?,
+        })
+    }
+
+    /// `pe(pred, target)`; see [`photometric_error`].
+    ///
+    /// # Shapes
+    /// `pred`: `[B, C, H, W]` (the target's shape) -> `[B, 1, H, W]`.
+    pub fn error(&self, pred: Tensor<4>) -> Result<Tensor<4>> {
+        let s = self.ssim.dissimilarity(pred.clone())?.mean_dim(1); // [B, 1, H, W]
+        let l1 = (pred - self.ssim.image().clone()).abs().mean_dim(1); // [B, 1, H, W]
+        Ok(s * SSIM_WEIGHT + l1 * (1.0 - SSIM_WEIGHT))
+    }
+}
+
 /// Per-pixel photometric error between a reconstruction and the target:
-/// `0.85 · mean_c ssim(pred, target) + 0.15 · mean_c |pred − target|`, where [`ssim`] already
-/// returns `(1 − SSIM) / 2`.
+/// `0.85 · mean_c ssim(pred, target) + 0.15 · mean_c |pred − target|`, where [`ssim`](crate::ssim())
+/// already returns `(1 − SSIM) / 2`. The target gets no gradient. Comparing several
+/// reconstructions with one target is cheaper through [`PhotometricTarget`].
 ///
 /// # Shapes
 /// `pred`: `[B, C, H, W]`, `target`: `[B, C, H, W]` -> `[B, 1, H, W]`.
@@ -24,7 +54,5 @@ pub fn photometric_error(pred: Tensor<4>, target: Tensor<4>) -> Result<Tensor<4>
         &dims.map(Some),
         &format!("{dims:?} (the shape of `pred`)"),
     )?;
-    let l1 = (pred.clone() - target.clone()).abs().mean_dim(1); // [B, 1, H, W]
-    let s = ssim(pred, target)?.mean_dim(1); // [B, 1, H, W]
-    Ok(s * SSIM_WEIGHT + l1 * (1.0 - SSIM_WEIGHT))
+    PhotometricTarget::new(target)?.error(pred)
 }

@@ -40,54 +40,111 @@ fn mean_filter3(p: Tensor<4>) -> Tensor<4> {
     (rows.clone().narrow(2, 0, h) + rows.clone().narrow(2, 1, h) + rows.narrow(2, 2, h)) / 9.0
 }
 
-/// Per-pixel SSIM dissimilarity `clamp((1 − SSIM(x, y)) / 2, 0, 1)` over 3x3 windows; 0 where the
-/// images agree. Images are expected in `[0, 1]`.
-///
-/// The five local statistics are pooled in one pass (one padding, one mean filter).
-///
-/// # Shapes
-/// `x`: `[B, C, H, W]`, `y`: `[B, C, H, W]` (`H, W ≥ 2`) -> `[B, C, H, W]`.
-pub fn ssim(x: Tensor<4>, y: Tensor<4>) -> Result<Tensor<4>> {
-    let op = "ssim";
-    let dims = x.dims();
-    let [b, c, h, w] = dims;
-    check_shape(
-        op,
-        "y",
-        &y.dims(),
-        &dims.map(Some),
-        &format!("{dims:?} (the shape of `x`)"),
-    )?;
+/// The target's half of SSIM, computed once and shared by every reconstruction compared with the
+/// same target (Monodepth2 recomputes it per source): the target's padded image and its local mean
+/// and variance. The target never needs a gradient, so this also keeps two of the five pooled
+/// statistics out of the backward pass.
+#[derive(Debug, Clone)]
+pub struct SsimTarget {
+    /// The target image, `[B, C, H, W]`.
+    y: Tensor<4>,
+    /// `μ_y`, `[B, C, H, W]`.
+    mu_y: Tensor<4>,
+    /// `μ_y² + C1`, `[B, C, H, W]`.
+    mean_term: Tensor<4>,
+    /// `σ_y² + C2`, `[B, C, H, W]`.
+    var_term: Tensor<4>,
+}
+
+impl SsimTarget {
+    /// Pools the target's statistics.
+    ///
+    /// # Shapes
+    /// `y`: `[B, C, H, W]` (`H, W ≥ 2`).
+    pub fn new(y: Tensor<4>) -> Result<Self> {
+        let [_, c, h, w] = y.dims();
+        check_size(h, w)?;
+        let y = y.detach();
+        let pooled = mean_filter3(reflection_pad1(Tensor::cat(
+            vec![y.clone(), y.clone() * y.clone()],
+            1,
+        ))); // [B, 2C, H, W]
+        let mu_y = pooled.clone().narrow(1, 0, c);
+        let mu_yy = mu_y.clone() * mu_y.clone();
+        let var_term = pooled.narrow(1, c, c) - mu_yy.clone() + SSIM_C2;
+        Ok(Self {
+            y,
+            mean_term: mu_yy + SSIM_C1,
+            mu_y,
+            var_term,
+        })
+    }
+
+    /// The target image, `[B, C, H, W]`.
+    pub fn image(&self) -> &Tensor<4> {
+        &self.y
+    }
+
+    /// Per-pixel SSIM dissimilarity of `x` against this target; see [`ssim`].
+    ///
+    /// # Shapes
+    /// `x`: `[B, C, H, W]` (the target's shape) -> `[B, C, H, W]`.
+    pub fn dissimilarity(&self, x: Tensor<4>) -> Result<Tensor<4>> {
+        let dims = self.y.dims();
+        let c = dims[1];
+        check_shape(
+            "ssim",
+            "x",
+            &x.dims(),
+            &dims.map(Some),
+            &format!("{dims:?} (the shape of the target)"),
+        )?;
+        // x's three statistics in one pass (one padding, one mean filter).
+        let stack = Tensor::cat(
+            vec![x.clone(), x.clone() * x.clone(), x * self.y.clone()],
+            1,
+        ); // [B, 3C, H, W]
+        let pooled = mean_filter3(reflection_pad1(stack)); // [B, 3C, H, W]
+        let part = |i: usize| pooled.clone().narrow(1, i * c, c);
+        let mu_x = part(0);
+        let mu_xx = mu_x.clone() * mu_x.clone();
+        let mu_xy = mu_x * self.mu_y.clone();
+        let sigma_x = part(1) - mu_xx.clone();
+        let sigma_xy = part(2) - mu_xy.clone();
+        let n = (mu_xy * 2.0 + SSIM_C1) * (sigma_xy * 2.0 + SSIM_C2);
+        let d = (mu_xx + self.mean_term.clone()) * (sigma_x + self.var_term.clone());
+        let out = ((n / d).neg() + 1.0) / 2.0;
+        Ok(out.clamp(0.0, 1.0))
+    }
+}
+
+fn check_size(h: usize, w: usize) -> Result<()> {
     if h < 2 || w < 2 {
         return Err(LossError::Value {
-            op,
+            op: "ssim",
             arg: "x (height/width)",
             value: h.min(w) as f64,
             reason: "must be at least 2 for the reflection padding",
         });
     }
-    let stack = Tensor::cat(
-        vec![
-            x.clone(),
-            y.clone(),
-            x.clone() * x.clone(),
-            y.clone() * y.clone(),
-            x * y,
-        ],
-        1,
-    ); // [B, 5C, H, W]
-    let pooled = mean_filter3(reflection_pad1(stack)); // [B, 5C, H, W]
-    let part = |i: usize| pooled.clone().narrow(1, i * c, c);
-    let (mu_x, mu_y) = (part(0), part(1));
-    let mu_xx = mu_x.clone() * mu_x.clone();
-    let mu_yy = mu_y.clone() * mu_y.clone();
-    let mu_xy = mu_x * mu_y;
-    let sigma_x = part(2) - mu_xx.clone();
-    let sigma_y = part(3) - mu_yy.clone();
-    let sigma_xy = part(4) - mu_xy.clone();
-    let n = (mu_xy * 2.0 + SSIM_C1) * (sigma_xy * 2.0 + SSIM_C2);
-    let d = (mu_xx + mu_yy + SSIM_C1) * (sigma_x + sigma_y + SSIM_C2);
-    let out = ((n / d).neg() + 1.0) / 2.0;
-    debug_assert_eq!(out.dims(), [b, c, h, w]);
-    Ok(out.clamp(0.0, 1.0))
+    Ok(())
+}
+
+/// Per-pixel SSIM dissimilarity `clamp((1 − SSIM(x, y)) / 2, 0, 1)` over 3x3 windows; 0 where the
+/// images agree. Images are expected in `[0, 1]`. `y` is treated as the target: no gradient flows
+/// into it (as in training, where the target is data). To compare many images with one target,
+/// build an [`SsimTarget`] once.
+///
+/// # Shapes
+/// `x`: `[B, C, H, W]`, `y`: `[B, C, H, W]` (`H, W ≥ 2`) -> `[B, C, H, W]`.
+pub fn ssim(x: Tensor<4>, y: Tensor<4>) -> Result<Tensor<4>> {
+    let dims = x.dims();
+    check_shape(
+        "ssim",
+        "y",
+        &y.dims(),
+        &dims.map(Some),
+        &format!("{dims:?} (the shape of `x`)"),
+    )?;
+    SsimTarget::new(y)?.dissimilarity(x)
 }

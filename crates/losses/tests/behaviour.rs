@@ -8,9 +8,10 @@ use burn::prelude::*;
 use common::{Fixture, assert_close, values};
 use losses::{
     BackprojectDepth, CandidateKind, CandidateMask, CandidateStack, IDENTITY_NOISE_STD,
-    IdentityNoise, LossError, NoiseSharing, POSE_ERROR_ALPHA, Project3D, compose, error_induced,
-    intrinsics_inverse, inverse_warp, invert_rigid, min_over_candidates, pinhole_intrinsics,
-    smooth_loss, ssim, transformation_from_parameters, upsample_bilinear,
+    IdentityNoise, LossError, NoiseSharing, POSE_ERROR_ALPHA, PhotometricTarget, Project3D,
+    compose, error_induced, intrinsics_inverse, inverse_warp, invert_rigid, min_over_candidates,
+    photometric_error, pinhole_intrinsics, smooth_loss, ssim, transformation_from_parameters,
+    upsample_bilinear,
 };
 
 fn dev() -> Device {
@@ -121,6 +122,45 @@ fn ssim_of_identical_images_is_zero_and_smoothness_of_constant_disparity_is_zero
     );
     let disp = Tensor::<4>::ones([1, 1, 6, 9], &dev) * 0.3;
     assert!(values(smooth_loss(disp, x).unwrap())[0].abs() < 1e-7);
+}
+
+#[test]
+fn one_photometric_target_serves_many_reconstructions_and_gets_no_gradient() {
+    let dev = Device::flex().autodiff();
+    // Deterministic images in [0, 1] that differ per seed.
+    let rand = |seed: u64| {
+        let v: Vec<f32> = (0..2 * 3 * 5 * 8)
+            .map(|i| ((i as f32 * 0.37 + seed as f32 * 1.3).sin() + 1.0) / 2.0)
+            .collect();
+        Tensor::<4>::from_data(burn::tensor::TensorData::new(v, [2, 3, 5, 8]), &dev)
+    };
+    let y = rand(1).require_grad();
+    let target = PhotometricTarget::new(y.clone()).unwrap();
+    let xs: Vec<Tensor<4>> = (2..5).map(|seed| rand(seed).require_grad()).collect();
+    let mut total = None;
+    for x in &xs {
+        let shared = target.error(x.clone()).unwrap();
+        let fresh = photometric_error(x.clone(), y.clone()).unwrap();
+        // Same operations in the same order: equal to the last bit.
+        assert_eq!(values(shared.clone()), values(fresh));
+        let m = shared.mean();
+        total = Some(total.map_or(m.clone(), |t: Tensor<1>| t + m));
+    }
+    // One backward for all comparisons, as in a training step (burn keeps no graph across two).
+    let grads = total.expect("three terms").backward();
+    for x in &xs {
+        assert!(
+            x.grad(&grads).is_some(),
+            "each reconstruction gets a gradient"
+        );
+    }
+    assert!(y.grad(&grads).is_none(), "the target is data: no gradient");
+    // A reconstruction of another shape is refused with the target's shape in the message.
+    let err = target
+        .error(Tensor::<4>::zeros([2, 3, 5, 7], &dev))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("[2, 3, 5, 8]"), "{err}");
 }
 
 #[test]

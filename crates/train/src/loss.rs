@@ -6,7 +6,7 @@
 use burn::prelude::*;
 use curriculum::CandidateKind as Planned;
 use losses::{
-    CandidateKind, CandidateStack, IdentityNoise, InverseWarp, NoiseSharing, photometric_error,
+    CandidateKind, CandidateStack, IdentityNoise, InverseWarp, NoiseSharing, PhotometricTarget,
     smooth_loss, upsample_bilinear,
 };
 
@@ -69,11 +69,12 @@ pub fn batch_loss(
     settings: &LossSettings,
 ) -> Result<LossOutput> {
     let [_, _, h, w] = batch.target[0].dims();
-    let target = batch.target[0].clone();
+    // The target's SSIM statistics are pooled once for every candidate of every scale.
+    let target = PhotometricTarget::new(batch.target[0].clone())?;
     // Identity terms do not depend on depth: one map per slot, shared by all scales.
     let identity: Vec<(Tensor<4>, Vec<bool>)> = (0..batch.slots.len())
         .map(|slot| {
-            let pe = photometric_error(batch.slots[slot].clone(), target.clone())?;
+            let pe = target.error(batch.slots[slot].clone())?;
             Ok((pe, planned(batch, Planned::Identity, slot)))
         })
         .collect::<Result<_>>()?;
@@ -106,11 +107,7 @@ pub fn batch_loss(
                     poses.reprojection[slot].clone(),
                     batch.k.clone(),
                 )?;
-                stack.push(
-                    CandidateKind::Reprojection,
-                    photometric_error(warped, target.clone())?,
-                    &valid,
-                )?;
+                stack.push(CandidateKind::Reprojection, target.error(warped)?, &valid)?;
             }
             let valid = planned(batch, Planned::ErrorInduced, slot);
             if valid.iter().any(|&v| v) {
@@ -120,11 +117,7 @@ pub fn batch_loss(
                     poses.error_induced[slot].clone(),
                     batch.k.clone(),
                 )?;
-                stack.push(
-                    CandidateKind::ErrorInduced,
-                    photometric_error(warped, target.clone())?,
-                    &valid,
-                )?;
+                stack.push(CandidateKind::ErrorInduced, target.error(warped)?, &valid)?;
             }
         }
         let noise = IdentityNoise::Seeded {

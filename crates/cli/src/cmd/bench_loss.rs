@@ -20,7 +20,7 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use losses::{
     CandidateKind, CandidateStack, DISPARITY_SMOOTHNESS, IdentityNoise, InverseWarp, NoiseSharing,
-    POSE_ERROR_ALPHA, error_induced, intrinsics_inverse, photometric_error, pinhole_intrinsics,
+    POSE_ERROR_ALPHA, PhotometricTarget, error_induced, intrinsics_inverse, pinhole_intrinsics,
     smooth_loss, transformation_from_parameters,
 };
 
@@ -79,23 +79,20 @@ fn loss(inp: &Inputs, warper: &InverseWarp, seed: u64) -> anyhow::Result<Tensor<
     let depth = (inp.disp.clone() * (max_disp - min_disp) + min_disp).recip();
     let points = warper.points(depth, inv_k)?;
     let mut stack = CandidateStack::new();
+    // The target's SSIM statistics once for all 18 comparisons, as the trainer does.
+    let target = PhotometricTarget::new(inp.target.clone())?;
     for ((offset, source), (aa, tr)) in SOURCES.iter().zip(&inp.sources).zip(&inp.poses) {
         let t = transformation_from_parameters(aa.clone(), tr.clone(), *offset < 0)?;
         let t_err = error_induced(t.clone(), POSE_ERROR_ALPHA)?;
         let warped = warper.warp_points(source.clone(), points.clone(), t, k.clone())?;
         let warped_err = warper.warp_points(source.clone(), points.clone(), t_err, k.clone())?;
-        let target = inp.target.clone();
-        stack.push(
-            CandidateKind::Reprojection,
-            photometric_error(warped, target.clone())?,
-            &[true],
-        )?;
+        stack.push(CandidateKind::Reprojection, target.error(warped)?, &[true])?;
         stack.push(
             CandidateKind::ErrorInduced,
-            photometric_error(warped_err, target.clone())?,
+            target.error(warped_err)?,
             &[true],
         )?;
-        let identity = photometric_error(source.clone(), target)?;
+        let identity = target.error(source.clone())?;
         stack.push(
             CandidateKind::Identity {
                 group: offset.unsigned_abs() as usize,
