@@ -697,13 +697,18 @@ mod tests {
     }
 
     #[test]
-    fn default_toml_is_the_full_method_scaled_down() {
+    fn default_toml_is_row_7_scaled_down() {
         let small = load("default");
+        let row7 = load("bbd_c_tri_partial");
         let full = load("bbd_full");
         assert_eq!(
-            small.method, full.method,
-            "same method switches as bbd_full"
+            small.method, row7.method,
+            "same method switches as bbd_c_tri_partial"
         );
+        // Only the error-induced reconstructions separate it from the full method.
+        let mut with_ei = small.method.clone();
+        with_ei.error_induced = true;
+        assert_eq!(with_ei, full.method);
         assert_eq!(small.data.dataset, DatasetKind::Synthetic);
         assert!(small.data.width * small.data.height <= 192 * 64);
         assert!((4..=6).contains(&small.run.batch_size));

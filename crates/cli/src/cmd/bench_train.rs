@@ -68,6 +68,8 @@ fn boosting(
 ) -> anyhow::Result<TrainConfig> {
     let mut c = base_config(h, w, data)?;
     c.name = format!("bench-bbd-boost-k{BOOST_K}-{h}x{w}");
+    // The full method (default.toml leaves the error-induced reconstructions off).
+    c.method.error_induced = true;
     c.method.random_cap = false;
     c.schedule.epochs = 1;
     c.schedule.warmup_epochs = 0;
