@@ -41,7 +41,7 @@ fn mean_filter3(p: Tensor<4>) -> Tensor<4> {
 }
 
 /// The target's half of SSIM, computed once and shared by every reconstruction compared with the
-/// same target (Monodepth2 recomputes it per source): the target's padded image and its local mean
+/// same target (Monodepth2 recomputes it per source): the target image and its local mean
 /// and variance. The target never needs a gradient, so this also keeps two of the five pooled
 /// statistics out of the backward pass.
 #[derive(Debug, Clone)]
