@@ -26,7 +26,7 @@ enum Task {
         /// forward | loss | train | eval
         what: String,
         /// Backends to compile in and measure (comma separated). wgpu adds a long first build.
-        #[arg(long, default_value = "flex,ndarray")]
+        #[arg(long, default_value = "flex")]
         backends: String,
         /// Depth backbone of `forward`: resnet18 or monovit.
         #[arg(long)]
@@ -44,7 +44,7 @@ enum Task {
         #[arg(long)]
         data: PathBuf,
         /// Backends to compile in (the same list as a bench build reuses its binary).
-        #[arg(long, default_value = "flex,ndarray")]
+        #[arg(long, default_value = "flex")]
         backends: String,
         /// Extra arguments for `cli eval syns`.
         #[arg(last = true)]

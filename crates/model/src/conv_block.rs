@@ -6,7 +6,7 @@ use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::prelude::*;
 use burn::tensor::activation::elu;
-use burn::tensor::ops::PadMode;
+use kernels::conv2d_module;
 
 /// ELU's alpha as in `nn.ELU()`.
 const ELU_ALPHA: f64 = 1.0;
@@ -30,8 +30,9 @@ impl Conv3x3 {
     /// # Shapes
     /// `[B, c_in, H, W]` -> `[B, c_out, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        // burn's Conv2d has no reflect padding mode: pad first, then a valid convolution.
-        self.conv.forward(x.pad((1, 1, 1, 1), PadMode::Reflect))
+        // burn's Conv2d has no reflect padding mode: the kernel reads the reflection itself
+        // (burn's pad, then a valid convolution, off flex).
+        conv2d_module(&self.conv, x, Some(1))
     }
 }
 

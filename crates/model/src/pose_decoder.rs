@@ -60,9 +60,9 @@ impl PoseDecoder {
     /// `[B, C, h, w]` -> (axisangle `[B, 2, 1, 3]`, translation `[B, 2, 1, 3]`), as Monodepth2;
     /// only frame 0 is used by the trainer.
     pub fn forward(&self, last_feature: Tensor<4>) -> (Tensor<4>, Tensor<4>) {
-        let mut out = relu(self.net[0].forward(last_feature));
+        let mut out = relu(kernels::conv2d_module(&self.net[0], last_feature, None));
         for (i, conv) in self.net[1..].iter().enumerate() {
-            out = conv.forward(out);
+            out = kernels::conv2d_module(conv, out, None);
             if i < 2 {
                 out = relu(out);
             }

@@ -9,15 +9,6 @@ use model::DepthModel;
 
 use crate::backend::Backend;
 
-/// Reference figures measured with PyTorch 2.15 on this machine's CPU (2 threads), from
-/// `shared/reference/pytorch-harness.md`: (H, W, forward eval ms, forward + backward ms).
-const PYTORCH_DEPTH_NET_MS: [(usize, usize, f64, f64); 2] =
-    [(192, 640, 108.0, 329.0), (96, 320, 32.0, 98.0)];
-
-/// MonoViT forward at 1x3x192x640 in PyTorch 2.15 on this machine's CPU (2 threads, eval):
-/// `make_monovit_fixtures.py --bench`, median of 8 runs, measured 2026-12-16 on an idle machine.
-const PYTORCH_MONOVIT_FWD_MS: Option<f64> = Some(358.0);
-
 /// What to measure.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum What {
@@ -47,19 +38,6 @@ impl Backbone {
             Self::Monovit => model::Backbone::Monovit,
         }
     }
-
-    /// PyTorch 2.15 reference (H, W, forward eval ms, forward + backward ms) on this machine's
-    /// CPU: ResNet-18 from `pytorch-harness.md`, MonoViT from
-    /// `make_monovit_fixtures.py --bench` (forward only).
-    fn pytorch_ms(self) -> Vec<(usize, usize, Option<f64>, Option<f64>)> {
-        match self {
-            Self::Resnet18 => PYTORCH_DEPTH_NET_MS
-                .iter()
-                .map(|&(h, w, f, b)| (h, w, Some(f), Some(b)))
-                .collect(),
-            Self::Monovit => vec![(192, 640, PYTORCH_MONOVIT_FWD_MS, None)],
-        }
-    }
 }
 
 /// Arguments of `bench`.
@@ -82,6 +60,16 @@ pub struct Args {
     /// Synthetic world folder for `train` (made if missing; default `data/synthetic`).
     #[arg(long)]
     pub data: Option<std::path::PathBuf>,
+    /// Also time flex with burn's own convolution (the project's kernels switched off), the
+    /// "before" of the kernels in the same run.
+    #[arg(long)]
+    pub compare_burn: bool,
+    /// Only the `train` cases whose name contains this text (e.g. `MD2 mono step, 1x3x192x640`).
+    #[arg(long)]
+    pub only: Option<String>,
+    /// Batch sizes of the `train` cases (repeatable).
+    #[arg(long = "batch", default_values_t = [1, 4])]
+    pub batches: Vec<usize>,
 }
 
 /// Runs `f` `warmup` times untimed, then `reps` times, and returns the median in milliseconds.
@@ -109,37 +97,89 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     match args.what {
         What::Eval => super::bench_eval::run(args.reps)?,
-        What::Train => {
-            super::bench_train::run(&backends, args.warmup, args.reps, args.data.as_deref())?
+        What::Train => super::bench_train::run(&backends, &args)?,
+        What::Loss => loss(&backends, &args)?,
+        What::Forward => forward(&backends, &args)?,
+    }
+    Ok(())
+}
+
+/// `--reps R --warmup W` for the reference script.
+pub fn reference_reps(args: &Args) -> Vec<String> {
+    vec![
+        "--reps".into(),
+        args.reps.to_string(),
+        "--warmup".into(),
+        args.warmup.to_string(),
+    ]
+}
+
+fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
+    let reference = super::bench_reference::Reference::run("loss", &reference_reps(args))?;
+    println!(
+        "full loss of one 1x3x192x640 target, 6 sources, 18 candidates; median of {}",
+        args.reps
+    );
+    println!("| backend | case | BaseBoost ms | PyTorch ms | ratio |");
+    println!("|---|---|---|---|---|");
+    for &b in backends {
+        let (fwd, fb) = super::bench_loss::run(&b.autodiff_device()?, args.reps)?;
+        for (case, ms) in [("loss_fwd_192x640", fwd), ("loss_fwd_bwd_192x640", fb)] {
+            println!("| {} | {case} | {ms:.0} | {} |", b.name(), reference.cells(case, ms));
         }
-        What::Loss => {
-            for b in backends {
-                super::bench_loss::run(&b.autodiff_device()?, b.name(), args.reps)?;
-            }
+    }
+    if let Some(note) = reference.note() {
+        println!("{note}");
+    }
+    Ok(())
+}
+
+/// Sizes of the forward cases.
+const FORWARD_SIZES: [(usize, usize); 2] = [(192, 640), (96, 320)];
+
+/// The rows `(label, kernels on)` to time on `b`: flex twice with `--compare-burn`.
+pub fn variants(b: Backend, compare_burn: bool) -> Vec<(String, bool)> {
+    let mut v = vec![(b.name().to_string(), true)];
+    if compare_burn && b == Backend::Flex {
+        v.push(("flex, burn's conv".into(), false));
+    }
+    v
+}
+
+fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
+    let reference = match args.backbone {
+        Backbone::Resnet18 => {
+            let sizes: Vec<String> = FORWARD_SIZES.iter().map(|(h, w)| format!("{h}x{w}")).collect();
+            let mut a = vec!["--sizes".to_string(), sizes.join(",")];
+            a.extend(reference_reps(args));
+            super::bench_reference::Reference::run("forward", &a)?
         }
-        What::Forward => {
-            println!(
-                "depth network ({:?}), batch 1, median of {} after {} warm-up",
-                args.backbone, args.reps, args.warmup
-            );
-            println!(
-                "| backend | input | forward (eval) ms | forward+backward ms | PyTorch fwd / fwd+bwd ms |"
-            );
-            println!("|---|---|---|---|---|");
-            for b in backends {
-                for (h, w, pt_fwd, pt_fb) in args.backbone.pytorch_ms() {
-                    let (fwd, fb) = forward_depth_net(b, h, w, &args)?;
-                    let ms =
-                        |v: Option<f64>| v.map_or("not measured".into(), |v| format!("{v:.0}"));
-                    println!(
-                        "| {} | 1x3x{h}x{w} | {fwd:.0} | {fb:.0} | {} / {} |",
-                        b.name(),
-                        ms(pt_fwd),
-                        ms(pt_fb)
-                    );
+        // The reference script has Monodepth2's networks only.
+        Backbone::Monovit => super::bench_reference::Reference::default(),
+    };
+    println!(
+        "depth network ({:?}), batch 1, median of {} after {} warm-up",
+        args.backbone, args.reps, args.warmup
+    );
+    println!("| backend | case | BaseBoost ms | PyTorch ms | ratio |");
+    println!("|---|---|---|---|---|");
+    for &b in backends {
+        for (label, on) in variants(b, args.compare_burn) {
+            kernels::set_enabled(on);
+            for (h, w) in FORWARD_SIZES {
+                let (fwd, fb) = forward_depth_net(b, h, w, args)?;
+                for (case, ms) in [
+                    (format!("depth_fwd_{h}x{w}"), fwd),
+                    (format!("depth_fwd_bwd_{h}x{w}"), fb),
+                ] {
+                    println!("| {label} | {case} | {ms:.0} | {} |", reference.cells(&case, ms));
                 }
             }
         }
+    }
+    kernels::set_enabled(true);
+    if let Some(note) = reference.note() {
+        println!("{note}");
     }
     Ok(())
 }

@@ -132,19 +132,14 @@ fn time(reps: usize, mut f: impl FnMut(u64) -> anyhow::Result<()>) -> anyhow::Re
 }
 
 /// Times the loss forward (on `device` without autodiff) and forward + backward (on `device`,
-/// which must be an autodiff device) and prints one line per measurement, tagged with `label`.
-pub fn run(device: &Device, label: &str, reps: usize) -> anyhow::Result<()> {
+/// which must be an autodiff device); returns both medians in milliseconds.
+pub fn run(device: &Device, reps: usize) -> anyhow::Result<(f64, f64)> {
     ensure!(reps > 0, "bench loss: reps must be at least 1");
     ensure!(
         device.is_autodiff(),
         "bench loss: `device` must be an autodiff device"
     );
     let plain = device.clone().without_autodiff();
-    let shape = format!(
-        "1x3x{HEIGHT}x{WIDTH}, {} sources, 18 candidates",
-        SOURCES.len()
-    );
-
     let warper = InverseWarp::new(HEIGHT, WIDTH, &plain).context("building the warper")?;
     let inp = inputs(&plain, false);
     let fwd = time(reps, |seed| {
@@ -153,10 +148,6 @@ pub fn run(device: &Device, label: &str, reps: usize) -> anyhow::Result<()> {
         ensure!(v.is_finite(), "loss is not finite: {v}");
         Ok(())
     })?;
-    println!(
-        "bench loss [{label}] forward          {shape}: median {:8.1} ms over {reps} runs",
-        fwd.as_secs_f64() * 1e3
-    );
 
     let warper = InverseWarp::new(HEIGHT, WIDTH, device).context("building the warper")?;
     let inp = inputs(device, true);
@@ -174,9 +165,5 @@ pub fn run(device: &Device, label: &str, reps: usize) -> anyhow::Result<()> {
         );
         Ok(())
     })?;
-    println!(
-        "bench loss [{label}] forward+backward {shape}: median {:8.1} ms over {reps} runs",
-        fwd_bwd.as_secs_f64() * 1e3
-    );
-    Ok(())
+    Ok((fwd.as_secs_f64() * 1e3, fwd_bwd.as_secs_f64() * 1e3))
 }

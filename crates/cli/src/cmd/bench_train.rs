@@ -1,8 +1,9 @@
 //! `cli bench train`: the time of one training step (data already prefetched, forward of depth and
 //! pose networks, the loss, backward, Adam) as the trainer itself records it in `metrics.jsonl`.
-//! Each case runs the real trainer on the synthetic world for a few steps at batch 1.
+//! Each case runs the real trainer on the synthetic world for a few steps.
 //!
-//! Cases: the Monodepth2 monocular step (frames −1, +1; four scales) at 96x320 and 192x640, and a
+//! Cases: the Monodepth2 monocular step (frames −1, +1; four scales) at 192x640 and 96x320, at
+//! each `--batch` (default 1 and 4), beside Monodepth2's own trainer step in PyTorch, and a
 //! BaseBoost boosting step with `k = 7` (tri-minimisation over ±7, ±6, ±5, error-induced
 //! reconstructions, partial incremental pose; scale 0) at 192x640. For the last, the split's
 //! baselines are set to 0.01 units so the curriculum reaches the largest offset; only steps
@@ -15,11 +16,12 @@ use curriculum::TrainConfig;
 use curriculum::config::SourcesName;
 
 use crate::backend::Backend;
+use crate::cmd::bench::{Args, reference_reps, variants};
+use crate::cmd::bench_reference::Reference;
 use crate::cmd::train::{DEFAULT_CONFIG, resolve_data};
 
-/// PyTorch 2.15 time of the Monodepth2 mono step at batch 1 on this machine's CPU (the training
-/// issue's figures): (H, W, ms).
-const PYTORCH_MD2_STEP_MS: [(usize, usize, f64); 2] = [(96, 320, 378.0), (192, 640, 1037.0)];
+/// Image sizes of the Monodepth2 cases (H, W).
+const MD2_SIZES: [(usize, usize); 2] = [(192, 640), (96, 320)];
 /// Baseline written into the k = 7 case's split (pose-net units; small enough for τ's minimum).
 const TINY_BASELINE: f32 = 0.01;
 /// Offset of the boosting case.
@@ -29,15 +31,21 @@ struct Case {
     name: String,
     config: TrainConfig,
     only_k: Option<usize>,
-    pytorch_ms: Option<f64>,
+    /// The reference script's case name, where PyTorch has the same step.
+    reference: Option<String>,
 }
 
-fn base_config(h: usize, w: usize, data: Option<&Path>) -> anyhow::Result<TrainConfig> {
+fn base_config(
+    h: usize,
+    w: usize,
+    batch: usize,
+    data: Option<&Path>,
+) -> anyhow::Result<TrainConfig> {
     let mut c = TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?;
     resolve_data(&mut c, data)?;
     c.data.height = h;
     c.data.width = w;
-    c.run.batch_size = 1;
+    c.run.batch_size = batch;
     // The real networks (the default run trains a narrower ResNet).
     c.model.base_width = 64;
     c.run.checkpoint_every_steps = None;
@@ -45,9 +53,9 @@ fn base_config(h: usize, w: usize, data: Option<&Path>) -> anyhow::Result<TrainC
     Ok(c)
 }
 
-fn md2_mono(h: usize, w: usize, data: Option<&Path>) -> anyhow::Result<TrainConfig> {
-    let mut c = base_config(h, w, data)?;
-    c.name = format!("bench-md2-mono-{h}x{w}");
+fn md2_mono(h: usize, w: usize, batch: usize, data: Option<&Path>) -> anyhow::Result<TrainConfig> {
+    let mut c = base_config(h, w, batch, data)?;
+    c.name = format!("bench-md2-mono-b{batch}-{h}x{w}");
     let m = &mut c.method;
     m.sources = SourcesName::Md2Skip1;
     m.stereo = false;
@@ -66,7 +74,7 @@ fn boosting(
     data: Option<&Path>,
     scratch: &Path,
 ) -> anyhow::Result<TrainConfig> {
-    let mut c = base_config(h, w, data)?;
+    let mut c = base_config(h, w, 1, data)?;
     c.name = format!("bench-bbd-boost-k{BOOST_K}-{h}x{w}");
     // The full method (default.toml leaves the error-induced reconstructions off).
     c.method.error_induced = true;
@@ -113,69 +121,87 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Runs the training-step benchmark on each backend.
-pub fn run(
-    backends: &[Backend],
-    warmup: usize,
-    reps: usize,
-    data: Option<&Path>,
-) -> anyhow::Result<()> {
+/// Runs the training-step benchmark on each backend, beside the PyTorch reference.
+pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
+    let (warmup, reps, data) = (args.warmup, args.reps, args.data.as_deref());
     let scratch: PathBuf =
         std::env::temp_dir().join(format!("baseboost-bench-train-{}", std::process::id()));
     std::fs::create_dir_all(&scratch).with_context(|| format!("creating {}", scratch.display()))?;
     let mut cases = Vec::new();
-    for (h, w, pt) in PYTORCH_MD2_STEP_MS {
-        cases.push(Case {
-            name: format!("MD2 mono step, 1x3x{h}x{w}"),
-            config: md2_mono(h, w, data)?,
-            only_k: None,
-            pytorch_ms: Some(pt),
-        });
+    for (h, w) in MD2_SIZES {
+        for &batch in &args.batches {
+            cases.push(Case {
+                name: format!("MD2 mono step, {batch}x3x{h}x{w}"),
+                config: md2_mono(h, w, batch, data)?,
+                only_k: None,
+                reference: Some(format!("md2_train_b{batch}_{h}x{w}")),
+            });
+        }
     }
     cases.push(Case {
         name: format!("BBD boosting step k={BOOST_K} (tri-min + error-induced), 1x3x192x640"),
         config: boosting(192, 640, data, &scratch)?,
         only_k: Some(BOOST_K),
-        pytorch_ms: None,
+        reference: None,
     });
-    println!("training step, batch 1, median after {warmup} warm-up steps");
-    println!("| backend | case | steps timed | step ms | PyTorch ms |");
-    println!("|---|---|---|---|---|");
-    for b in backends {
-        let device = b.autodiff_device()?;
-        for case in &cases {
-            let run_dir = scratch.join(format!("{}-{}", b.name(), case.config.name));
-            // The k = 7 case skips samples near the sequence ends; run more steps to time `reps`.
-            let steps = warmup
-                + if case.only_k.is_some() {
-                    2 * reps
-                } else {
-                    reps
-                };
-            let opts = train::TrainOptions {
-                run_dir: run_dir.clone(),
-                resume: false,
-                device: device.clone(),
-                stop_after_steps: Some(steps),
-                progress: false,
-                validate: false,
-            };
-            train::train(&case.config, &opts)
-                .with_context(|| format!("bench case {}", case.name))?;
-            let times = step_times(&run_dir.join("metrics.jsonl"), warmup, case.only_k)?;
-            if times.is_empty() {
-                bail!("{}: no step qualified for timing", case.name);
-            }
-            println!(
-                "| {} | {} | {} | {:.0} | {} |",
-                b.name(),
-                case.name,
-                times.len(),
-                median(times),
-                case.pytorch_ms
-                    .map_or("not measured".into(), |v| format!("{v:.0}"))
-            );
+    if let Some(only) = &args.only {
+        cases.retain(|c| c.name.contains(only.as_str()));
+        if cases.is_empty() {
+            bail!("no training case matches `{only}`");
         }
+    }
+    let sizes: Vec<String> = MD2_SIZES.iter().map(|(h, w)| format!("{h}x{w}")).collect();
+    let batches: Vec<String> = args.batches.iter().map(ToString::to_string).collect();
+    let mut ref_args = vec![
+        "--sizes".to_string(),
+        sizes.join(","),
+        "--batches".into(),
+        batches.join(","),
+    ];
+    ref_args.extend(reference_reps(args));
+    let reference = Reference::run("train", &ref_args)?;
+    println!("training step, median after {warmup} warm-up steps");
+    println!("| backend | case | steps timed | BaseBoost ms | PyTorch ms | ratio |");
+    println!("|---|---|---|---|---|---|");
+    for &b in backends {
+        let device = b.autodiff_device()?;
+        for (label, on) in variants(b, args.compare_burn) {
+            kernels::set_enabled(on);
+            for case in &cases {
+                let run_dir = scratch.join(format!("{label}-{}", case.config.name));
+                // The k = 7 case skips samples near the sequence ends; run more steps to time `reps`.
+                let steps = warmup
+                    + if case.only_k.is_some() {
+                        2 * reps
+                    } else {
+                        reps
+                    };
+                let opts = train::TrainOptions {
+                    run_dir: run_dir.clone(),
+                    resume: false,
+                    device: device.clone(),
+                    stop_after_steps: Some(steps),
+                    progress: false,
+                    validate: false,
+                };
+                train::train(&case.config, &opts)
+                    .with_context(|| format!("bench case {}", case.name))?;
+                let times = step_times(&run_dir.join("metrics.jsonl"), warmup, case.only_k)?;
+                if times.is_empty() {
+                    bail!("{}: no step qualified for timing", case.name);
+                }
+                let ms = median(times.clone());
+                let cells = case
+                    .reference
+                    .as_deref()
+                    .map_or("- | -".into(), |r| reference.cells(r, ms));
+                println!("| {label} | {} | {} | {ms:.0} | {cells} |", case.name, times.len());
+            }
+        }
+    }
+    kernels::set_enabled(true);
+    if let Some(note) = reference.note() {
+        println!("{note}");
     }
     std::fs::remove_dir_all(&scratch).with_context(|| format!("removing {}", scratch.display()))?;
     Ok(())

@@ -4,6 +4,7 @@ pub mod baselines;
 pub mod bench;
 pub mod bench_eval;
 pub mod bench_loss;
+pub mod bench_reference;
 pub mod bench_train;
 pub mod eval;
 pub mod export_gt;

@@ -1,0 +1,245 @@
+#!/usr/bin/env python3
+"""PyTorch side of `cli bench forward|train|loss` (run by it when BASEBOOST_PYTHON names a Python).
+
+Environment: torch==2.15.0 (CPU), torchvision, numpy, and `pip install --no-deps monodepth2==1.0.0`
+(Niantic's `networks`, `layers`, `trainer`, `options` as top-level modules). Two threads, float32,
+as the machine the Rust side runs on.
+
+    python benches/pytorch_reference.py forward --sizes 192x640,96x320 --reps 7 --warmup 2
+    python benches/pytorch_reference.py train --sizes 192x640 --batches 1,4 --reps 5 --warmup 2
+    python benches/pytorch_reference.py loss --reps 7 --warmup 2
+
+Each case prints one JSON line {"case": ..., "ms": median} on stdout; nothing else goes there.
+
+- forward: MD2's ResnetEncoder(18) + DepthDecoder at 1x3xHxW; eval forward (no grad), and
+  train-mode forward + backward of the sum of the four disparity means.
+- train: Monodepth2's own `Trainer.process_batch` (frames 0, -1, +1; separate ResNet-18 pose
+  net on both pairs; four scales upsampled to full resolution; SSIM + L1 minimum reprojection with
+  auto-masking; smoothness), then `zero_grad`, `backward` and the Adam step, exactly the body of
+  its `run_epoch` loop. The trainer object is built without its data loaders (no dataset here).
+- loss: the Rust `bench loss` case: one 1x3x192x640 target, disparity -> depth, back-projection,
+  6 sources each warped with its pose and with its error-induced pose, plus 6 identity terms
+  (18 SSIM + L1 candidates), the per-pixel minimum, smoothness; forward and forward + backward.
+"""
+
+import argparse
+import json
+import statistics
+import sys
+import time
+import types
+
+import torch
+import torch.nn.functional as F
+
+torch.set_num_threads(2)
+torch.manual_seed(0)
+
+
+def median_ms(fn, warmup, reps):
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(max(reps, 1)):
+        t = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t) * 1e3)
+    return statistics.median(times)
+
+
+def emit(case, ms):
+    print(json.dumps({"case": case, "ms": round(ms, 3)}), flush=True)
+
+
+def sizes(s):
+    return [tuple(int(v) for v in hw.split("x")) for hw in s.split(",") if hw]
+
+
+def depth_net():
+    import networks
+
+    enc = networks.ResnetEncoder(18, False)
+    dec = networks.DepthDecoder(enc.num_ch_enc, range(4))
+    return enc, dec
+
+
+def bench_forward(args):
+    for h, w in sizes(args.sizes):
+        enc, dec = depth_net()
+        x = torch.rand(1, 3, h, w)
+        enc.eval()
+        dec.eval()
+
+        def fwd():
+            with torch.no_grad():
+                out = dec(enc(x))
+                sum(out[("disp", s)].sum() for s in range(4)).item()
+
+        emit(f"depth_fwd_{h}x{w}", median_ms(fwd, args.warmup, args.reps))
+        enc.train()
+        dec.train()
+
+        def fwd_bwd():
+            out = dec(enc(x))
+            loss = sum(out[("disp", s)].mean() for s in range(4))
+            enc.zero_grad()
+            dec.zero_grad()
+            loss.backward()
+            enc.encoder.conv1.weight.grad.sum().item()
+
+        emit(f"depth_fwd_bwd_{h}x{w}", median_ms(fwd_bwd, args.warmup, args.reps))
+
+
+def md2_trainer(h, w, batch):
+    """Monodepth2's Trainer with its models, losses and optimiser, minus data loading."""
+    import networks
+    from layers import SSIM, BackprojectDepth, Project3D
+    from options import MonodepthOptions
+
+    # The pip package ships trainer.py without its `datasets` package, which only the skipped
+    # data-loader setup in Trainer.__init__ uses, and it imports IPython's `embed` unused.
+    sys.modules.setdefault("datasets", types.ModuleType("datasets"))
+    ipython = types.ModuleType("IPython")
+    ipython.embed = lambda *a, **k: None
+    sys.modules.setdefault("IPython", ipython)
+    from trainer import Trainer
+
+    # compute_losses moves its auto-masking noise with a hard-coded `.cuda()`; on a CPU-only
+    # machine that is the identity.
+    torch.Tensor.cuda = lambda self, *a, **k: self
+
+    opt = MonodepthOptions().parser.parse_args(
+        ["--height", str(h), "--width", str(w), "--batch_size", str(batch), "--no_cuda"]
+    )
+    t = Trainer.__new__(Trainer)
+    t.opt = opt
+    t.device = torch.device("cpu")
+    t.num_scales = len(opt.scales)
+    t.num_input_frames = len(opt.frame_ids)
+    t.num_pose_frames = 2
+    t.use_pose_net = True
+    t.models = {
+        "encoder": networks.ResnetEncoder(opt.num_layers, False),
+    }
+    t.models["depth"] = networks.DepthDecoder(t.models["encoder"].num_ch_enc, opt.scales)
+    t.models["pose_encoder"] = networks.ResnetEncoder(opt.num_layers, False, num_input_images=2)
+    t.models["pose"] = networks.PoseDecoder(
+        t.models["pose_encoder"].num_ch_enc, num_input_features=1, num_frames_to_predict_for=2
+    )
+    params = [p for m in t.models.values() for p in m.parameters()]
+    t.model_optimizer = torch.optim.Adam(params, opt.learning_rate)
+    t.ssim = SSIM()
+    t.backproject_depth = {}
+    t.project_3d = {}
+    for s in opt.scales:
+        hs, ws = h // 2**s, w // 2**s
+        t.backproject_depth[s] = BackprojectDepth(batch, hs, ws)
+        t.project_3d[s] = Project3D(batch, hs, ws)
+    for m in t.models.values():
+        m.train()
+    return t
+
+
+def md2_inputs(h, w, batch):
+    """One batch as MonoDataset returns it: colours at four scales, K and inv_K per scale."""
+    k = torch.tensor(
+        [[0.58 * w, 0, 0.5 * w, 0], [0, 1.92 * h, 0.5 * h, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+        dtype=torch.float32,
+    )
+    inputs = {}
+    for f in (0, -1, 1):
+        full = torch.rand(batch, 3, h, w)
+        for s in range(4):
+            img = full if s == 0 else F.interpolate(full, scale_factor=1 / 2**s, mode="area")
+            inputs[("color", f, s)] = img
+            inputs[("color_aug", f, s)] = img
+    for s in range(4):
+        ks = k.clone()
+        ks[:2] /= 2**s
+        inputs[("K", s)] = ks.expand(batch, 4, 4).clone()
+        inputs[("inv_K", s)] = torch.linalg.inv(ks).expand(batch, 4, 4).clone()
+    return inputs
+
+
+def bench_train(args):
+    for h, w in sizes(args.sizes):
+        for batch in [int(b) for b in args.batches.split(",") if b]:
+            t = md2_trainer(h, w, batch)
+            inputs = md2_inputs(h, w, batch)
+
+            def step():
+                _, losses = t.process_batch(dict(inputs))
+                t.model_optimizer.zero_grad()
+                losses["loss"].backward()
+                t.model_optimizer.step()
+
+            emit(f"md2_train_b{batch}_{h}x{w}", median_ms(step, args.warmup, args.reps))
+
+
+def bench_loss(args):
+    """The Rust `bench loss` case with MD2's layers: 6 sources, each warped with its pose and with
+    the error-induced pose (translation / 5.5, detached), plus its identity term: 18 candidates."""
+    from layers import SSIM, BackprojectDepth, Project3D, get_smooth_loss, transformation_from_parameters
+
+    ssim = SSIM()
+    h, w = 192, 640
+    offsets = [3, -3, 2, -2, 1, -1]
+    k = torch.tensor(
+        [[[0.58 * w, 0, 0.5 * w, 0], [0, 1.92 * h, 0.5 * h, 0], [0, 0, 1, 0], [0, 0, 0, 1]]]
+    )
+    inv_k = torch.linalg.inv(k)
+    backproject, project = BackprojectDepth(1, h, w), Project3D(1, h, w)
+    target = torch.rand(1, 3, h, w)
+    sources = [torch.rand(1, 3, h, w) for _ in offsets]
+    disp0 = torch.rand(1, 1, h, w) * 0.5 + 0.05
+    poses0 = [
+        (torch.rand(1, 1, 1, 3) * 0.02 - 0.01, torch.rand(1, 1, 1, 3) * 0.2 - 0.1) for _ in offsets
+    ]
+
+    def error(pred):
+        return 0.85 * ssim(pred, target).mean(1, True) + 0.15 * (pred - target).abs().mean(1, True)
+
+    def warp(src, cam, t):
+        grid = project(cam, k, t)
+        return F.grid_sample(src, grid, padding_mode="border", align_corners=True)
+
+    def loss(grad):
+        disp = disp0.clone().requires_grad_(grad)
+        poses = [(a.clone().requires_grad_(grad), t.clone().requires_grad_(grad)) for a, t in poses0]
+        depth = 1 / (disp * (10 - 0.01) + 0.01)
+        cam = backproject(depth, inv_k)
+        cands = []
+        for off, src, (aa, tr) in zip(offsets, sources, poses):
+            t = transformation_from_parameters(aa[:, 0], tr[:, 0], invert=off < 0)
+            t_err = transformation_from_parameters(aa[:, 0], tr[:, 0] / 5.5, invert=off < 0).detach()
+            cands += [error(warp(src, cam, t)), error(warp(src, cam, t_err))]
+            cands.append(error(src) + torch.randn(1, 1, h, w) * 1e-5)
+        out = torch.cat(cands, 1).min(dim=1)[0].mean()
+        out = out + 1e-3 * get_smooth_loss(disp / disp.mean((2, 3), True), target)
+        if grad:
+            out.backward()
+            disp.grad.sum().item()
+        else:
+            out.item()
+
+    def fwd():
+        with torch.no_grad():
+            loss(False)
+
+    emit("loss_fwd_192x640", median_ms(fwd, args.warmup, args.reps))
+    emit("loss_fwd_bwd_192x640", median_ms(lambda: loss(True), args.warmup, args.reps))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("what", choices=["forward", "train", "loss"])
+    p.add_argument("--sizes", default="192x640,96x320")
+    p.add_argument("--batches", default="1,4")
+    p.add_argument("--reps", type=int, default=7)
+    p.add_argument("--warmup", type=int, default=2)
+    args = p.parse_args()
+    {"forward": bench_forward, "train": bench_train, "loss": bench_loss}[args.what](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

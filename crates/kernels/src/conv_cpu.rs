@@ -1,0 +1,747 @@
+//! f32 2-D convolution on contiguous NCHW slices: forward, input gradient and weight gradient,
+//! each one gemm around an im2col gather or a col2im scatter.
+//!
+//! Why not burn-flex's own ops: flex 0.22 has no conv backward, so burn's generic fallback runs
+//! (the input gradient as a transposed convolution, the weight gradient as a convolution whose
+//! "kernel" is the whole output map: gemms with n = 9 and a 9x gather). Here every pass is one
+//! well-shaped gemm per image:
+//!
+//! | pass | gemm | m x n x k |
+//! |---|---|---|
+//! | forward | `out = W · col` | `c_out x P x K` |
+//! | input gradient | `dcol = Wᵀ · dy`, then col2im | `K x P x c_out` |
+//! | weight gradient | `dW += dy · colᵀ` | `c_out x K x P` |
+//!
+//! with `K = c_in·kh·kw` and `P = out_h·out_w`. The col matrix is `[K, P]` row-major, its row
+//! `(ci·kh + i)·kw + j`, so the weight `[c_out, c_in, kh, kw]` is already `W` `[c_out, K]`.
+//! Padding (zeros or reflection) lives in per-axis index tables, so a reflection-padded
+//! convolution needs no padded copy of its input and no gradient of one.
+
+use rayon::prelude::*;
+
+/// How positions outside the input are read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Padding {
+    /// Zeros (PyTorch `padding=`).
+    Zeros,
+    /// Reflection without repeating the edge (PyTorch `F.pad(mode="reflect")`, then a valid
+    /// convolution); needs padding smaller than the input size.
+    Reflect,
+}
+
+/// Shape of one 2-D convolution (groups 1).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Geometry {
+    /// Batch size.
+    pub batch: usize,
+    /// Input channels.
+    pub c_in: usize,
+    /// Input height and width.
+    pub in_hw: [usize; 2],
+    /// Output channels.
+    pub c_out: usize,
+    /// Kernel height and width.
+    pub kernel: [usize; 2],
+    /// Stride (rows, columns).
+    pub stride: [usize; 2],
+    /// Padding as (begin, end) for rows and columns.
+    pub padding: [(usize, usize); 2],
+    /// Dilation (rows, columns).
+    pub dilation: [usize; 2],
+    /// Padding mode.
+    pub mode: Padding,
+}
+
+impl Geometry {
+    /// Output height and width; `None` when the kernel does not fit.
+    pub fn out_hw(&self) -> Option<[usize; 2]> {
+        let size = |a: usize| {
+            let span = self.dilation[a] * (self.kernel[a] - 1) + 1;
+            let padded = self.in_hw[a] + self.padding[a].0 + self.padding[a].1;
+            (padded >= span).then(|| (padded - span) / self.stride[a] + 1)
+        };
+        Some([size(0)?, size(1)?])
+    }
+
+    /// Whether these kernels handle the geometry (otherwise callers fall back to burn's ops).
+    pub fn supported(&self) -> bool {
+        let nonzero = self.batch > 0
+            && self.c_in > 0
+            && self.c_out > 0
+            && self.kernel.iter().all(|&k| k > 0)
+            && self.stride.iter().all(|&s| s > 0)
+            && self.dilation.iter().all(|&d| d > 0);
+        let reflect_ok = self.mode == Padding::Zeros
+            || (0..2).all(|a| self.padding[a].0 < self.in_hw[a] && self.padding[a].1 < self.in_hw[a]);
+        nonzero && reflect_ok && self.out_hw().is_some()
+    }
+
+    fn k(&self) -> usize {
+        self.c_in * self.kernel[0] * self.kernel[1]
+    }
+
+    fn p(&self) -> usize {
+        let [oh, ow] = self.out_hw().expect("checked by `supported`");
+        oh * ow
+    }
+
+    /// A 1x1, stride-1, unpadded convolution: the input already is the col matrix.
+    fn pointwise(&self) -> bool {
+        self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [(0, 0), (0, 0)]
+    }
+}
+
+/// Source index of each (output position, kernel tap) along one axis, `-1` for a zero.
+#[derive(Debug)]
+struct AxisTable {
+    /// `idx[o * taps + t]`.
+    idx: Vec<i32>,
+    taps: usize,
+    /// Per tap, the output range `[lo, hi)` whose source is `o * stride + offset` (in bounds,
+    /// not reflected): the part a plain strided copy can serve.
+    interior: Vec<(usize, usize, isize)>,
+}
+
+impl AxisTable {
+    fn new(g: &Geometry, axis: usize, out: usize) -> Self {
+        let (n, taps, s, d) = (
+            g.in_hw[axis] as isize,
+            g.kernel[axis],
+            g.stride[axis] as isize,
+            g.dilation[axis] as isize,
+        );
+        let pb = g.padding[axis].0 as isize;
+        let mut idx = Vec::with_capacity(out * taps);
+        for o in 0..out as isize {
+            for t in 0..taps as isize {
+                let i = o * s + t * d - pb;
+                let v = if (0..n).contains(&i) {
+                    i
+                } else {
+                    match g.mode {
+                        Padding::Zeros => -1,
+                        Padding::Reflect if i < 0 => -i,
+                        Padding::Reflect => 2 * (n - 1) - i,
+                    }
+                };
+                idx.push(v as i32);
+            }
+        }
+        let interior = (0..taps as isize)
+            .map(|t| {
+                let offset = t * d - pb;
+                // o * s + offset in [0, n)  <=>  o in [ceil(-offset / s), ceil((n - offset) / s)).
+                let lo = (-offset).max(0).div_ceil_signed(s).clamp(0, out as isize);
+                let hi = (n - offset).div_ceil_signed(s).clamp(lo, out as isize);
+                (lo as usize, hi as usize, offset)
+            })
+            .collect();
+        Self { idx, taps, interior }
+    }
+
+    fn at(&self, o: usize, t: usize) -> i32 {
+        self.idx[o * self.taps + t]
+    }
+}
+
+trait DivCeilSigned {
+    fn div_ceil_signed(self, d: isize) -> isize;
+}
+
+impl DivCeilSigned for isize {
+    fn div_ceil_signed(self, d: isize) -> isize {
+        let q = self.div_euclid(d);
+        if self.rem_euclid(d) == 0 { q } else { q + 1 }
+    }
+}
+
+struct Tables {
+    rows: AxisTable,
+    cols: AxisTable,
+    out_hw: [usize; 2],
+}
+
+impl Tables {
+    fn new(g: &Geometry) -> Self {
+        let out_hw = g.out_hw().expect("checked by `supported`");
+        Self {
+            rows: AxisTable::new(g, 0, out_hw[0]),
+            cols: AxisTable::new(g, 1, out_hw[1]),
+            out_hw,
+        }
+    }
+}
+
+/// Output rows `[r0, r1)` of one image: the unit of work of every pass.
+#[derive(Debug, Clone, Copy)]
+struct Tile {
+    r0: usize,
+    r1: usize,
+}
+
+impl Tile {
+    fn len(self, ow: usize) -> usize {
+        (self.r1 - self.r0) * ow
+    }
+}
+
+/// Floats of a col tile `[K, rows·out_w]` to aim for: about the size of a core's L2 cache, so the
+/// gather and the gemm that reads it meet in cache instead of in memory.
+const TILE_FLOATS: usize = 1 << 16;
+
+/// Splits the output rows into tiles of about [`TILE_FLOATS`] col elements.
+fn tiles(g: &Geometry, t: &Tables) -> Vec<Tile> {
+    let [oh, ow] = t.out_hw;
+    let rows = (TILE_FLOATS / (g.k() * ow).max(1)).clamp(1, oh);
+    (0..oh.div_ceil(rows))
+        .map(|i| Tile {
+            r0: i * rows,
+            r1: ((i + 1) * rows).min(oh),
+        })
+        .collect()
+}
+
+/// Fills `col` `[K, tile]` (row stride `tile.len`) from one image `x` `[c_in, H, W]`.
+fn im2col(g: &Geometry, t: &Tables, x: &[f32], tile: Tile, col: &mut [f32]) {
+    let [h, w] = g.in_hw;
+    let [kh, kw] = g.kernel;
+    let ow = t.out_hw[1];
+    let sw = g.stride[1];
+    let p = tile.len(ow);
+    for (ci, plane) in x.chunks(h * w).enumerate() {
+        for i in 0..kh {
+            for j in 0..kw {
+                let row = (ci * kh + i) * kw + j;
+                let dst_tap = &mut col[row * p..(row + 1) * p];
+                let (lo, hi, offset) = t.cols.interior[j];
+                for (o_r, dst) in (tile.r0..tile.r1).zip(dst_tap.chunks_mut(ow)) {
+                    let r = t.rows.at(o_r, i);
+                    if r < 0 {
+                        dst.fill(0.0);
+                        continue;
+                    }
+                    let src = &plane[r as usize * w..(r as usize + 1) * w];
+                    for (o_c, d) in dst.iter_mut().enumerate().take(lo) {
+                        let c = t.cols.at(o_c, j);
+                        *d = if c < 0 { 0.0 } else { src[c as usize] };
+                    }
+                    if hi > lo {
+                        let start = ((lo * sw) as isize + offset) as usize;
+                        if sw == 1 {
+                            dst[lo..hi].copy_from_slice(&src[start..start + (hi - lo)]);
+                        } else {
+                            for (k, d) in dst[lo..hi].iter_mut().enumerate() {
+                                *d = src[start + k * sw];
+                            }
+                        }
+                    }
+                    for (o_c, d) in dst.iter_mut().enumerate().skip(hi.max(lo)) {
+                        let c = t.cols.at(o_c, j);
+                        *d = if c < 0 { 0.0 } else { src[c as usize] };
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Adds `dcol` `[K, tile]` into one image's gradient `dx` `[c_in, H, W]` (the transpose of
+/// [`im2col`]; reflected taps add into the positions they read). Parallel over input channels,
+/// which own disjoint planes of `dx`.
+fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], tile: Tile, dx: &mut [f32]) {
+    let [h, w] = g.in_hw;
+    let [kh, kw] = g.kernel;
+    let ow = t.out_hw[1];
+    let sw = g.stride[1];
+    let p = tile.len(ow);
+    dx.par_chunks_mut(h * w)
+        .zip(dcol.par_chunks(kh * kw * p))
+        .for_each(|(plane, dcol_c)| {
+            for i in 0..kh {
+                for j in 0..kw {
+                    let src_tap = &dcol_c[(i * kw + j) * p..(i * kw + j + 1) * p];
+                    let (lo, hi, offset) = t.cols.interior[j];
+                    for (o_r, src) in (tile.r0..tile.r1).zip(src_tap.chunks(ow)) {
+                        let r = t.rows.at(o_r, i);
+                        if r < 0 {
+                            continue;
+                        }
+                        let dst = &mut plane[r as usize * w..(r as usize + 1) * w];
+                        for (o_c, &v) in src.iter().enumerate().take(lo) {
+                            let c = t.cols.at(o_c, j);
+                            if c >= 0 {
+                                dst[c as usize] += v;
+                            }
+                        }
+                        if hi > lo {
+                            let start = ((lo * sw) as isize + offset) as usize;
+                            if sw == 1 {
+                                for (d, &v) in
+                                    dst[start..start + (hi - lo)].iter_mut().zip(&src[lo..hi])
+                                {
+                                    *d += v;
+                                }
+                            } else {
+                                for (k, &v) in src[lo..hi].iter().enumerate() {
+                                    dst[start + k * sw] += v;
+                                }
+                            }
+                        }
+                        for (o_c, &v) in src.iter().enumerate().skip(hi.max(lo)) {
+                            let c = t.cols.at(o_c, j);
+                            if c >= 0 {
+                                dst[c as usize] += v;
+                            }
+                        }
+                    }
+                }
+            }
+        });
+}
+
+/// Work (m·n·k) below which gemm runs on one thread: threads cost more than they save.
+const PARALLEL_WORK: usize = 1 << 21;
+
+fn parallelism(m: usize, n: usize, k: usize) -> gemm::Parallelism {
+    if m.saturating_mul(n).saturating_mul(k) >= PARALLEL_WORK {
+        gemm::Parallelism::Rayon(0)
+    } else {
+        gemm::Parallelism::None
+    }
+}
+
+/// A row-major (or transposed) view for [`matmul`]: element `(i, j)` at `i * rs + j * cs`.
+#[derive(Clone, Copy)]
+struct View<'a> {
+    data: &'a [f32],
+    rs: usize,
+    cs: usize,
+}
+
+impl<'a> View<'a> {
+    fn rows(data: &'a [f32], cols: usize) -> Self {
+        Self { data, rs: cols, cs: 1 }
+    }
+    fn transposed(data: &'a [f32], cols: usize) -> Self {
+        Self { data, rs: 1, cs: cols }
+    }
+}
+
+/// `dst [m, n] (row stride ld) = (accumulate ? dst : 0) + lhs [m, k] · rhs [k, n]`.
+#[allow(clippy::too_many_arguments)]
+fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    ld: usize,
+    accumulate: bool,
+    lhs: View<'_>,
+    rhs: View<'_>,
+    par: gemm::Parallelism,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(dst.len() >= (m - 1) * ld + n);
+    // SAFETY: `dst` is borrowed mutably for every element the product writes (asserted above).
+    unsafe { matmul_ptr(m, n, k, dst.as_mut_ptr(), ld, accumulate, lhs, rhs, par) }
+}
+
+/// [`matmul`] into a raw destination, for tasks that write disjoint columns of one buffer.
+///
+/// # Safety
+/// `dst` must be valid for writes of `(m - 1) * ld + n` floats, and no other thread may touch
+/// the `m x n` block it writes while this runs.
+#[allow(clippy::too_many_arguments)]
+unsafe fn matmul_ptr(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: *mut f32,
+    ld: usize,
+    accumulate: bool,
+    lhs: View<'_>,
+    rhs: View<'_>,
+    par: gemm::Parallelism,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    // Bounds of every element the gemm reads, so the call stays inside the slices.
+    if k > 0 {
+        assert!(lhs.data.len() > (m - 1) * lhs.rs + (k - 1) * lhs.cs);
+        assert!(rhs.data.len() > (k - 1) * rhs.rs + (n - 1) * rhs.cs);
+    }
+    // SAFETY: reads are bounded by the asserts above; writes by the caller's contract.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst,
+            1,
+            ld as isize,
+            accumulate,
+            lhs.data.as_ptr(),
+            lhs.cs as isize,
+            lhs.rs as isize,
+            rhs.data.as_ptr(),
+            rhs.cs as isize,
+            rhs.rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            par,
+        );
+    }
+}
+
+/// A raw pointer that may cross threads; each task writes a disjoint block through it.
+#[derive(Clone, Copy)]
+struct SharedMut(*mut f32);
+// SAFETY: only used for writes to disjoint blocks (distinct output columns per tile).
+unsafe impl Send for SharedMut {}
+unsafe impl Sync for SharedMut {}
+
+impl SharedMut {
+    fn at(self, offset: usize) -> *mut f32 {
+        // SAFETY: callers pass offsets inside the buffer the pointer came from.
+        unsafe { self.0.add(offset) }
+    }
+}
+
+/// Forward convolution. Tiles of output rows run in parallel, each gathering its col tile and
+/// multiplying it on one thread (what burn-flex's forward does too, with 512-position tiles).
+///
+/// # Shapes
+/// `x` `[B, c_in, H, W]`, `weight` `[c_out, c_in, kh, kw]`, `bias` `[c_out]` ->
+/// `[B, c_out, out_h, out_w]` (row-major, returned flat).
+pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
+    let (k, p, c_out) = (g.k(), g.p(), g.c_out);
+    let image = g.c_in * g.in_hw[0] * g.in_hw[1];
+    let mut out = vec![0.0; g.batch * c_out * p];
+    let tables = Tables::new(g);
+    let ow = tables.out_hw[1];
+    if g.pointwise() {
+        for (b, out_b) in out.chunks_mut(c_out * p).enumerate() {
+            if let Some(bias) = bias {
+                for (row, &v) in out_b.chunks_mut(p).zip(bias) {
+                    row.fill(v);
+                }
+            }
+            matmul(
+                c_out,
+                p,
+                k,
+                out_b,
+                p,
+                bias.is_some(),
+                View::rows(weight, k),
+                View::rows(&x[b * image..(b + 1) * image], p),
+                parallelism(c_out, p, k),
+            );
+        }
+        return out;
+    }
+    let tiles = tiles(g, &tables);
+    let work: Vec<(usize, Tile)> = (0..g.batch)
+        .flat_map(|b| tiles.iter().map(move |&t| (b, t)))
+        .collect();
+    let dst = SharedMut(out.as_mut_ptr());
+    let total = out.len();
+    work.par_iter().for_each_init(
+        || vec![0.0f32; k * tiles[0].len(ow)],
+        |col, &(b, tile)| {
+            let n = tile.len(ow);
+            im2col(g, &tables, &x[b * image..(b + 1) * image], tile, &mut col[..k * n]);
+            let offset = b * c_out * p + tile.r0 * ow;
+            assert!(offset + (c_out - 1) * p + n <= total);
+            // SAFETY: columns [r0·ow, r0·ow + n) of image b's c_out rows belong to this task
+            // alone (tiles and images are disjoint) and lie inside `out` (asserted).
+            unsafe {
+                if let Some(bias) = bias {
+                    for (co, &v) in bias.iter().enumerate() {
+                        std::slice::from_raw_parts_mut(dst.at(offset + co * p), n).fill(v);
+                    }
+                }
+                matmul_ptr(
+                    c_out,
+                    n,
+                    k,
+                    dst.at(offset),
+                    p,
+                    bias.is_some(),
+                    View::rows(weight, k),
+                    View::rows(&col[..k * n], n),
+                    gemm::Parallelism::None,
+                );
+            }
+        },
+    );
+    out
+}
+
+/// Gradient of the loss with respect to the input. Tiles run one after another (their col2im
+/// writes overlap at the kernel's halo); inside a tile, gemm and col2im use every thread.
+///
+/// # Shapes
+/// `weight` `[c_out, c_in, kh, kw]`, `dy` `[B, c_out, out_h, out_w]` -> `[B, c_in, H, W]`.
+pub fn input_grad(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+    let (k, p, c_out) = (g.k(), g.p(), g.c_out);
+    let image = g.c_in * g.in_hw[0] * g.in_hw[1];
+    let mut dx = vec![0.0; g.batch * image];
+    let tables = Tables::new(g);
+    let ow = tables.out_hw[1];
+    if g.pointwise() {
+        for (b, dx_b) in dx.chunks_mut(image).enumerate() {
+            matmul(
+                k,
+                p,
+                c_out,
+                dx_b,
+                p,
+                false,
+                View::transposed(weight, k),
+                View::rows(&dy[b * c_out * p..(b + 1) * c_out * p], p),
+                parallelism(k, p, c_out),
+            );
+        }
+        return dx;
+    }
+    let tiles = tiles(g, &tables);
+    let mut dcol = vec![0.0; k * tiles[0].len(ow)];
+    for (b, dx_b) in dx.chunks_mut(image).enumerate() {
+        let dy_b = &dy[b * c_out * p..(b + 1) * c_out * p];
+        for &tile in &tiles {
+            let n = tile.len(ow);
+            matmul(
+                k,
+                n,
+                c_out,
+                &mut dcol[..k * n],
+                n,
+                false,
+                View::transposed(weight, k),
+                View {
+                    data: &dy_b[tile.r0 * ow..],
+                    rs: p,
+                    cs: 1,
+                },
+                parallelism(k, n, c_out),
+            );
+            col2im(g, &tables, &dcol[..k * n], tile, dx_b);
+        }
+    }
+    dx
+}
+
+/// Gradient of the loss with respect to the weight. Tiles run in parallel, each thread summing
+/// `dy[:, tile] · col_tileᵀ` into its own `[c_out, K]`; the parts are added at the end. (The
+/// gemm's inner dimension is P, up to 10^5, while `c_out x K` can be as small as 16 x 144,
+/// which gemm alone would not spread over threads.)
+///
+/// # Shapes
+/// `x` `[B, c_in, H, W]`, `dy` `[B, c_out, out_h, out_w]` -> `[c_out, c_in, kh, kw]`.
+pub fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    let (k, p, c_out) = (g.k(), g.p(), g.c_out);
+    let image = g.c_in * g.in_hw[0] * g.in_hw[1];
+    let tables = Tables::new(g);
+    let ow = tables.out_hw[1];
+    let tiles = if g.pointwise() {
+        vec![Tile { r0: 0, r1: tables.out_hw[0] }]
+    } else {
+        tiles(g, &tables)
+    };
+    let work: Vec<(usize, Tile)> = (0..g.batch)
+        .flat_map(|b| tiles.iter().map(move |&t| (b, t)))
+        .collect();
+    let one_task = work.len() == 1;
+    let parts = work
+        .par_iter()
+        .fold(
+            || (vec![0.0f32; c_out * k], Vec::new(), false),
+            |(mut dw, mut col, started), &(b, tile)| {
+                let n = tile.len(ow);
+                let x_b = &x[b * image..(b + 1) * image];
+                let rhs = if g.pointwise() {
+                    View {
+                        data: &x_b[tile.r0 * ow..],
+                        rs: 1,
+                        cs: p,
+                    }
+                } else {
+                    col.resize(k * n, 0.0);
+                    im2col(g, &tables, x_b, tile, &mut col);
+                    View::transposed(&col, n)
+                };
+                let dy_b = &dy[b * c_out * p..(b + 1) * c_out * p];
+                matmul(
+                    c_out,
+                    k,
+                    n,
+                    &mut dw,
+                    k,
+                    started,
+                    View {
+                        data: &dy_b[tile.r0 * ow..],
+                        rs: p,
+                        cs: 1,
+                    },
+                    rhs,
+                    if one_task {
+                        parallelism(c_out, k, n)
+                    } else {
+                        gemm::Parallelism::None
+                    },
+                );
+                (dw, col, true)
+            },
+        )
+        .map(|(dw, _, _)| dw)
+        .collect::<Vec<_>>();
+    let mut parts = parts.into_iter();
+    let mut dw = parts.next().unwrap_or_else(|| vec![0.0; c_out * k]);
+    for part in parts {
+        for (a, b) in dw.iter_mut().zip(part) {
+            *a += b;
+        }
+    }
+    dw
+}
+
+/// Gradient of the loss with respect to the bias.
+///
+/// # Shapes
+/// `dy` `[B, c_out, out_h, out_w]` -> `[c_out]`.
+pub fn bias_grad(g: &Geometry, dy: &[f32]) -> Vec<f32> {
+    let (p, c_out) = (g.p(), g.c_out);
+    let mut db = vec![0.0f64; c_out];
+    for dy_b in dy.chunks(c_out * p) {
+        for (acc, row) in db.iter_mut().zip(dy_b.chunks(p)) {
+            *acc += row.iter().map(|&v| f64::from(v)).sum::<f64>();
+        }
+    }
+    db.into_iter().map(|v| v as f32).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Direct definition of the convolution, for checking the gemm formulation.
+    fn naive(g: &Geometry, x: &[f32], w: &[f32]) -> Vec<f32> {
+        let [h, wd] = g.in_hw;
+        let [kh, kw] = g.kernel;
+        let [oh, ow] = g.out_hw().unwrap();
+        let t = Tables::new(g);
+        let mut out = vec![0.0; g.batch * g.c_out * oh * ow];
+        for b in 0..g.batch {
+            for co in 0..g.c_out {
+                for r in 0..oh {
+                    for c in 0..ow {
+                        let mut s = 0.0;
+                        for ci in 0..g.c_in {
+                            for i in 0..kh {
+                                for j in 0..kw {
+                                    let (y, z) = (t.rows.at(r, i), t.cols.at(c, j));
+                                    if y >= 0 && z >= 0 {
+                                        s += x[((b * g.c_in + ci) * h + y as usize) * wd
+                                            + z as usize]
+                                            * w[((co * g.c_in + ci) * kh + i) * kw + j];
+                                    }
+                                }
+                            }
+                        }
+                        out[((b * g.c_out + co) * oh + r) * ow + c] = s;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (s >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    fn geometry(kernel: usize, stride: usize, pad: usize, mode: Padding, hw: [usize; 2]) -> Geometry {
+        Geometry {
+            batch: 2,
+            c_in: 3,
+            in_hw: hw,
+            c_out: 4,
+            kernel: [kernel, kernel],
+            stride: [stride, stride],
+            padding: [(pad, pad), (pad, pad)],
+            dilation: [1, 1],
+            mode,
+        }
+    }
+
+    #[test]
+    fn forward_matches_the_definition() {
+        for (k, s, p, mode) in [
+            (3, 1, 1, Padding::Zeros),
+            (3, 2, 1, Padding::Zeros),
+            (7, 2, 3, Padding::Zeros),
+            (1, 2, 0, Padding::Zeros),
+            (1, 1, 0, Padding::Zeros),
+            (3, 1, 1, Padding::Reflect),
+            (3, 2, 2, Padding::Reflect),
+        ] {
+            let g = geometry(k, s, p, mode, [9, 11]);
+            assert!(g.supported());
+            let x = values(2 * 3 * 9 * 11, 1);
+            let w = values(4 * 3 * k * k, 2);
+            let want = naive(&g, &x, &w);
+            let got = forward(&g, &x, &w, None);
+            assert_eq!(got.len(), want.len());
+            for (a, b) in got.iter().zip(&want) {
+                assert!((a - b).abs() < 1e-5, "{k}x{k} s{s} p{p} {mode:?}: {a} vs {b}");
+            }
+        }
+    }
+
+    /// `<dy, conv(x)> = <input_grad(dy), x> = <weight_grad(x, dy), w>`: the adjoint identities
+    /// that define both gradients.
+    #[test]
+    fn gradients_are_the_adjoints_of_the_forward() {
+        for (k, s, p, mode) in [
+            (3, 1, 1, Padding::Zeros),
+            (3, 2, 1, Padding::Zeros),
+            (7, 2, 3, Padding::Zeros),
+            (1, 2, 0, Padding::Zeros),
+            (1, 1, 0, Padding::Zeros),
+            (3, 1, 1, Padding::Reflect),
+        ] {
+            let g = geometry(k, s, p, mode, [10, 7]);
+            let x = values(2 * 3 * 70, 3);
+            let w = values(4 * 3 * k * k, 4);
+            let y = forward(&g, &x, &w, None);
+            let dy = values(y.len(), 5);
+            let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| f64::from(a * b)).sum::<f64>();
+            let lhs = dot(&dy, &y);
+            let dx = input_grad(&g, &w, &dy);
+            let dw = weight_grad(&g, &x, &dy);
+            assert!((dot(&dx, &x) - lhs).abs() < 1e-4, "input grad {k} {s} {p} {mode:?}");
+            assert!((dot(&dw, &w) - lhs).abs() < 1e-4, "weight grad {k} {s} {p} {mode:?}");
+        }
+    }
+
+    #[test]
+    fn reflect_needs_padding_below_the_size() {
+        let g = geometry(3, 1, 4, Padding::Reflect, [4, 9]);
+        assert!(!g.supported());
+        let g = geometry(9, 1, 0, Padding::Zeros, [4, 9]);
+        assert!(!g.supported(), "kernel taller than the input");
+    }
+}

@@ -1,0 +1,145 @@
+//! Hand-written CPU kernels for the operations that dominate a training step, behind
+//! backend-agnostic functions: on a flex device (with or without autodiff) they run here, on
+//! every other device burn's own ops run, so model code calls one function everywhere.
+//!
+//! - [`conv2d`]: convolution with zero or reflection padding, forward and both gradients as one
+//!   gemm each ([`conv_cpu`] has the formulation and why burn-flex's own path is slow).
+//!
+//! `BASEBOOST_KERNELS=burn` in the environment (or [`set_enabled`]) switches the flex kernels off,
+//! which is how benchmarks compare both paths in one binary.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use burn::backend::{DispatchDevice, Dispatch};
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::prelude::*;
+use burn::tensor::DType;
+use burn::tensor::module;
+use burn::tensor::ops::{ConvOptions, PadMode};
+
+pub mod conv_cpu;
+mod extension;
+
+pub use conv_cpu::Padding;
+pub use extension::ConvKernels;
+
+/// 0 = not read yet, 1 = on, 2 = off.
+static ENABLED: AtomicU8 = AtomicU8::new(0);
+
+/// Whether flex devices use these kernels (default yes; `BASEBOOST_KERNELS=burn` says no).
+pub fn enabled() -> bool {
+    match ENABLED.load(Ordering::Relaxed) {
+        1 => true,
+        2 => false,
+        _ => {
+            let on = std::env::var("BASEBOOST_KERNELS").map_or(true, |v| v != "burn");
+            ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+            on
+        }
+    }
+}
+
+/// Turns the flex kernels on or off for the whole process (benchmarks compare both).
+pub fn set_enabled(on: bool) {
+    ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+}
+
+/// A convolution's hyper-parameters (groups 1 or more, as burn's [`ConvOptions`]) and padding mode.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Conv2dSpec {
+    /// Stride (rows, columns).
+    pub stride: [usize; 2],
+    /// Padding as (begin, end) for rows and columns.
+    pub padding: [(usize, usize); 2],
+    /// Dilation (rows, columns).
+    pub dilation: [usize; 2],
+    /// Groups.
+    pub groups: usize,
+    /// What the padding reads.
+    pub mode: Padding,
+}
+
+impl Conv2dSpec {
+    fn options(&self) -> ConvOptions<2> {
+        ConvOptions::new_with_padding(self.stride, self.padding, self.dilation, self.groups)
+    }
+}
+
+fn on_flex(device: &Device) -> bool {
+    matches!(device.clone().inner().as_dispatch(), DispatchDevice::Flex(_))
+}
+
+/// 2-D convolution (cross-correlation, as PyTorch's `conv2d`), with zero or reflection padding.
+///
+/// Reflection padding equals `F.pad(x, mode="reflect")` followed by an unpadded convolution.
+/// On flex, f32, groups 1, this runs [`conv_cpu`]; otherwise burn's `conv2d` (after burn's
+/// reflection `pad` where asked).
+///
+/// # Shapes
+/// `x` `[B, c_in, H, W]`, `weight` `[c_out, c_in / groups, kh, kw]`, `bias` `[c_out]` ->
+/// `[B, c_out, out_h, out_w]`, `out = (H + pad_begin + pad_end - dilation·(kh - 1) - 1) / stride + 1`.
+pub fn conv2d(x: Tensor<4>, weight: Tensor<4>, bias: Option<Tensor<1>>, spec: &Conv2dSpec) -> Tensor<4> {
+    let reflect = spec.mode == Padding::Reflect;
+    let fast = enabled()
+        && spec.groups == 1
+        && x.dtype() == DType::F32
+        && weight.dtype() == DType::F32
+        && on_flex(&x.device())
+        && extension::geometry(&x.dims(), &weight.dims(), &spec.options(), reflect).supported();
+    if fast {
+        let (x, weight, options) = (x.into_dispatch(), weight.into_dispatch(), spec.options());
+        let out = match bias {
+            Some(b) => <Dispatch as ConvKernels>::kernel_conv2d_bias(
+                x,
+                weight,
+                b.into_dispatch(),
+                options,
+                reflect,
+            ),
+            None => <Dispatch as ConvKernels>::kernel_conv2d(x, weight, options, reflect),
+        };
+        return Tensor::from_dispatch(out);
+    }
+    match spec.mode {
+        Padding::Zeros => module::conv2d(x, weight, bias, spec.options()),
+        Padding::Reflect => {
+            let [(t, b), (l, r)] = spec.padding;
+            let valid = Conv2dSpec {
+                padding: [(0, 0), (0, 0)],
+                mode: Padding::Zeros,
+                ..spec.clone()
+            };
+            module::conv2d(x.pad((l, r, t, b), PadMode::Reflect), weight, bias, valid.options())
+        }
+    }
+}
+
+/// `conv.forward(x)` through [`conv2d`], or, with `reflect = Some(p)`, `conv.forward` of `x`
+/// reflection-padded by `p` on every side (the module's own padding must then be `Valid`).
+///
+/// # Shapes
+/// `[B, c_in, H, W]` -> `[B, c_out, out_h, out_w]` as the module computes it.
+pub fn conv2d_module(conv: &Conv2d, x: Tensor<4>, reflect: Option<usize>) -> Tensor<4> {
+    let padding = match (&conv.padding, reflect) {
+        (PaddingConfig2d::Valid, Some(p)) => [(p, p), (p, p)],
+        (PaddingConfig2d::Valid, None) => [(0, 0), (0, 0)],
+        (PaddingConfig2d::Explicit(t, l, b, r), None) => [(*t, *b), (*l, *r)],
+        // `Same` depends on the input size, and reflection over an explicit padding is not a
+        // configuration any network here uses: burn's module handles both.
+        (_, Some(p)) => return conv.forward(x.pad((p, p, p, p), PadMode::Reflect)),
+        (_, None) => return conv.forward(x),
+    };
+    let spec = Conv2dSpec {
+        stride: conv.stride,
+        padding,
+        dilation: conv.dilation,
+        groups: conv.groups,
+        mode: if reflect.is_some() {
+            Padding::Reflect
+        } else {
+            Padding::Zeros
+        },
+    };
+    conv2d(x, conv.weight.val(), conv.bias.as_ref().map(|b| b.val()), &spec)
+}
