@@ -72,7 +72,8 @@ impl Geometry {
             && self.stride.iter().all(|&s| s > 0)
             && self.dilation.iter().all(|&d| d > 0);
         let reflect_ok = self.mode == Padding::Zeros
-            || (0..2).all(|a| self.padding[a].0 < self.in_hw[a] && self.padding[a].1 < self.in_hw[a]);
+            || (0..2)
+                .all(|a| self.padding[a].0 < self.in_hw[a] && self.padding[a].1 < self.in_hw[a]);
         nonzero && reflect_ok && self.out_hw().is_some()
     }
 
@@ -136,7 +137,11 @@ impl AxisTable {
                 (lo as usize, hi as usize, offset)
             })
             .collect();
-        Self { idx, taps, interior }
+        Self {
+            idx,
+            taps,
+            interior,
+        }
     }
 
     fn at(&self, o: usize, t: usize) -> i32 {
@@ -189,10 +194,16 @@ impl Tile {
 /// gather and the gemm that reads it meet in cache instead of in memory.
 const TILE_FLOATS: usize = 1 << 16;
 
-/// Splits the output rows into tiles of about [`TILE_FLOATS`] col elements.
+/// Output positions a tile keeps at least, so the gemm's n stays wide enough to run well.
+const MIN_TILE_POSITIONS: usize = 256;
+
+/// Splits the output rows into tiles of about [`TILE_FLOATS`] col elements (at least
+/// [`MIN_TILE_POSITIONS`] positions).
 fn tiles(g: &Geometry, t: &Tables) -> Vec<Tile> {
     let [oh, ow] = t.out_hw;
-    let rows = (TILE_FLOATS / (g.k() * ow).max(1)).clamp(1, oh);
+    let rows = (TILE_FLOATS / (g.k() * ow).max(1))
+        .max(MIN_TILE_POSITIONS.div_ceil(ow))
+        .clamp(1, oh);
     (0..oh.div_ceil(rows))
         .map(|i| Tile {
             r0: i * rows,
@@ -320,10 +331,18 @@ struct View<'a> {
 
 impl<'a> View<'a> {
     fn rows(data: &'a [f32], cols: usize) -> Self {
-        Self { data, rs: cols, cs: 1 }
+        Self {
+            data,
+            rs: cols,
+            cs: 1,
+        }
     }
     fn transposed(data: &'a [f32], cols: usize) -> Self {
-        Self { data, rs: 1, cs: cols }
+        Self {
+            data,
+            rs: 1,
+            cs: cols,
+        }
     }
 }
 
@@ -452,35 +471,51 @@ pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) ->
         .collect();
     let dst = SharedMut(out.as_mut_ptr());
     let total = out.len();
-    work.par_iter().for_each_init(
-        || vec![0.0f32; k * tiles[0].len(ow)],
-        |col, &(b, tile)| {
-            let n = tile.len(ow);
-            im2col(g, &tables, &x[b * image..(b + 1) * image], tile, &mut col[..k * n]);
-            let offset = b * c_out * p + tile.r0 * ow;
-            assert!(offset + (c_out - 1) * p + n <= total);
-            // SAFETY: columns [r0·ow, r0·ow + n) of image b's c_out rows belong to this task
-            // alone (tiles and images are disjoint) and lie inside `out` (asserted).
-            unsafe {
-                if let Some(bias) = bias {
-                    for (co, &v) in bias.iter().enumerate() {
-                        std::slice::from_raw_parts_mut(dst.at(offset + co * p), n).fill(v);
-                    }
+    // Few tiles (deep layers, small images): one after another, each gemm on every thread.
+    let few = work.len() < 2 * rayon::current_num_threads();
+    let run = |col: &mut Vec<f32>, &(b, tile): &(usize, Tile)| {
+        let n = tile.len(ow);
+        im2col(
+            g,
+            &tables,
+            &x[b * image..(b + 1) * image],
+            tile,
+            &mut col[..k * n],
+        );
+        let offset = b * c_out * p + tile.r0 * ow;
+        assert!(offset + (c_out - 1) * p + n <= total);
+        // SAFETY: columns [r0·ow, r0·ow + n) of image b's c_out rows belong to this task
+        // alone (tiles and images are disjoint) and lie inside `out` (asserted).
+        unsafe {
+            if let Some(bias) = bias {
+                for (co, &v) in bias.iter().enumerate() {
+                    std::slice::from_raw_parts_mut(dst.at(offset + co * p), n).fill(v);
                 }
-                matmul_ptr(
-                    c_out,
-                    n,
-                    k,
-                    dst.at(offset),
-                    p,
-                    bias.is_some(),
-                    View::rows(weight, k),
-                    View::rows(&col[..k * n], n),
-                    gemm::Parallelism::None,
-                );
             }
-        },
-    );
+            matmul_ptr(
+                c_out,
+                n,
+                k,
+                dst.at(offset),
+                p,
+                bias.is_some(),
+                View::rows(weight, k),
+                View::rows(&col[..k * n], n),
+                if few {
+                    parallelism(c_out, n, k)
+                } else {
+                    gemm::Parallelism::None
+                },
+            );
+        }
+    };
+    let col_len = k * tiles[0].len(ow);
+    if few {
+        let mut col = vec![0.0f32; col_len];
+        work.iter().for_each(|w| run(&mut col, w));
+    } else {
+        work.par_iter().for_each_init(|| vec![0.0f32; col_len], run);
+    }
     out
 }
 
@@ -551,57 +586,64 @@ pub fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let tables = Tables::new(g);
     let ow = tables.out_hw[1];
     let tiles = if g.pointwise() {
-        vec![Tile { r0: 0, r1: tables.out_hw[0] }]
+        vec![Tile {
+            r0: 0,
+            r1: tables.out_hw[0],
+        }]
     } else {
         tiles(g, &tables)
     };
     let work: Vec<(usize, Tile)> = (0..g.batch)
         .flat_map(|b| tiles.iter().map(move |&t| (b, t)))
         .collect();
-    let one_task = work.len() == 1;
-    let parts = work
-        .par_iter()
-        .fold(
-            || (vec![0.0f32; c_out * k], Vec::new(), false),
-            |(mut dw, mut col, started), &(b, tile)| {
-                let n = tile.len(ow);
-                let x_b = &x[b * image..(b + 1) * image];
-                let rhs = if g.pointwise() {
-                    View {
-                        data: &x_b[tile.r0 * ow..],
-                        rs: 1,
-                        cs: p,
-                    }
-                } else {
-                    col.resize(k * n, 0.0);
-                    im2col(g, &tables, x_b, tile, &mut col);
-                    View::transposed(&col, n)
-                };
-                let dy_b = &dy[b * c_out * p..(b + 1) * c_out * p];
-                matmul(
-                    c_out,
-                    k,
-                    n,
-                    &mut dw,
-                    k,
-                    started,
-                    View {
-                        data: &dy_b[tile.r0 * ow..],
-                        rs: p,
-                        cs: 1,
-                    },
-                    rhs,
-                    if one_task {
-                        parallelism(c_out, k, n)
-                    } else {
-                        gemm::Parallelism::None
-                    },
-                );
-                (dw, col, true)
+    // Few tiles: one after another into one sum, each gemm on every thread.
+    let few = work.len() < 2 * rayon::current_num_threads();
+    let step = |(mut dw, mut col, started): (Vec<f32>, Vec<f32>, bool),
+                &(b, tile): &(usize, Tile)| {
+        let n = tile.len(ow);
+        let x_b = &x[b * image..(b + 1) * image];
+        let rhs = if g.pointwise() {
+            View {
+                data: &x_b[tile.r0 * ow..],
+                rs: 1,
+                cs: p,
+            }
+        } else {
+            col.resize(k * n, 0.0);
+            im2col(g, &tables, x_b, tile, &mut col);
+            View::transposed(&col, n)
+        };
+        let dy_b = &dy[b * c_out * p..(b + 1) * c_out * p];
+        matmul(
+            c_out,
+            k,
+            n,
+            &mut dw,
+            k,
+            started,
+            View {
+                data: &dy_b[tile.r0 * ow..],
+                rs: p,
+                cs: 1,
             },
-        )
-        .map(|(dw, _, _)| dw)
-        .collect::<Vec<_>>();
+            rhs,
+            if few {
+                parallelism(c_out, k, n)
+            } else {
+                gemm::Parallelism::None
+            },
+        );
+        (dw, col, true)
+    };
+    let init = || (vec![0.0f32; c_out * k], Vec::new(), false);
+    let parts: Vec<Vec<f32>> = if few {
+        vec![work.iter().fold(init(), step).0]
+    } else {
+        work.par_iter()
+            .fold(init, step)
+            .map(|(dw, _, _)| dw)
+            .collect()
+    };
     let mut parts = parts.into_iter();
     let mut dw = parts.next().unwrap_or_else(|| vec![0.0; c_out * k]);
     for part in parts {
@@ -673,7 +715,13 @@ mod tests {
             .collect()
     }
 
-    fn geometry(kernel: usize, stride: usize, pad: usize, mode: Padding, hw: [usize; 2]) -> Geometry {
+    fn geometry(
+        kernel: usize,
+        stride: usize,
+        pad: usize,
+        mode: Padding,
+        hw: [usize; 2],
+    ) -> Geometry {
         Geometry {
             batch: 2,
             c_in: 3,
@@ -706,7 +754,10 @@ mod tests {
             let got = forward(&g, &x, &w, None);
             assert_eq!(got.len(), want.len());
             for (a, b) in got.iter().zip(&want) {
-                assert!((a - b).abs() < 1e-5, "{k}x{k} s{s} p{p} {mode:?}: {a} vs {b}");
+                assert!(
+                    (a - b).abs() < 1e-5,
+                    "{k}x{k} s{s} p{p} {mode:?}: {a} vs {b}"
+                );
             }
         }
     }
@@ -728,12 +779,19 @@ mod tests {
             let w = values(4 * 3 * k * k, 4);
             let y = forward(&g, &x, &w, None);
             let dy = values(y.len(), 5);
-            let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| f64::from(a * b)).sum::<f64>();
+            let dot =
+                |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| f64::from(a * b)).sum::<f64>();
             let lhs = dot(&dy, &y);
             let dx = input_grad(&g, &w, &dy);
             let dw = weight_grad(&g, &x, &dy);
-            assert!((dot(&dx, &x) - lhs).abs() < 1e-4, "input grad {k} {s} {p} {mode:?}");
-            assert!((dot(&dw, &w) - lhs).abs() < 1e-4, "weight grad {k} {s} {p} {mode:?}");
+            assert!(
+                (dot(&dx, &x) - lhs).abs() < 1e-4,
+                "input grad {k} {s} {p} {mode:?}"
+            );
+            assert!(
+                (dot(&dw, &w) - lhs).abs() < 1e-4,
+                "weight grad {k} {s} {p} {mode:?}"
+            );
         }
     }
 

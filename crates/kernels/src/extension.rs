@@ -9,11 +9,11 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Flex, TensorMetadata, backend_extension};
 use burn::tensor::{DType, TensorData};
 use burn_autodiff::Autodiff;
+use burn_autodiff::NodeId;
 use burn_autodiff::checkpoint::base::Checkpointer;
 use burn_autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn_autodiff::grads::Gradients;
 use burn_autodiff::ops::{Backward, Ops, OpsKind};
-use burn_autodiff::NodeId;
 use burn_flex::FlexTensor;
 
 use crate::conv_cpu::{self, Geometry, Padding};
@@ -94,8 +94,18 @@ pub(crate) fn geometry(
     }
 }
 
-fn flex_geometry(x: &FlexTensor, weight: &FlexTensor, options: &ConvOptions<2>, reflect: bool) -> Geometry {
-    let g = geometry(x.layout().shape(), weight.layout().shape(), options, reflect);
+fn flex_geometry(
+    x: &FlexTensor,
+    weight: &FlexTensor,
+    options: &ConvOptions<2>,
+    reflect: bool,
+) -> Geometry {
+    let g = geometry(
+        x.layout().shape(),
+        weight.layout().shape(),
+        options,
+        reflect,
+    );
     assert!(
         g.supported() && options.groups == 1 && x.dtype() == DType::F32,
         "kernel_conv2d: unsupported convolution {g:?} (crate::conv2d routes these to burn)"
@@ -106,7 +116,12 @@ fn flex_geometry(x: &FlexTensor, weight: &FlexTensor, options: &ConvOptions<2>, 
 fn f32s(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
     match t.as_slice::<f32>() {
         Some(s) => std::borrow::Cow::Borrowed(s),
-        None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().expect("contiguous f32").to_vec()),
+        None => std::borrow::Cow::Owned(
+            t.to_contiguous()
+                .as_slice::<f32>()
+                .expect("contiguous f32")
+                .to_vec(),
+        ),
     }
 }
 
@@ -188,7 +203,13 @@ fn register_conv_grads<B: Backend + ConvKernels>(
     reflect: bool,
 ) {
     if let Some(id) = node_x {
-        let dx = B::kernel_conv2d_x_backward(x.clone(), w.clone(), grad.clone(), options.clone(), reflect);
+        let dx = B::kernel_conv2d_x_backward(
+            x.clone(),
+            w.clone(),
+            grad.clone(),
+            options.clone(),
+            reflect,
+        );
         grads.register::<B>(id, dx);
     }
     if let Some(id) = node_w {
@@ -200,7 +221,12 @@ fn register_conv_grads<B: Backend + ConvKernels>(
 impl<B: Backend + ConvKernels> Backward<B, 3> for ConvWithBias {
     type State = (NodeId, NodeId, ConvOptions<2>, bool);
 
-    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, checkpointer: &mut Checkpointer) {
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
         let [node_x, node_w, node_b] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
         let (x_state, w_state, options, reflect) = ops.state;
@@ -226,7 +252,12 @@ impl<B: Backend + ConvKernels> Backward<B, 3> for ConvWithBias {
 impl<B: Backend + ConvKernels> Backward<B, 2> for ConvNoBias {
     type State = (NodeId, NodeId, ConvOptions<2>, bool);
 
-    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, checkpointer: &mut Checkpointer) {
+    fn backward(
+        self,
+        ops: Ops<Self::State, 2>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
         let [node_x, node_w] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
         let (x_state, w_state, options, reflect) = ops.state;
@@ -256,8 +287,18 @@ impl<B: Backend + ConvKernels, C: CheckpointStrategy> ConvKernels for Autodiff<B
             .stateful()
         {
             OpsKind::Tracked(mut prep) => {
-                let state = (prep.checkpoint(&x), prep.checkpoint(&weight), options.clone(), reflect);
-                let out = B::kernel_conv2d(x.into_primitive(), weight.into_primitive(), options, reflect);
+                let state = (
+                    prep.checkpoint(&x),
+                    prep.checkpoint(&weight),
+                    options.clone(),
+                    reflect,
+                );
+                let out = B::kernel_conv2d(
+                    x.into_primitive(),
+                    weight.into_primitive(),
+                    options,
+                    reflect,
+                );
                 prep.finish(state, out)
             }
             OpsKind::UnTracked(prep) => prep.finish(B::kernel_conv2d(
@@ -282,7 +323,12 @@ impl<B: Backend + ConvKernels, C: CheckpointStrategy> ConvKernels for Autodiff<B
             .stateful()
         {
             OpsKind::Tracked(mut prep) => {
-                let state = (prep.checkpoint(&x), prep.checkpoint(&weight), options.clone(), reflect);
+                let state = (
+                    prep.checkpoint(&x),
+                    prep.checkpoint(&weight),
+                    options.clone(),
+                    reflect,
+                );
                 let out = B::kernel_conv2d_bias(
                     x.into_primitive(),
                     weight.into_primitive(),
@@ -311,7 +357,10 @@ impl<B: Backend + ConvKernels, C: CheckpointStrategy> ConvKernels for Autodiff<B
         options: ConvOptions<2>,
         reflect: bool,
     ) -> FloatTensor<Self> {
-        assert!(!reflect, "second-order gradient of a reflection-padded convolution");
+        assert!(
+            !reflect,
+            "second-order gradient of a reflection-padded convolution"
+        );
         <Self as ModuleOps<Self>>::conv2d_x_backward(x, weight, grad, options)
     }
 
@@ -322,7 +371,10 @@ impl<B: Backend + ConvKernels, C: CheckpointStrategy> ConvKernels for Autodiff<B
         options: ConvOptions<2>,
         reflect: bool,
     ) -> FloatTensor<Self> {
-        assert!(!reflect, "second-order gradient of a reflection-padded convolution");
+        assert!(
+            !reflect,
+            "second-order gradient of a reflection-padded convolution"
+        );
         <Self as ModuleOps<Self>>::conv2d_weight_backward(x, weight, grad, options)
     }
 }

@@ -10,7 +10,7 @@
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
-use burn::backend::{DispatchDevice, Dispatch};
+use burn::backend::{Dispatch, DispatchDevice};
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
@@ -67,7 +67,10 @@ impl Conv2dSpec {
 }
 
 fn on_flex(device: &Device) -> bool {
-    matches!(device.clone().inner().as_dispatch(), DispatchDevice::Flex(_))
+    matches!(
+        device.clone().inner().as_dispatch(),
+        DispatchDevice::Flex(_)
+    )
 }
 
 /// 2-D convolution (cross-correlation, as PyTorch's `conv2d`), with zero or reflection padding.
@@ -79,7 +82,12 @@ fn on_flex(device: &Device) -> bool {
 /// # Shapes
 /// `x` `[B, c_in, H, W]`, `weight` `[c_out, c_in / groups, kh, kw]`, `bias` `[c_out]` ->
 /// `[B, c_out, out_h, out_w]`, `out = (H + pad_begin + pad_end - dilation·(kh - 1) - 1) / stride + 1`.
-pub fn conv2d(x: Tensor<4>, weight: Tensor<4>, bias: Option<Tensor<1>>, spec: &Conv2dSpec) -> Tensor<4> {
+pub fn conv2d(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    spec: &Conv2dSpec,
+) -> Tensor<4> {
     let reflect = spec.mode == Padding::Reflect;
     let fast = enabled()
         && spec.groups == 1
@@ -110,7 +118,12 @@ pub fn conv2d(x: Tensor<4>, weight: Tensor<4>, bias: Option<Tensor<1>>, spec: &C
                 mode: Padding::Zeros,
                 ..spec.clone()
             };
-            module::conv2d(x.pad((l, r, t, b), PadMode::Reflect), weight, bias, valid.options())
+            module::conv2d(
+                x.pad((l, r, t, b), PadMode::Reflect),
+                weight,
+                bias,
+                valid.options(),
+            )
         }
     }
 }
@@ -141,5 +154,10 @@ pub fn conv2d_module(conv: &Conv2d, x: Tensor<4>, reflect: Option<usize>) -> Ten
             Padding::Zeros
         },
     };
-    conv2d(x, conv.weight.val(), conv.bias.as_ref().map(|b| b.val()), &spec)
+    conv2d(
+        x,
+        conv.weight.val(),
+        conv.bias.as_ref().map(|b| b.val()),
+        &spec,
+    )
 }

@@ -52,15 +52,19 @@ fn fixture() -> Fixture {
 
 impl Fixture {
     fn get<const D: usize>(&self, key: &str, device: &Device) -> Option<Tensor<D>> {
-        self.tensors
-            .get(key)
-            .map(|(shape, data)| Tensor::from_data(TensorData::new(data.clone(), shape.clone()), device))
+        self.tensors.get(key).map(|(shape, data)| {
+            Tensor::from_data(TensorData::new(data.clone(), shape.clone()), device)
+        })
     }
 
     fn assert_close<const D: usize>(&self, key: &str, actual: Tensor<D>) {
         let (shape, want) = &self.tensors[key];
         assert_eq!(&actual.dims().to_vec(), shape, "{key}: shape");
-        let got = actual.into_data().convert::<f32>().to_vec::<f32>().expect("f32 data");
+        let got = actual
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .expect("f32 data");
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
             assert!(
                 (g - w).abs() <= ATOL + RTOL * w.abs(),

@@ -125,7 +125,11 @@ fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     for &b in backends {
         let (fwd, fb) = super::bench_loss::run(&b.autodiff_device()?, args.reps)?;
         for (case, ms) in [("loss_fwd_192x640", fwd), ("loss_fwd_bwd_192x640", fb)] {
-            println!("| {} | {case} | {ms:.0} | {} |", b.name(), reference.cells(case, ms));
+            println!(
+                "| {} | {case} | {ms:.0} | {} |",
+                b.name(),
+                reference.cells(case, ms)
+            );
         }
     }
     if let Some(note) = reference.note() {
@@ -138,18 +142,24 @@ fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
 const FORWARD_SIZES: [(usize, usize); 2] = [(192, 640), (96, 320)];
 
 /// The rows `(label, kernels on)` to time on `b`: flex twice with `--compare-burn`.
+/// Without it the process's setting (`BASEBOOST_KERNELS`) stands.
 pub fn variants(b: Backend, compare_burn: bool) -> Vec<(String, bool)> {
-    let mut v = vec![(b.name().to_string(), true)];
-    if compare_burn && b == Backend::Flex {
-        v.push(("flex, burn's conv".into(), false));
+    if !(compare_burn && b == Backend::Flex) {
+        return vec![(b.name().to_string(), kernels::enabled())];
     }
-    v
+    vec![
+        (b.name().to_string(), true),
+        ("flex, burn's conv".into(), false),
+    ]
 }
 
 fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     let reference = match args.backbone {
         Backbone::Resnet18 => {
-            let sizes: Vec<String> = FORWARD_SIZES.iter().map(|(h, w)| format!("{h}x{w}")).collect();
+            let sizes: Vec<String> = FORWARD_SIZES
+                .iter()
+                .map(|(h, w)| format!("{h}x{w}"))
+                .collect();
             let mut a = vec!["--sizes".to_string(), sizes.join(",")];
             a.extend(reference_reps(args));
             super::bench_reference::Reference::run("forward", &a)?
@@ -172,12 +182,14 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                     (format!("depth_fwd_{h}x{w}"), fwd),
                     (format!("depth_fwd_bwd_{h}x{w}"), fb),
                 ] {
-                    println!("| {label} | {case} | {ms:.0} | {} |", reference.cells(&case, ms));
+                    println!(
+                        "| {label} | {case} | {ms:.0} | {} |",
+                        reference.cells(&case, ms)
+                    );
                 }
             }
         }
     }
-    kernels::set_enabled(true);
     if let Some(note) = reference.note() {
         println!("{note}");
     }

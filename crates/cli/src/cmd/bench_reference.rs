@@ -46,7 +46,9 @@ impl Reference {
             .arg(what)
             .args(args)
             .output()
-            .with_context(|| format!("starting {} {}", python.to_string_lossy(), script.display()))?;
+            .with_context(|| {
+                format!("starting {} {}", python.to_string_lossy(), script.display())
+            })?;
         if !out.status.success() {
             bail!(
                 "the PyTorch reference {} failed ({}):\n{}",
@@ -82,8 +84,10 @@ impl Reference {
 
     /// A line saying why the reference is missing, if it is.
     pub fn note(&self) -> Option<String> {
-        self.skipped
-            .as_ref()
-            .map(|why| format!("PyTorch reference skipped: {why} (set it to a Python with torch and monodepth2)"))
+        self.skipped.as_ref().map(|why| {
+            format!(
+                "PyTorch reference skipped: {why} (set it to a Python with torch and monodepth2)"
+            )
+        })
     }
 }

@@ -195,11 +195,14 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                     .reference
                     .as_deref()
                     .map_or("- | -".into(), |r| reference.cells(r, ms));
-                println!("| {label} | {} | {} | {ms:.0} | {cells} |", case.name, times.len());
+                println!(
+                    "| {label} | {} | {} | {ms:.0} | {cells} |",
+                    case.name,
+                    times.len()
+                );
             }
         }
     }
-    kernels::set_enabled(true);
     if let Some(note) = reference.note() {
         println!("{note}");
     }

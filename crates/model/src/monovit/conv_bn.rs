@@ -93,6 +93,10 @@ impl DwConv2dBn {
     /// # Shapes
     /// `[B, C, H, W]` -> `[B, C, H / stride, W / stride]` (rounded up).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        hard_swish(self.bn.forward(kernels::conv2d_module(&self.pwconv, self.dwconv.forward(x), None)))
+        hard_swish(self.bn.forward(kernels::conv2d_module(
+            &self.pwconv,
+            self.dwconv.forward(x),
+            None,
+        )))
     }
 }
