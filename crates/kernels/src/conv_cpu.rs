@@ -639,9 +639,10 @@ pub fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let parts: Vec<Vec<f32>> = if few {
         vec![work.iter().fold(init(), step).0]
     } else {
-        work.par_iter()
-            .fold(init, step)
-            .map(|(dw, _, _)| dw)
+        // Fixed contiguous chunks, summed in order: the result does not depend on scheduling.
+        let chunk = work.len().div_ceil(rayon::current_num_threads());
+        work.par_chunks(chunk)
+            .map(|c| c.iter().fold(init(), step).0)
             .collect()
     };
     let mut parts = parts.into_iter();

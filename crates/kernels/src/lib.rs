@@ -33,7 +33,7 @@ pub fn enabled() -> bool {
         1 => true,
         2 => false,
         _ => {
-            let on = std::env::var("BASEBOOST_KERNELS").map_or(true, |v| v != "burn");
+            let on = std::env::var("BASEBOOST_KERNELS").as_deref() != Ok("burn");
             ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
             on
         }
