@@ -7,5 +7,9 @@ mod bench_loss;
 
 fn main() -> anyhow::Result<()> {
     let reps = std::env::args().nth(1).map_or(Ok(5), |s| s.parse())?;
-    bench_loss::run(&burn::tensor::Device::flex().autodiff(), "flex", reps)
+    let (fwd, fwd_bwd) = bench_loss::run(&burn::tensor::Device::flex().autodiff(), reps)?;
+    println!(
+        "flex loss, 1x3x192x640, 18 candidates: forward {fwd:.1} ms, forward+backward {fwd_bwd:.1} ms (median of {reps})"
+    );
+    Ok(())
 }
