@@ -736,20 +736,32 @@ mod tests {
         }
     }
 
+    /// (kernel, stride, padding, mode, input size): every configuration of the networks, and a
+    /// tall image whose many row tiles take the parallel-tile and multi-tile paths.
+    const CASES: [(usize, usize, usize, Padding, [usize; 2]); 8] = [
+        (3, 1, 1, Padding::Zeros, [9, 11]),
+        (3, 2, 1, Padding::Zeros, [9, 11]),
+        (7, 2, 3, Padding::Zeros, [10, 7]),
+        (1, 2, 0, Padding::Zeros, [9, 11]),
+        (1, 1, 0, Padding::Zeros, [10, 7]),
+        (3, 1, 1, Padding::Reflect, [9, 11]),
+        (3, 2, 2, Padding::Reflect, [10, 7]),
+        (3, 1, 1, Padding::Reflect, [300, 64]),
+    ];
+
+    #[test]
+    fn the_tall_case_has_many_tiles() {
+        let (k, s, p, mode, hw) = CASES[7];
+        let g = geometry(k, s, p, mode, hw);
+        assert!(tiles(&g, &Tables::new(&g)).len() >= 4);
+    }
+
     #[test]
     fn forward_matches_the_definition() {
-        for (k, s, p, mode) in [
-            (3, 1, 1, Padding::Zeros),
-            (3, 2, 1, Padding::Zeros),
-            (7, 2, 3, Padding::Zeros),
-            (1, 2, 0, Padding::Zeros),
-            (1, 1, 0, Padding::Zeros),
-            (3, 1, 1, Padding::Reflect),
-            (3, 2, 2, Padding::Reflect),
-        ] {
-            let g = geometry(k, s, p, mode, [9, 11]);
+        for (k, s, p, mode, hw) in CASES {
+            let g = geometry(k, s, p, mode, hw);
             assert!(g.supported());
-            let x = values(2 * 3 * 9 * 11, 1);
+            let x = values(2 * 3 * hw[0] * hw[1], 1);
             let w = values(4 * 3 * k * k, 2);
             let want = naive(&g, &x, &w);
             let got = forward(&g, &x, &w, None);
@@ -757,42 +769,32 @@ mod tests {
             for (a, b) in got.iter().zip(&want) {
                 assert!(
                     (a - b).abs() < 1e-5,
-                    "{k}x{k} s{s} p{p} {mode:?}: {a} vs {b}"
+                    "{k}x{k} s{s} p{p} {mode:?} {hw:?}: {a} vs {b}"
                 );
             }
         }
     }
 
     /// `<dy, conv(x)> = <input_grad(dy), x> = <weight_grad(x, dy), w>`: the adjoint identities
-    /// that define both gradients.
+    /// that define both gradients (relative to the sum of the products' magnitudes).
     #[test]
     fn gradients_are_the_adjoints_of_the_forward() {
-        for (k, s, p, mode) in [
-            (3, 1, 1, Padding::Zeros),
-            (3, 2, 1, Padding::Zeros),
-            (7, 2, 3, Padding::Zeros),
-            (1, 2, 0, Padding::Zeros),
-            (1, 1, 0, Padding::Zeros),
-            (3, 1, 1, Padding::Reflect),
-        ] {
-            let g = geometry(k, s, p, mode, [10, 7]);
-            let x = values(2 * 3 * 70, 3);
+        let dot = |a: &[f32], b: &[f32]| {
+            let terms = a.iter().zip(b).map(|(a, b)| f64::from(a * b));
+            (terms.clone().sum::<f64>(), terms.map(f64::abs).sum::<f64>())
+        };
+        for (k, s, p, mode, hw) in CASES {
+            let g = geometry(k, s, p, mode, hw);
+            let x = values(2 * 3 * hw[0] * hw[1], 3);
             let w = values(4 * 3 * k * k, 4);
             let y = forward(&g, &x, &w, None);
             let dy = values(y.len(), 5);
-            let dot =
-                |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| f64::from(a * b)).sum::<f64>();
-            let lhs = dot(&dy, &y);
-            let dx = input_grad(&g, &w, &dy);
-            let dw = weight_grad(&g, &x, &dy);
-            assert!(
-                (dot(&dx, &x) - lhs).abs() < 1e-4,
-                "input grad {k} {s} {p} {mode:?}"
-            );
-            assert!(
-                (dot(&dw, &w) - lhs).abs() < 1e-4,
-                "weight grad {k} {s} {p} {mode:?}"
-            );
+            let (lhs, scale) = dot(&dy, &y);
+            let (via_x, _) = dot(&input_grad(&g, &w, &dy), &x);
+            let (via_w, _) = dot(&weight_grad(&g, &x, &dy), &w);
+            let case = format!("{k}x{k} s{s} p{p} {mode:?} {hw:?}");
+            assert!((via_x - lhs).abs() < 1e-6 * scale, "input grad {case}");
+            assert!((via_w - lhs).abs() < 1e-6 * scale, "weight grad {case}");
         }
     }
 

@@ -13,7 +13,7 @@ use burn_autodiff::NodeId;
 use burn_autodiff::checkpoint::base::Checkpointer;
 use burn_autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn_autodiff::grads::Gradients;
-use burn_autodiff::ops::{Backward, Ops, OpsKind};
+use burn_autodiff::ops::{Backward, NodeGuard, Ops, OpsKind};
 use burn_flex::FlexTensor;
 
 use crate::conv_cpu::{self, Geometry, Padding};
@@ -188,89 +188,77 @@ impl ConvKernels for Flex {
     }
 }
 
+/// The backward node of one convolution: parents `[x, weight]`, or `[x, weight, bias]`.
 #[derive(Debug)]
-struct ConvWithBias;
-#[derive(Debug)]
-struct ConvNoBias;
+struct ConvBackward;
 
-/// Registers the input and weight gradients of one convolution node.
-fn register_conv_grads<B: Backend + ConvKernels>(
-    grads: &mut Gradients,
-    node_x: Option<NodeId>,
-    node_w: Option<NodeId>,
-    (x, w, grad): (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>),
-    options: ConvOptions<2>,
-    reflect: bool,
-) {
-    if let Some(id) = node_x {
-        let dx = B::kernel_conv2d_x_backward(
-            x.clone(),
-            w.clone(),
-            grad.clone(),
-            options.clone(),
-            reflect,
-        );
-        grads.register::<B>(id, dx);
-    }
-    if let Some(id) = node_w {
-        let dw = B::kernel_conv2d_weight_backward(x, w, grad, options, reflect);
-        grads.register::<B>(id, dw);
-    }
-}
-
-impl<B: Backend + ConvKernels> Backward<B, 3> for ConvWithBias {
+impl<B: Backend + ConvKernels, const N: usize> Backward<B, N> for ConvBackward {
     type State = (NodeId, NodeId, ConvOptions<2>, bool);
 
     fn backward(
         self,
-        ops: Ops<Self::State, 3>,
+        ops: Ops<Self::State, N>,
         grads: &mut Gradients,
         checkpointer: &mut Checkpointer,
     ) {
-        let [node_x, node_w, node_b] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
         let (x_state, w_state, options, reflect) = ops.state;
         let x = checkpointer.retrieve_node_output::<B::FloatTensorPrimitive>(x_state);
         let w = checkpointer.retrieve_node_output::<B::FloatTensorPrimitive>(w_state);
+        let mut parents = ops.parents.into_iter();
+        let mut next = || parents.next().flatten();
+        let (node_x, node_w, node_b) = (next(), next(), next());
         if let Some(node) = node_b {
             // Sum of the output gradient over batch and positions: [B, c_out, h, w] -> [c_out].
             let db = B::float_sum_dim(B::float_sum_dim(B::float_sum_dim(grad.clone(), 0), 2), 3);
             let c_out = db.shape()[1];
             grads.register::<B>(node.id, B::float_reshape(db, [c_out].into()));
         }
-        register_conv_grads::<B>(
-            grads,
-            node_x.map(|n| n.id),
-            node_w.map(|n| n.id),
-            (x, w, grad),
-            options,
-            reflect,
-        );
+        if let Some(node) = node_x {
+            let dx = B::kernel_conv2d_x_backward(
+                x.clone(),
+                w.clone(),
+                grad.clone(),
+                options.clone(),
+                reflect,
+            );
+            grads.register::<B>(node.id, dx);
+        }
+        if let Some(node) = node_w {
+            let dw = B::kernel_conv2d_weight_backward(x, w, grad, options, reflect);
+            grads.register::<B>(node.id, dw);
+        }
     }
 }
 
-impl<B: Backend + ConvKernels> Backward<B, 2> for ConvNoBias {
-    type State = (NodeId, NodeId, ConvOptions<2>, bool);
-
-    fn backward(
-        self,
-        ops: Ops<Self::State, 2>,
-        grads: &mut Gradients,
-        checkpointer: &mut Checkpointer,
-    ) {
-        let [node_x, node_w] = ops.parents;
-        let grad = grads.consume::<B>(&ops.node);
-        let (x_state, w_state, options, reflect) = ops.state;
-        let x = checkpointer.retrieve_node_output::<B::FloatTensorPrimitive>(x_state);
-        let w = checkpointer.retrieve_node_output::<B::FloatTensorPrimitive>(w_state);
-        register_conv_grads::<B>(
-            grads,
-            node_x.map(|n| n.id),
-            node_w.map(|n| n.id),
-            (x, w, grad),
+/// Records a [`ConvBackward`] node over `nodes` (x, weight and maybe bias), keeping `x` and
+/// `weight` for the backward, and runs `forward` on their primitives.
+fn record<B: Backend + ConvKernels, C: CheckpointStrategy, const N: usize>(
+    nodes: [NodeGuard; N],
+    x: FloatTensor<Autodiff<B, C>>,
+    weight: FloatTensor<Autodiff<B, C>>,
+    options: ConvOptions<2>,
+    reflect: bool,
+    forward: impl FnOnce(FloatTensor<B>, FloatTensor<B>, ConvOptions<2>) -> FloatTensor<B>,
+) -> FloatTensor<Autodiff<B, C>> {
+    match ConvBackward.prepare::<C>(nodes).compute_bound().stateful() {
+        OpsKind::Tracked(mut prep) => {
+            let state = (
+                prep.checkpoint(&x),
+                prep.checkpoint(&weight),
+                options.clone(),
+                reflect,
+            );
+            prep.finish(
+                state,
+                forward(x.into_primitive(), weight.into_primitive(), options),
+            )
+        }
+        OpsKind::UnTracked(prep) => prep.finish(forward(
+            x.into_primitive(),
+            weight.into_primitive(),
             options,
-            reflect,
-        );
+        )),
     }
 }
 
@@ -281,33 +269,10 @@ impl<B: Backend + ConvKernels, C: CheckpointStrategy> ConvKernels for Autodiff<B
         options: ConvOptions<2>,
         reflect: bool,
     ) -> FloatTensor<Self> {
-        match ConvNoBias
-            .prepare::<C>([x.node(), weight.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(mut prep) => {
-                let state = (
-                    prep.checkpoint(&x),
-                    prep.checkpoint(&weight),
-                    options.clone(),
-                    reflect,
-                );
-                let out = B::kernel_conv2d(
-                    x.into_primitive(),
-                    weight.into_primitive(),
-                    options,
-                    reflect,
-                );
-                prep.finish(state, out)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(B::kernel_conv2d(
-                x.into_primitive(),
-                weight.into_primitive(),
-                options,
-                reflect,
-            )),
-        }
+        let nodes = [x.node(), weight.node()];
+        record::<B, C, 2>(nodes, x, weight, options, reflect, |x, w, o| {
+            B::kernel_conv2d(x, w, o, reflect)
+        })
     }
 
     fn kernel_conv2d_bias(
@@ -317,35 +282,11 @@ impl<B: Backend + ConvKernels, C: CheckpointStrategy> ConvKernels for Autodiff<B
         options: ConvOptions<2>,
         reflect: bool,
     ) -> FloatTensor<Self> {
-        match ConvWithBias
-            .prepare::<C>([x.node(), weight.node(), bias.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(mut prep) => {
-                let state = (
-                    prep.checkpoint(&x),
-                    prep.checkpoint(&weight),
-                    options.clone(),
-                    reflect,
-                );
-                let out = B::kernel_conv2d_bias(
-                    x.into_primitive(),
-                    weight.into_primitive(),
-                    bias.into_primitive(),
-                    options,
-                    reflect,
-                );
-                prep.finish(state, out)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(B::kernel_conv2d_bias(
-                x.into_primitive(),
-                weight.into_primitive(),
-                bias.into_primitive(),
-                options,
-                reflect,
-            )),
-        }
+        let nodes = [x.node(), weight.node(), bias.node()];
+        let bias = bias.into_primitive();
+        record::<B, C, 3>(nodes, x, weight, options, reflect, |x, w, o| {
+            B::kernel_conv2d_bias(x, w, bias, o, reflect)
+        })
     }
 
     // Second-order gradients are not part of any loss here: the gradient ops of an autodiff
