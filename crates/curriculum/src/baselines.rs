@@ -1,4 +1,4 @@
-//! Per-frame baselines `b` (paper §3.2 "Curriculum-learning-inspired Optimization Strategy"; facts §1.3).
+//! Per-frame baselines `b` (paper §3.2 "Curriculum-learning-inspired Optimization Strategy"; docs/reference.md §1.3).
 //!
 //! `b` is the L2 norm of the translation a pre-trained pose network (Monodepth2's) predicts between a
 //! frame and the next one, per camera side. The baseline to a source `k` frames away is taken as
@@ -15,7 +15,7 @@ use std::path::Path;
 
 use crate::error::{BaselineProblem, CurriculumError, Result};
 
-/// The stereo baseline in the pose network's units (facts §1.3, MD2 `stereo_T`): 0.1 ≈ 0.54 m on KITTI.
+/// The stereo baseline in the pose network's units (docs/reference.md §1.3, MD2 `stereo_T`): 0.1 ≈ 0.54 m on KITTI.
 pub const STEREO_BASELINE_UNITS: f64 = 0.1;
 
 /// Number of columns of a baseline split line.
@@ -391,7 +391,7 @@ mod tests {
         let t = [0.1, -0.02, 0.9];
         let inv = [t[2], 0.02, -t[0]];
         assert!((baseline_from_translation(t) - baseline_from_translation(inv)).abs() < 1e-15);
-        // 0.93 m/frame on KITTI with a 0.54 m stereo rig ≈ 0.17 units (facts §1.3).
+        // 0.93 m/frame on KITTI with a 0.54 m stereo rig ≈ 0.17 units (docs/reference.md §1.3).
         let b = metric_to_baseline_units([0.0, 0.0, 0.93], 0.54);
         assert!((b - 0.1722).abs() < 1e-4, "{b}");
     }

@@ -40,7 +40,7 @@ pub enum SourcesName {
     Md2Wide4,
 }
 
-/// Colour-jitter sharing (facts §1.7, §7 decision 6).
+/// Colour-jitter sharing (docs/reference.md §1.7, §7 decision 6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ColorJitter {

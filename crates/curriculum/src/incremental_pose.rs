@@ -1,4 +1,4 @@
-//! Incremental and partial incremental pose (paper §3.4, Eq. "coirrect"; facts §1.5; §7 decision 1),
+//! Incremental and partial incremental pose (paper §3.4, Eq. "coirrect"; docs/reference.md §1.5; §7 decision 1),
 //! as a *plan*: which pose-net pairs to evaluate for a target and how to compose them.
 //!
 //! Conventions (Monodepth2): `T(a→b)` is a 4×4 matrix taking points from camera `a` to camera `b`
@@ -20,7 +20,7 @@
 //!   partial replacement, detached, translation divided by α.
 //!
 //! Plans are per target, so every choice is indexed per sample (decision 1 fixes the code's
-//! sub-batch mask misalignment, facts §1.5 b). A plan is a [`PoseProgram`]: a list of [`PoseStep`]s on
+//! sub-batch mask misalignment, docs/reference.md §1.5 b). A plan is a [`PoseProgram`]: a list of [`PoseStep`]s on
 //! one accumulator that the trainer runs with `[B, 4, 4]` tensors through [`PoseAlgebra`];
 //! [`ReferencePoses`] runs it on f64 `nalgebra` matrices.
 
@@ -520,8 +520,8 @@ mod tests {
     }
 
     #[test]
-    fn full_chain_choice_is_per_sample_facts_bug_b() {
-        // facts §1.5 b: ks = [3, 7, 4, 5, 2, 7], j = 5 — the code gave the full chain to the k=5
+    fn full_chain_choice_is_per_sample_reference_defect_b() {
+        // docs/reference.md §1.5 b: ks = [3, 7, 4, 5, 2, 7], j = 5 — the code gave the full chain to the k=5
         // sample; per-sample plans give it to the two k=7 samples, and j=5 is partial for k=5.
         let ks = [3usize, 7, 4, 5, 2, 7];
         let kinds: Vec<Option<PoseKind>> = ks

@@ -1,4 +1,4 @@
-//! Per-sample source-frame selection (paper Eq. "warmupeq"; the released code's rule, facts §1.3 and
+//! Per-sample source-frame selection (paper Eq. "warmupeq"; the released code's rule, docs/reference.md §1.3 and
 //! §7 decision 2).
 //!
 //! For a target with per-frame baseline `b`, at threshold τ and stage maximum offset `K`:
@@ -312,8 +312,8 @@ mod tests {
     }
 
     /// Baselines on a stratified grid through the piecewise-linear inverse CDF of the quantiles of the
-    /// official eigen_zhou baseline file (facts §1.3).
-    fn facts_baselines(n: usize) -> Vec<f64> {
+    /// official eigen_zhou baseline file (docs/reference.md §1.3).
+    fn reference_baselines(n: usize) -> Vec<f64> {
         const Q: [f64; 7] = [0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0];
         const V: [f64; 7] = [0.0013, 0.057, 0.122, 0.167, 0.216, 0.310, 0.480];
         (0..n)
@@ -326,8 +326,8 @@ mod tests {
     }
 
     #[test]
-    fn selected_k_distribution_of_facts_1_3() {
-        // (epoch, [(k, share)]) as printed in facts §1.3 (incl. random cap, ignoring sequence ends).
+    fn selected_k_distribution_of_reference_1_3() {
+        // (epoch, [(k, share)]) as printed in docs/reference.md §1.3 (incl. random cap, ignoring sequence ends).
         let table: [(usize, &[(usize, f64)]); 7] = [
             (0, &[(0, 0.834), (1, 0.128), (2, 0.037)]),
             (5, &[(0, 0.062), (1, 0.573), (2, 0.366)]),
@@ -352,7 +352,7 @@ mod tests {
         // (computed offline with numpy: worst ep5 k1 .543 vs .573); the seeded random cap adds
         // σ ≈ 0.1 point at n = 200k. Tolerance: 3.5 percentage points absolute.
         const TOLERANCE: f64 = 0.035;
-        let baselines = facts_baselines(200_000);
+        let baselines = reference_baselines(200_000);
         for (epoch, expected) in table {
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(42 + epoch as u64);
             let mut hist = [0usize; 8];
@@ -372,7 +372,7 @@ mod tests {
                 let got = hist[k] as f64 / baselines.len() as f64;
                 assert!(
                     (got - share).abs() <= TOLERANCE,
-                    "epoch {epoch} k {k}: got {got:.3}, facts {share:.3}"
+                    "epoch {epoch} k {k}: got {got:.3}, reference {share:.3}"
                 );
             }
             // No k beyond the stage's maximum.

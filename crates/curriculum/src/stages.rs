@@ -1,5 +1,5 @@
 //! The two training stages, the threshold τ(epoch), the stage's largest frame offset, and the
-//! learning-rate schedule (paper §3.2–3.3 and "Experimental set-up"; facts §1.3, §1.7, §7 decision 2).
+//! learning-rate schedule (paper §3.2–3.3 and "Experimental set-up"; docs/reference.md §1.3, §1.7, §7 decision 2).
 //!
 //! - Warm-up: paper epochs 0–9, scales [0, 1, 2, 3], τ = 0.1 + 0.04·epoch, offsets up to 2
 //!   (tri-minimization) or 1 (without).
@@ -52,7 +52,7 @@ pub const PAPER_LR: f64 = 1e-4;
 pub const PAPER_LR_GAMMA: f64 = 0.4;
 /// The paper's MultiStepLR milestones (scheduler counter after the start-of-epoch step, 1-indexed).
 pub const PAPER_LR_MILESTONES: [usize; 7] = [11, 13, 15, 16, 17, 18, 19];
-/// Monodepth2's StepLR(15, 0.1) as milestones (drops at 0-indexed epoch 14; facts §2).
+/// Monodepth2's StepLR(15, 0.1) as milestones (drops at 0-indexed epoch 14; docs/reference.md §2).
 pub const MD2_LR_MILESTONES: [usize; 1] = [15];
 /// Monodepth2's LR decay factor.
 pub const MD2_LR_GAMMA: f64 = 0.1;
@@ -154,7 +154,7 @@ impl EpochMap {
     }
 }
 
-/// MultiStepLR stepped at the start of each epoch (facts §1.7).
+/// MultiStepLR stepped at the start of each epoch (docs/reference.md §1.7).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LrSchedule {
     base: f64,
@@ -204,7 +204,7 @@ mod tests {
     }
 
     #[test]
-    fn lr_table_of_facts_1_7() {
+    fn lr_table_of_reference_1_7() {
         // 0-9 1e-4 | 10-11 4e-5 | 12-13 1.6e-5 | 14 6.4e-6 | 15 2.56e-6 | 16 1.02e-6 | 17 4.1e-7 | 18-19 1.64e-7
         let expected: [(std::ops::RangeInclusive<usize>, f64); 8] = [
             (0..=9, 1e-4),
@@ -222,7 +222,7 @@ mod tests {
                 assert!(close(s.lr(e), lr, 1e-12), "epoch {e}: {} vs {lr}", s.lr(e));
             }
         }
-        // The facts' rounded values (1.02e-6, 4.1e-7, 1.64e-7) to their printed precision.
+        // The reference's rounded values (1.02e-6, 4.1e-7, 1.64e-7) to their printed precision.
         assert!(
             close(s.lr(16), 1.02e-6, 5e-3)
                 && close(s.lr(17), 4.1e-7, 2e-3)
@@ -239,7 +239,7 @@ mod tests {
 
     #[test]
     fn tau_matches_the_code_expressions() {
-        // Warm-up 0.10..0.46, boosting 0.60..1.95 (facts §1.3).
+        // Warm-up 0.10..0.46, boosting 0.60..1.95 (docs/reference.md §1.3).
         for e in 0..10 {
             assert_eq!(tau(e as f64), 0.1 + 0.04 * e as f64);
         }

@@ -1,17 +1,17 @@
-//! Tri-minimization (paper §3.3, Eq. "optim_1"; facts §1.4): the source set of each target and the
+//! Tri-minimization (paper §3.3, Eq. "optim_1"; docs/reference.md §1.4): the source set of each target and the
 //! candidates of its per-pixel minimum. The Monodepth2 baselines of the ablation table are other
 //! configurations of the same code ([`SourceMode::Fixed`]).
 //!
 //! Source sets for a selected `k` with tri-minimization:
 //! `k = 0: {s}`, `k = 1: {+1, −1, s}`, `k = 2: {+2, −2, +1, −1, s}`,
 //! `k ≥ 3: {±k, ±(k−1), ±(k−2)}` (no stereo). Without tri-minimization: `{±k}` or `{s}`
-//! (the code loads `s` for `k ≤ 2` but does not use it, facts §1.4).
+//! (the code loads `s` for `k ≤ 2` but does not use it, docs/reference.md §1.4).
 //!
 //! Candidates of the per-pixel minimum of one target, in this order (identity terms first, as MD2
 //! concatenates them before the reprojections, so ties go to the identity / auto-mask):
 //! an identity term `I_j` (unwarped source, + noise) per source, a reprojection `R_j` per source, and
 //! an error-induced reprojection `R^D_j` per *monocular* source when error-induced reconstructions
-//! are active. Counts (facts §1.4): k=0: 2; k=1: 8; k=2: 14; k≥3: 18; without `R^D`: 2/6/10/12.
+//! are active. Counts (docs/reference.md §1.4): k=0: 2; k=1: 8; k=2: 14; k≥3: 18; without `R^D`: 2/6/10/12.
 
 use std::fmt;
 
@@ -164,7 +164,7 @@ pub enum CandidateKind {
     ErrorInduced,
 }
 
-/// How identity-term noise (1e-5·N(0, 1)) is drawn (facts §1.4, §7 decision 4).
+/// How identity-term noise (1e-5·N(0, 1)) is drawn (docs/reference.md §1.4, §7 decision 4).
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
 )]
@@ -286,7 +286,7 @@ impl SourceSet {
     }
 }
 
-/// Candidate count of the per-pixel minimum for a selected `k` (facts §1.4), with or without
+/// Candidate count of the per-pixel minimum for a selected `k` (docs/reference.md §1.4), with or without
 /// error-induced and identity (auto-mask) terms.
 pub fn candidate_count(k: usize, trimin: bool, error_induced: bool, automask: bool) -> usize {
     let sources = if trimin {
@@ -334,7 +334,7 @@ mod tests {
     }
 
     #[test]
-    fn candidate_counts_of_facts_1_4() {
+    fn candidate_counts_of_reference_1_4() {
         for (k, with, without) in [
             (0, 2, 2),
             (1, 8, 6),

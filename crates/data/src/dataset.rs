@@ -25,7 +25,7 @@ pub const MAX_OFFSET: i32 = 7;
 /// Whether one jitter is drawn per sample or per frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum JitterMode {
-    /// One jitter shared by all frames of a sample (MD2 intent; facts §7.6 default).
+    /// One jitter shared by all frames of a sample (MD2 intent; docs/reference.md §7.6 default).
     #[default]
     Shared,
     /// An independent jitter per frame (torchvision ≥ 0.8 behaviour of MD2/BBD code).

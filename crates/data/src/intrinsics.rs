@@ -8,7 +8,7 @@ pub const MD2_STEREO_BASELINE: f32 = 0.1;
 /// KITTI stereo baseline of the colour cameras, metres.
 pub const KITTI_STEREO_BASELINE_M: f64 = 0.54;
 
-/// SYNS virtual camera: vertical and horizontal field of view in degrees (facts §1.8, §4).
+/// SYNS virtual camera: vertical and horizontal field of view in degrees (docs/reference.md §1.8, §4).
 pub const SYNS_FOV_DEG: (f64, f64) = (25.46, 84.10);
 /// SYNS image shape `(height, width)`.
 pub const SYNS_SHAPE: (usize, usize) = (376, 1242);

@@ -1,4 +1,4 @@
-//! SYNS test data in both layouts (facts §1.8 and §4), with the SYNS virtual intrinsics
+//! SYNS test data in both layouts (docs/reference.md §1.8 and §4), with the SYNS virtual intrinsics
 //! ([`crate::intrinsics::Intrinsics::syns`]).
 //!
 //! BaseBoostDepth layout (split lines `<scene> <NN>`, e.g. `syns-scene-5 05`):

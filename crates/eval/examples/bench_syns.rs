@@ -1,5 +1,5 @@
 //! Times the SYNS metrics (edges + point clouds) on one 376x1242 image, beside the Python
-//! reference when `/work/venv` (READY) or `/work/venv-eval` is there.
+//! reference when `BASEBOOST_PYTHON` names a Python with numpy, scipy, OpenCV and scikit-image.
 //!
 //! `cargo run --release -p eval --example bench_syns [reps]`
 

@@ -187,16 +187,11 @@ for _ in range(reps):
 print(json.dumps({"times_ms": times, "metrics": [float(x) for x in res], "points": n}))
 "#;
 
-/// A Python that has the reference packages: `/work/venv` (when `READY`), else `/work/venv-eval`.
+/// The Python named by `BASEBOOST_PYTHON` (numpy, scipy, OpenCV, scikit-image), if it exists.
 pub fn find_reference_python() -> Option<PathBuf> {
-    let candidates = [
-        ("/work/venv/READY", "/work/venv/bin/python"),
-        ("/work/venv-eval/bin/python", "/work/venv-eval/bin/python"),
-    ];
-    candidates
-        .iter()
-        .find(|(flag, py)| Path::new(flag).exists() && Path::new(py).exists())
-        .map(|(_, py)| PathBuf::from(py))
+    std::env::var_os("BASEBOOST_PYTHON")
+        .map(PathBuf::from)
+        .filter(|p| p.exists())
 }
 
 /// Python reference timing: per-run times (ms), its nine metrics and its point count.
@@ -351,7 +346,7 @@ pub fn run_report(reps: usize) -> crate::Result<String> {
         fmt(&rust_metrics)
     ));
     match time_python(&scene, reps) {
-        None => s.push_str("python : skipped (no /work/venv with READY nor /work/venv-eval)\n"),
+        None => s.push_str("python : skipped (BASEBOOST_PYTHON is not set to an existing Python)\n"),
         Some(Err(e)) => s.push_str(&format!("python : skipped ({e})\n")),
         Some(Ok(p)) => {
             s.push_str(&format!(

@@ -1,4 +1,4 @@
-//! Edge accuracy and completeness (Koch et al. 2018, as BaseBoostDepth computes them, facts §1.8).
+//! Edge accuracy and completeness (Koch et al. 2018, as BaseBoostDepth computes them, docs/reference.md §1.8).
 //!
 //! `Dt = EDT(1 - (validGT & GTedge))`, `Dp = EDT(1 - predEdge)`, `predEdge' = predEdge & (Dt < 10)`;
 //! `Acc = mean Dt[predEdge']` (pixels, < 10 by construction), `Comp = mean Dp[validGT & GTedge]`

@@ -1,4 +1,4 @@
-//! KITTI Eigen evaluation: the `md2` and `bbd` protocol presets (facts §1.8, §2, §7.8).
+//! KITTI Eigen evaluation: the `md2` and `bbd` protocol presets (docs/reference.md §1.8, §2, §7.8).
 //!
 //! Per image: resize the predicted disparity to the GT size (OpenCV bilinear), invert to depth,
 //! mask the GT (range `(1e-3, 80)` plus the Garg crop, or MD2's `gt > 0` for the improved GT),
@@ -129,7 +129,7 @@ impl KittiProtocol {
         }
     }
 
-    /// Overrides the crop switch (the improved-GT crop switch of facts §7.8).
+    /// Overrides the crop switch (the improved-GT crop switch of docs/reference.md §7.8).
     pub fn with_garg_crop(mut self, on: bool) -> Self {
         self.garg_crop = on;
         self

@@ -1,7 +1,7 @@
 //! BaseBoost evaluation metrics: plain arrays in, numbers out.
 //!
 //! Everything the BaseBoostDepth paper reports, computed as the public reference code does
-//! (facts §1.8, §2, §4, §7.8–7.9), with no dependency on burn or the training crates:
+//! (docs/reference.md §1.8, §2, §4, §7.8–7.9), with no dependency on burn or the training crates:
 //! - [`kitti`]: KITTI Eigen image metrics with the `md2` and `bbd` protocol presets;
 //! - [`syns`]: SYNS image, edge ([`edges`], [`edge_metrics`]) and point-cloud ([`point_cloud`]) metrics;
 //! - [`pose`]: ATE on short snippets, direct vs incremental pose, error against frame separation.

@@ -3,10 +3,10 @@
 //! point's nearest neighbour in the other cloud (exact k-d tree search, [`crate::nearest`]), then
 //! Chamfer = mean(pred→gt) + mean(gt→pred), precision P = frac(pred→gt < 0.1 m),
 //! recall R = frac(gt→pred < 0.1 m), F = 2PR/(P+R), IoU = PR/(P+R−PR); if P and R are both
-//! below 1e-3 the reference returns (P, P) for (F, IoU) (facts §1.8, §4).
+//! below 1e-3 the reference returns (P, P) for (F, IoU) (docs/reference.md §1.8, §4).
 //!
 //! The pixel grid is x-y (column `u`, row `v`): BaseBoostDepth's `meshgrid` ray scramble is not
-//! reproduced (facts §1.8 BUG, §7.9).
+//! reproduced (docs/reference.md §1.8 BUG, §7.9).
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -1,5 +1,5 @@
 //! Pose evaluation: absolute trajectory error on short snippets with SfMLearner's scale
-//! alignment (Monodepth2 / BaseBoostDepth `evaluate_pose.py`, facts §1.8, §2), for direct and
+//! alignment (Monodepth2 / BaseBoostDepth `evaluate_pose.py`, docs/reference.md §1.8, §2), for direct and
 //! incremental pose, and its curve against frame separation (the paper's supplementary figure).
 //!
 //! Conventions (as the reference code): a relative pose `P(i→j)` is the 4x4 matrix that

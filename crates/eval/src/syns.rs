@@ -1,4 +1,4 @@
-//! SYNS evaluation: image, edge and point-cloud metrics per image (facts §1.8, §4, §7.9).
+//! SYNS evaluation: image, edge and point-cloud metrics per image (docs/reference.md §1.8, §4, §7.9).
 //!
 //! Per image (BaseBoostDepth `evaluate_depth.py`): resize the disparity to the GT size (OpenCV
 //! bilinear) and invert it; extract the predicted edges from this *unscaled* depth (log-space

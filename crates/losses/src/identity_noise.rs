@@ -16,7 +16,7 @@ pub const IDENTITY_NOISE_STD: f64 = 1e-5;
 /// Which identity terms share one noise map.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum NoiseSharing {
-    /// An independent map per identity term (Monodepth2; the BaseBoost default, facts §7 item 4).
+    /// An independent map per identity term (Monodepth2; the BaseBoost default, docs/reference.md §7 item 4).
     #[default]
     PerTerm,
     /// One map per identity group, shared by its terms (BaseBoostDepth's tri-minimization code

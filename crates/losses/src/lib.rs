@@ -17,7 +17,7 @@
 //! | edge-aware smoothness (Eq. 4) | [`smooth_loss`], [`edge_aware_smoothness`] | `smoothness.rs` |
 //! | error-induced pose (§3.4) | [`error_induced()`] | `error_induced.rs` |
 //!
-//! Conventions (facts §7 item 7): all transforms and intrinsics are `[B, 4, 4]`; `K` uses
+//! Conventions (docs/reference.md §7 item 7): all transforms and intrinsics are `[B, 4, 4]`; `K` uses
 //! `cx = 0.5·W` as Monodepth2's normalised KITTI intrinsics; grid sampling is bilinear with border
 //! padding and `align_corners = true`; disparity upsampling is bilinear with `align_corners = false`.
 //!

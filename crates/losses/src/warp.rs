@@ -2,7 +2,7 @@
 //! pixels, `I_{s→t}(p) = I_s⟨π(K T D(p) K⁻¹ p)⟩` (paper Eq. 1-2, Monodepth2 `generate_images_pred`).
 //!
 //! Sampling is bilinear with border padding and `align_corners = true`, the convention that
-//! matches [`Project3D`]'s corner-aligned normalisation (facts §7 item 7; BaseBoostDepth passes
+//! matches [`Project3D`]'s corner-aligned normalisation (docs/reference.md §7 item 7; BaseBoostDepth passes
 //! `align_corners=True` where Monodepth2 left torch's default).
 
 use burn::prelude::*;

@@ -1,6 +1,6 @@
 //! Times the full-size MonoViT depth network forward (MPViT-small + HR-Depth decoder, eval, random
 //! weights) at 1x3x192x640 on flex. Compare with
-//! `/work/venv/bin/python tests/fixtures/make_monovit_fixtures.py --bench` on the same machine.
+//! `$BASEBOOST_PYTHON tests/fixtures/make_monovit_fixtures.py --bench` on the same machine.
 //!
 //! `cargo run -p model --release --example bench_monovit [-- RUNS]`
 

@@ -1,7 +1,7 @@
 //! The training loss of one batch (paper Eq. 5 and the final loss): per active scale, depth from
 //! the disparity upsampled to full size, every candidate of every sample (reprojections,
 //! error-induced reprojections, identity terms) into one per-pixel minimum with a validity mask,
-//! plus edge-aware smoothness `λ / 2^s`; averaged over the active scales (facts §7 item 5).
+//! plus edge-aware smoothness `λ / 2^s`; averaged over the active scales (docs/reference.md §7 item 5).
 
 use burn::prelude::*;
 use curriculum::CandidateKind as Planned;

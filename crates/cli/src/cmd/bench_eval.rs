@@ -1,6 +1,6 @@
 //! `bench-eval`: times the SYNS metrics (image + edges + point clouds) on one 376x1242 image
-//! and, when a Python with the reference packages is found (`/work/venv` with `READY`, or
-//! `/work/venv-eval`), the reference recipe in the same run (`eval::bench`).
+//! and, when `BASEBOOST_PYTHON` names a Python with the reference packages, the reference
+//! recipe in the same run (`eval::bench`).
 //!
 //! Wiring (for main.rs): `cmd::bench_eval::run(reps)`.
 

@@ -23,8 +23,8 @@ pub mod mpvit;
 pub mod patch_embed;
 pub mod weights;
 
-/// Learning rate of the MPViT encoder in BaseBoostDepth's ViT recipe (AdamW param group; facts
-/// §1.7: `trainer.py:105-109`).
+/// Learning rate of the MPViT encoder in BaseBoostDepth's ViT recipe (AdamW param group;
+/// docs/reference.md §1.7).
 pub const ENCODER_LEARNING_RATE: f64 = 5e-5;
 /// Learning rate of the depth decoder and the pose network in the same recipe.
 pub const DECODER_LEARNING_RATE: f64 = 1e-4;
