@@ -346,7 +346,9 @@ pub fn run_report(reps: usize) -> crate::Result<String> {
         fmt(&rust_metrics)
     ));
     match time_python(&scene, reps) {
-        None => s.push_str("python : skipped (BASEBOOST_PYTHON is not set to an existing Python)\n"),
+        None => {
+            s.push_str("python : skipped (BASEBOOST_PYTHON is not set to an existing Python)\n")
+        }
         Some(Err(e)) => s.push_str(&format!("python : skipped ({e})\n")),
         Some(Ok(p)) => {
             s.push_str(&format!(
