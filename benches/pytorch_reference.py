@@ -8,6 +8,7 @@ as the machine the Rust side runs on.
     python benches/pytorch_reference.py forward --sizes 192x640,96x320 --reps 7 --warmup 2
     python benches/pytorch_reference.py train --sizes 192x640 --batches 1,4 --reps 5 --warmup 2
     python benches/pytorch_reference.py loss --reps 7 --warmup 2
+    python benches/pytorch_reference.py layers --layers 64,64,3,1,1,0,48,160 --reps 7
 
 Each case prints one JSON line {"case": ..., "ms": median} on stdout; nothing else goes there.
 
@@ -230,15 +231,45 @@ def bench_loss(args):
     emit("loss_fwd_bwd_192x640", median_ms(lambda: loss(True), args.warmup, args.reps))
 
 
+def bench_layers(args):
+    """One convolution at a time: `--layers cin,cout,k,s,p,reflect,h,w;...` (as `cli bench layers`)."""
+    for i, spec in enumerate(l for l in args.layers.split(";") if l):
+        ci, co, k, s, p, reflect, h, w = (int(v) for v in spec.split(","))
+        x = torch.rand(1, ci, h, w) * 2 - 1
+        wt = torch.rand(co, ci, k, k) * 2 - 1
+        b = torch.zeros(co) if reflect else None
+
+        def conv(x, wt):
+            if reflect:
+                return F.conv2d(F.pad(x, (p, p, p, p), mode="reflect"), wt, b, stride=s)
+            return F.conv2d(x, wt, b, stride=s, padding=p)
+
+        def fwd():
+            with torch.no_grad():
+                conv(x, wt).sum().item()
+
+        xg, wg = x.clone().requires_grad_(), wt.clone().requires_grad_()
+
+        def fwd_bwd():
+            gx, gw = torch.autograd.grad(conv(xg, wg).sum(), (xg, wg))
+            (gx.sum() + gw.sum()).item()
+
+        emit(f"layer{i}_fwd", median_ms(fwd, args.warmup, args.reps))
+        emit(f"layer{i}_fwd_bwd", median_ms(fwd_bwd, args.warmup, args.reps))
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("what", choices=["forward", "train", "loss"])
+    p.add_argument("what", choices=["forward", "train", "loss", "layers"])
     p.add_argument("--sizes", default="192x640,96x320")
     p.add_argument("--batches", default="1,4")
+    p.add_argument("--layers", default="")
     p.add_argument("--reps", type=int, default=7)
     p.add_argument("--warmup", type=int, default=2)
     args = p.parse_args()
-    {"forward": bench_forward, "train": bench_train, "loss": bench_loss}[args.what](args)
+    {"forward": bench_forward, "train": bench_train, "loss": bench_loss, "layers": bench_layers}[
+        args.what
+    ](args)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,8 @@
 //!
 //! - [`conv2d`]: convolution with zero or reflection padding, forward and both gradients as one
 //!   gemm each ([`conv_cpu`] has the formulation and why burn-flex's own path is slow).
+//! - [`batch_norm`]: training batch norm with its ReLU fused, in three passes forward and two
+//!   backward ([`norm_cpu`]); [`elu`]: one pass each way.
 //!
 //! `BASEBOOST_KERNELS=burn` in the environment (or [`set_enabled`]) switches the flex kernels off,
 //! which is how benchmarks compare both paths in one binary.
@@ -11,18 +13,23 @@
 use std::sync::atomic::{AtomicU8, Ordering};
 
 use burn::backend::{Dispatch, DispatchDevice};
-use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
+use burn::nn::{BatchNorm, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::DType;
+use burn::tensor::activation;
 use burn::tensor::module;
 use burn::tensor::ops::{ConvOptions, PadMode};
 
 pub mod conv_cpu;
-mod extension;
+mod conv_ext;
+mod flex_io;
+pub mod norm_cpu;
+mod norm_ext;
 
 pub use conv_cpu::Padding;
-pub use extension::ConvKernels;
+pub use conv_ext::ConvKernels;
+pub use norm_ext::NormKernels;
 
 /// 0 = not read yet, 1 = on, 2 = off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
@@ -94,7 +101,7 @@ pub fn conv2d(
         && x.dtype() == DType::F32
         && weight.dtype() == DType::F32
         && on_flex(&x.device())
-        && extension::geometry(&x.dims(), &weight.dims(), &spec.options(), reflect).supported();
+        && conv_ext::geometry(&x.dims(), &weight.dims(), &spec.options(), reflect).supported();
     if fast {
         let (x, weight, options) = (x.into_dispatch(), weight.into_dispatch(), spec.options());
         let out = match bias {
@@ -160,4 +167,60 @@ pub fn conv2d_module(conv: &Conv2d, x: Tensor<4>, reflect: Option<usize>) -> Ten
         conv.bias.as_ref().map(|b| b.val()),
         &spec,
     )
+}
+
+/// Whether `x` takes the kernels' path: switched on, f32, on a flex device.
+fn fast_f32<const D: usize>(x: &Tensor<D>) -> bool {
+    enabled() && x.dtype() == DType::F32 && on_flex(&x.device())
+}
+
+/// `relu(bn.forward(x))` if `relu`, else `bn.forward(x)`, with burn's semantics: batch
+/// statistics and a running-average update (momentum, biased variance) when `x` is on an
+/// autodiff device and the layer is training; the running statistics otherwise.
+///
+/// # Shapes
+/// `[B, C, H, W]` -> `[B, C, H, W]`.
+pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
+    let training = x.device().is_autodiff() && bn.training.is_enabled();
+    if !(training && fast_f32(&x)) {
+        let y = bn.forward(x);
+        return if relu { activation::relu(y) } else { y };
+    }
+    let device = x.device();
+    let (y, mean, var) = <Dispatch as NormKernels>::kernel_batch_norm_train(
+        x.into_dispatch(),
+        bn.gamma.val().into_dispatch(),
+        bn.beta.val().into_dispatch(),
+        bn.epsilon,
+        relu,
+    );
+    let (mean, var) = (
+        Tensor::<1>::from_dispatch(mean),
+        Tensor::<1>::from_dispatch(var),
+    );
+    // The running averages exactly as burn's BatchNorm::forward updates them.
+    let m = bn.momentum;
+    let running = |state: Tensor<1>, batch: Tensor<1>| {
+        state
+            .to_device(&device)
+            .mul_scalar(1.0 - m)
+            .add(batch.detach().mul_scalar(m))
+            .detach()
+    };
+    bn.running_mean
+        .update(running(bn.running_mean.value_sync(), mean));
+    bn.running_var
+        .update(running(bn.running_var.value_sync(), var));
+    Tensor::from_dispatch(y)
+}
+
+/// ELU with α = 1 (`nn.ELU()`), as burn's `elu(x, 1.0)`.
+///
+/// # Shapes
+/// any -> the same.
+pub fn elu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !fast_f32(&x) {
+        return activation::elu(x, 1.0);
+    }
+    Tensor::from_dispatch(<Dispatch as NormKernels>::kernel_elu(x.into_dispatch()))
 }

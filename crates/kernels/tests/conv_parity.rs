@@ -6,73 +6,11 @@
 //! flex runs the project's kernels; ndarray runs burn's own ops through the same function, which
 //! checks the fallback (including reflection padding by burn's `pad`).
 
-use std::collections::HashMap;
-use std::path::Path;
+mod common;
 
 use burn::prelude::*;
-use burn::tensor::TensorData;
+use common::Fixture;
 use kernels::{Conv2dSpec, Padding, conv2d};
-
-const ATOL: f32 = 1e-5;
-const RTOL: f32 = 1e-4;
-
-struct Fixture {
-    tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
-    cases: Vec<String>,
-}
-
-fn fixture() -> Fixture {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/fixtures/kernels/conv_parity.safetensors");
-    let bytes = std::fs::read(&path).expect("fixture present");
-    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).expect("header");
-    let cases = meta
-        .metadata()
-        .as_ref()
-        .and_then(|m| m.get("cases"))
-        .expect("case list in the metadata")
-        .split(',')
-        .map(String::from)
-        .collect();
-    let st = safetensors::SafeTensors::deserialize(&bytes).expect("valid safetensors");
-    let tensors = st
-        .tensors()
-        .into_iter()
-        .map(|(k, v)| {
-            let data = v
-                .data()
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
-            (k, (v.shape().to_vec(), data))
-        })
-        .collect();
-    Fixture { tensors, cases }
-}
-
-impl Fixture {
-    fn get<const D: usize>(&self, key: &str, device: &Device) -> Option<Tensor<D>> {
-        self.tensors.get(key).map(|(shape, data)| {
-            Tensor::from_data(TensorData::new(data.clone(), shape.clone()), device)
-        })
-    }
-
-    fn assert_close<const D: usize>(&self, key: &str, actual: Tensor<D>) {
-        let (shape, want) = &self.tensors[key];
-        assert_eq!(&actual.dims().to_vec(), shape, "{key}: shape");
-        let got = actual
-            .into_data()
-            .convert::<f32>()
-            .try_to_vec::<f32>()
-            .expect("f32 data");
-        for (i, (g, w)) in got.iter().zip(want).enumerate() {
-            assert!(
-                (g - w).abs() <= ATOL + RTOL * w.abs(),
-                "{key}: element {i} is {g} but PyTorch gives {w}"
-            );
-        }
-    }
-}
 
 /// `k{k}_s{s}_p{p}_{mode}_{bias}_...` -> (spec, has bias).
 fn spec_of(case: &str) -> (Conv2dSpec, bool) {
@@ -94,7 +32,7 @@ fn spec_of(case: &str) -> (Conv2dSpec, bool) {
 }
 
 fn check(device: &Device) {
-    let f = fixture();
+    let f = Fixture::load("conv_parity.safetensors");
     assert_eq!(f.cases.len(), 11, "every network configuration");
     let ad = device.clone().autodiff();
     for case in &f.cases {

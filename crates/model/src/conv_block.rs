@@ -5,11 +5,7 @@
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::prelude::*;
-use burn::tensor::activation::elu;
 use kernels::conv2d_module;
-
-/// ELU's alpha as in `nn.ELU()`.
-const ELU_ALPHA: f64 = 1.0;
 
 /// Reflection-padded 3x3 convolution with bias (`layers.Conv3x3`, `use_refl=True`).
 #[derive(Module, Debug)]
@@ -54,6 +50,6 @@ impl ConvBlock {
     /// # Shapes
     /// `[B, c_in, H, W]` -> `[B, c_out, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        elu(self.conv.forward(x), ELU_ALPHA)
+        kernels::elu(self.conv.forward(x))
     }
 }

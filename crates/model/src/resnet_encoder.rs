@@ -10,7 +10,7 @@ use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Initializer, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use kernels::conv2d_module;
+use kernels::{batch_norm, conv2d_module};
 
 /// Monodepth2 normalises the input with one scalar mean and std, not per channel.
 pub const INPUT_MEAN: f32 = 0.45;
@@ -139,11 +139,11 @@ impl BasicBlock {
     /// `[B, c_in, H, W]` -> `[B, c_out, H / stride, W / stride]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = match &self.downsample {
-            Some(d) => d.bn.forward(conv2d_module(&d.conv, x.clone(), None)),
+            Some(d) => batch_norm(&d.bn, conv2d_module(&d.conv, x.clone(), None), false),
             None => x.clone(),
         };
-        let out = relu(self.bn1.forward(conv2d_module(&self.conv1, x, None)));
-        let out = self.bn2.forward(conv2d_module(&self.conv2, out, None));
+        let out = batch_norm(&self.bn1, conv2d_module(&self.conv1, x, None), true);
+        let out = batch_norm(&self.bn2, conv2d_module(&self.conv2, out, None), false);
         relu(out + identity)
     }
 }
@@ -195,7 +195,7 @@ impl ResnetEncoder {
     pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
         let e = &self.encoder;
         let x = (x - INPUT_MEAN).div_scalar(INPUT_STD);
-        let f0 = relu(e.bn1.forward(conv2d_module(&e.conv1, x, None)));
+        let f0 = batch_norm(&e.bn1, conv2d_module(&e.conv1, x, None), true);
         let mut x = e.maxpool.forward(f0.clone());
         let mut features = vec![f0];
         for layer in [&e.layer1, &e.layer2, &e.layer3, &e.layer4] {

@@ -20,6 +20,8 @@ pub enum What {
     Train,
     /// The full loss of one 1x3x192x640 target with 6 sources (18 candidates), fwd and fwd+bwd.
     Loss,
+    /// Each convolution of the depth network at 192x640, fwd and fwd+bwd, beside PyTorch.
+    Layers,
 }
 
 /// Depth backbone to measure.
@@ -99,6 +101,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         What::Eval => super::bench_eval::run(args.reps)?,
         What::Train => super::bench_train::run(&backends, &args)?,
         What::Loss => loss(&backends, &args)?,
+        What::Layers => super::bench_layers::run(&backends, &args)?,
         What::Forward => forward(&backends, &args)?,
     }
     Ok(())

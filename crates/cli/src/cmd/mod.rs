@@ -3,6 +3,7 @@
 pub mod baselines;
 pub mod bench;
 pub mod bench_eval;
+pub mod bench_layers;
 pub mod bench_loss;
 pub mod bench_reference;
 pub mod bench_train;

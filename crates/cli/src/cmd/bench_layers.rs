@@ -1,0 +1,168 @@
+//! `cli bench layers`: every convolution of the Monodepth2 depth network at 1x3x192x640, forward
+//! and forward + backward (input and weight gradients) one layer at a time, beside PyTorch's
+//! `F.conv2d` on the same shapes: the per-op view of where the depth network's time goes.
+
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use kernels::{Conv2dSpec, Padding, conv2d};
+
+use crate::backend::Backend;
+use crate::cmd::bench::{Args, median_ms, reference_reps, variants};
+use crate::cmd::bench_reference::Reference;
+
+/// One convolution: (name, c_in, c_out, kernel, stride, padding, reflect, H, W of its input).
+type Layer = (
+    &'static str,
+    usize,
+    usize,
+    usize,
+    usize,
+    usize,
+    bool,
+    usize,
+    usize,
+);
+
+/// The depth network's convolutions at 192x640 (encoder: no bias; decoder: reflect + bias).
+const LAYERS: [Layer; 24] = [
+    ("enc.conv1", 3, 64, 7, 2, 3, false, 192, 640),
+    ("enc.layer1 (x4)", 64, 64, 3, 1, 1, false, 48, 160),
+    ("enc.layer2.0.conv1", 64, 128, 3, 2, 1, false, 48, 160),
+    ("enc.layer2 3x3 (x3)", 128, 128, 3, 1, 1, false, 24, 80),
+    ("enc.layer2.ds", 64, 128, 1, 2, 0, false, 48, 160),
+    ("enc.layer3.0.conv1", 128, 256, 3, 2, 1, false, 24, 80),
+    ("enc.layer3 3x3 (x3)", 256, 256, 3, 1, 1, false, 12, 40),
+    ("enc.layer3.ds", 128, 256, 1, 2, 0, false, 24, 80),
+    ("enc.layer4.0.conv1", 256, 512, 3, 2, 1, false, 12, 40),
+    ("enc.layer4 3x3 (x3)", 512, 512, 3, 1, 1, false, 6, 20),
+    ("enc.layer4.ds", 256, 512, 1, 2, 0, false, 12, 40),
+    ("dec.upconv(4,0)", 512, 256, 3, 1, 1, true, 6, 20),
+    ("dec.upconv(4,1)", 512, 256, 3, 1, 1, true, 12, 40),
+    ("dec.upconv(3,0)", 256, 128, 3, 1, 1, true, 12, 40),
+    ("dec.upconv(3,1)", 256, 128, 3, 1, 1, true, 24, 80),
+    ("dec.upconv(2,0)", 128, 64, 3, 1, 1, true, 24, 80),
+    ("dec.upconv(2,1)", 128, 64, 3, 1, 1, true, 48, 160),
+    ("dec.upconv(1,0)", 64, 32, 3, 1, 1, true, 48, 160),
+    ("dec.upconv(1,1)", 96, 32, 3, 1, 1, true, 96, 320),
+    ("dec.upconv(0,0)", 32, 16, 3, 1, 1, true, 96, 320),
+    ("dec.upconv(0,1)", 16, 16, 3, 1, 1, true, 192, 640),
+    ("dec.dispconv0", 16, 1, 3, 1, 1, true, 192, 640),
+    ("dec.dispconv1", 32, 1, 3, 1, 1, true, 96, 320),
+    ("dec.dispconv2", 64, 1, 3, 1, 1, true, 48, 160),
+];
+
+/// How often each row occurs in the network (the `(xN)` rows stand for N layers).
+fn count(name: &str) -> f64 {
+    if name.contains("(x4)") {
+        4.0
+    } else if name.contains("(x3)") {
+        3.0
+    } else {
+        1.0
+    }
+}
+
+/// The `--layers` argument of the reference script: `cin,cout,k,s,p,reflect,h,w;...`.
+fn layer_arg() -> String {
+    LAYERS
+        .iter()
+        .map(|&(_, ci, co, k, s, p, r, h, w)| {
+            format!("{ci},{co},{k},{s},{p},{},{h},{w}", u8::from(r))
+        })
+        .collect::<Vec<_>>()
+        .join(";")
+}
+
+/// Forward and forward + backward medians (ms) of one layer on `device` (an autodiff device).
+fn time_layer(layer: &Layer, device: &Device, args: &Args) -> (f64, f64) {
+    let &(_, ci, co, k, s, p, reflect, h, w) = layer;
+    let spec = Conv2dSpec {
+        stride: [s, s],
+        padding: [(p, p), (p, p)],
+        dilation: [1, 1],
+        groups: 1,
+        mode: if reflect {
+            Padding::Reflect
+        } else {
+            Padding::Zeros
+        },
+    };
+    let rand = |shape: [usize; 4], dev: &Device| {
+        Tensor::<4>::random(shape, Distribution::Uniform(-1.0, 1.0), dev)
+    };
+    let bias = |dev: &Device| reflect.then(|| Tensor::<1>::zeros([co], dev));
+    let plain = device.clone().without_autodiff();
+    let (x, wt) = (rand([1, ci, h, w], &plain), rand([co, ci, k, k], &plain));
+    let fwd = median_ms(args.warmup, args.reps, || {
+        let y = conv2d(x.clone(), wt.clone(), bias(&plain), &spec);
+        let _ = y.sum().into_scalar::<f32>();
+    });
+    let x = rand([1, ci, h, w], device).require_grad();
+    let wt = rand([co, ci, k, k], device).require_grad();
+    let fb = median_ms(args.warmup, args.reps, || {
+        let y = conv2d(x.clone(), wt.clone(), bias(device), &spec);
+        let grads = y.sum().backward();
+        let gx = x.grad(&grads).expect("input gradient");
+        let gw = wt.grad(&grads).expect("weight gradient");
+        let _ = (gx.sum() + gw.sum()).into_scalar::<f32>();
+    });
+    (fwd, fb)
+}
+
+/// Runs the per-layer benchmark.
+pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
+    let mut ref_args = vec!["--layers".to_string(), layer_arg()];
+    ref_args.extend(reference_reps(args));
+    let reference = Reference::run("layers", &ref_args)?;
+    println!(
+        "depth-network convolutions at 1x3x192x640, batch 1, median of {} after {} warm-up; \
+         ms per layer (a `(xN)` row is one of N identical layers)",
+        args.reps, args.warmup
+    );
+    println!(
+        "| backend | layer | fwd ms | PyTorch fwd | ratio | fwd+bwd ms | PyTorch fwd+bwd | ratio |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for &b in backends {
+        let device = b.autodiff_device()?;
+        for (label, on) in variants(b, args.compare_burn) {
+            kernels::set_enabled(on);
+            let mut totals = [0.0; 4];
+            for (i, layer) in LAYERS.iter().enumerate() {
+                let (fwd, fb) = time_layer(layer, &device, args);
+                let (pf, pfb) = (
+                    reference.ms(&format!("layer{i}_fwd")),
+                    reference.ms(&format!("layer{i}_fwd_bwd")),
+                );
+                let n = count(layer.0);
+                totals[0] += n * fwd;
+                totals[1] += n * fb;
+                totals[2] += n * pf.unwrap_or(f64::NAN);
+                totals[3] += n * pfb.unwrap_or(f64::NAN);
+                let cell = |ours: f64, pt: Option<f64>| match pt {
+                    Some(pt) => format!("{pt:.2} | {:.2}", ours / pt),
+                    None => "skipped | -".into(),
+                };
+                println!(
+                    "| {label} | {} | {fwd:.2} | {} | {fb:.2} | {} |",
+                    layer.0,
+                    cell(fwd, pf),
+                    cell(fb, pfb)
+                );
+            }
+            println!(
+                "| {label} | **all convolutions** | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.2} |",
+                totals[0],
+                totals[2],
+                totals[0] / totals[2],
+                totals[1],
+                totals[3],
+                totals[1] / totals[3]
+            );
+        }
+    }
+    if let Some(note) = reference.note() {
+        println!("{note}");
+    }
+    Ok(())
+}

@@ -1,0 +1,308 @@
+//! f32 training-mode batch normalisation (optionally followed by ReLU) and ELU on contiguous
+//! NCHW slices, forward and backward, each a fixed small number of passes.
+//!
+//! Why: burn composes training batch norm from about eight tensor passes (swap, mean, centre,
+//! square, mean, normalise, scale, shift) and its backward from as many again, ReLU and ELU
+//! from several more; each pass here reads and writes the activation once per channel, in
+//! parallel over channels.
+//!
+//! Batch norm forward: per channel, the mean and the centred variance (two reading passes, f32
+//! lanes summed in f64), then `y = (x − μ)·γ/σ + β` with
+//! `σ = sqrt(var + eps)` and `var` biased (as burn's running statistics use it), ReLU fused.
+//! Backward (`N` values per channel, `x̂ = (x − μ)/σ`, `g = dy · [y > 0]` with ReLU):
+//! `dβ = Σ g`, `dγ = Σ g·x̂`, `dx = γ/(σN) · (N·g − dβ − x̂·dγ)`.
+
+use rayon::prelude::*;
+
+/// Per-channel statistics of one batch-norm call.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelStats {
+    /// Mean per channel.
+    pub mean: Vec<f32>,
+    /// Biased variance per channel.
+    pub var: Vec<f32>,
+}
+
+/// The `[B, C, HW]` planes of channel `c`: `x[b·C·HW + c·HW ..][..HW]` for every b.
+fn planes(x: &[f32], c: usize, channels: usize, hw: usize) -> impl Iterator<Item = &[f32]> {
+    x.chunks(channels * hw)
+        .map(move |img| &img[c * hw..(c + 1) * hw])
+}
+
+/// `Σ f(v)` over a slice with eight independent f32 lanes (which the compiler vectorises; one
+/// sequential f32 accumulator would not be), added up in f64.
+fn lane_sum(p: &[f32], f: impl Fn(f32) -> f32) -> f64 {
+    let mut acc = [0.0f32; 8];
+    let chunks = p.chunks_exact(8);
+    let tail: f64 = chunks.remainder().iter().map(|&v| f64::from(f(v))).sum();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += f(v);
+        }
+    }
+    tail + acc.iter().map(|&a| f64::from(a)).sum::<f64>()
+}
+
+/// `(Σ g, Σ g·x̂)` over paired slices with eight f32 lanes each, added up in f64.
+fn lane_sum2(x: &[f32], d: &[f32], f: impl Fn(f32, f32) -> (f32, f32)) -> (f64, f64) {
+    let (mut a, mut b) = ([0.0f32; 8], [0.0f32; 8]);
+    let (xc, dc) = (x.chunks_exact(8), d.chunks_exact(8));
+    let (mut ta, mut tb) = (0.0f64, 0.0f64);
+    for (&v, &g) in xc.remainder().iter().zip(dc.remainder()) {
+        let (p, q) = f(v, g);
+        ta += f64::from(p);
+        tb += f64::from(q);
+    }
+    for (cx, cd) in xc.zip(dc) {
+        for l in 0..8 {
+            let (p, q) = f(cx[l], cd[l]);
+            a[l] += p;
+            b[l] += q;
+        }
+    }
+    let total = |v: [f32; 8]| v.iter().map(|&e| f64::from(e)).sum::<f64>();
+    (ta + total(a), tb + total(b))
+}
+
+/// A raw pointer shared by tasks that write disjoint channels.
+#[derive(Clone, Copy)]
+struct Planes(*mut f32);
+// SAFETY: every task writes only the planes of its own channel.
+unsafe impl Send for Planes {}
+unsafe impl Sync for Planes {}
+
+impl Planes {
+    /// The plane of image `b`, channel `c`.
+    ///
+    /// # Safety
+    /// The buffer holds `[B, C, HW]` floats and no other task touches channel `c`.
+    unsafe fn plane<'a>(self, b: usize, c: usize, channels: usize, hw: usize) -> &'a mut [f32] {
+        // SAFETY: as documented; the range lies inside image b's block.
+        unsafe { std::slice::from_raw_parts_mut(self.0.add((b * channels + c) * hw), hw) }
+    }
+}
+
+/// Batch norm with batch statistics, optionally followed by ReLU.
+///
+/// # Shapes
+/// `x` `[B, C, HW]` (flat), `gamma`, `beta` `[C]` -> (`y` `[B, C, HW]`, statistics `[C]`).
+pub fn batch_norm_train(
+    x: &[f32],
+    [batch, channels, hw]: [usize; 3],
+    gamma: &[f32],
+    beta: &[f32],
+    epsilon: f64,
+    relu: bool,
+) -> (Vec<f32>, ChannelStats) {
+    let n = (batch * hw) as f64;
+    let mut y = vec![0.0f32; x.len()];
+    let out = Planes(y.as_mut_ptr());
+    let stats: Vec<(f32, f32)> = (0..channels)
+        .into_par_iter()
+        .map(|c| {
+            // Two passes (mean, then centred squares): no cancellation when |mean| >> std.
+            let mean = planes(x, c, channels, hw)
+                .map(|p| lane_sum(p, |v| v))
+                .sum::<f64>()
+                / n;
+            let m = mean as f32;
+            let var = planes(x, c, channels, hw)
+                .map(|p| lane_sum(p, |v| (v - m) * (v - m)))
+                .sum::<f64>()
+                / n;
+            let scale = f64::from(gamma[c]) / (var + epsilon).sqrt();
+            let (scale, shift) = (scale as f32, (f64::from(beta[c]) - mean * scale) as f32);
+            for (b, p) in planes(x, c, channels, hw).enumerate() {
+                // SAFETY: this task alone writes channel c.
+                let dst = unsafe { out.plane(b, c, channels, hw) };
+                if relu {
+                    for (d, &v) in dst.iter_mut().zip(p) {
+                        *d = (v * scale + shift).max(0.0);
+                    }
+                } else {
+                    for (d, &v) in dst.iter_mut().zip(p) {
+                        *d = v * scale + shift;
+                    }
+                }
+            }
+            (mean as f32, var as f32)
+        })
+        .collect();
+    let (mean, var) = stats.into_iter().unzip();
+    (y, ChannelStats { mean, var })
+}
+
+/// Gradients of [`batch_norm_train`] with respect to `x`, `gamma` and `beta`.
+///
+/// # Shapes
+/// `x`, `dy` `[B, C, HW]`, `gamma`, `beta` and the statistics `[C]` ->
+/// (`dx` `[B, C, HW]`, `dgamma` `[C]`, `dbeta` `[C]`).
+#[allow(clippy::too_many_arguments)]
+pub fn batch_norm_train_backward(
+    x: &[f32],
+    dy: &[f32],
+    [batch, channels, hw]: [usize; 3],
+    gamma: &[f32],
+    beta: &[f32],
+    stats: &ChannelStats,
+    epsilon: f64,
+    relu: bool,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let n = (batch * hw) as f32;
+    let mut dx = vec![0.0f32; x.len()];
+    let out = Planes(dx.as_mut_ptr());
+    let grads: Vec<(f32, f32)> = (0..channels)
+        .into_par_iter()
+        .map(|c| {
+            let mean = stats.mean[c];
+            let inv_std = (1.0 / (f64::from(stats.var[c]) + epsilon).sqrt()) as f32;
+            let (g_c, b_c) = (gamma[c], beta[c]);
+            // The ReLU mask is recomputed from x (y > 0 <=> x̂·γ + β > 0), so y is not kept.
+            let gate = |xh: f32, d: f32| {
+                if relu && xh * g_c + b_c <= 0.0 {
+                    0.0
+                } else {
+                    d
+                }
+            };
+            let (mut sum_g, mut sum_gx) = (0.0f64, 0.0f64);
+            for (px, pd) in planes(x, c, channels, hw).zip(planes(dy, c, channels, hw)) {
+                let (a, b) = lane_sum2(px, pd, |v, d| {
+                    let xh = (v - mean) * inv_std;
+                    let g = gate(xh, d);
+                    (g, g * xh)
+                });
+                sum_g += a;
+                sum_gx += b;
+            }
+            let (dbeta, dgamma) = (sum_g as f32, sum_gx as f32);
+            let k = g_c * inv_std / n;
+            for (b, (px, pd)) in planes(x, c, channels, hw)
+                .zip(planes(dy, c, channels, hw))
+                .enumerate()
+            {
+                // SAFETY: this task alone writes channel c.
+                let dst = unsafe { out.plane(b, c, channels, hw) };
+                for ((o, &v), &d) in dst.iter_mut().zip(px).zip(pd) {
+                    let xh = (v - mean) * inv_std;
+                    *o = k * (n * gate(xh, d) - dbeta - xh * dgamma);
+                }
+            }
+            (dgamma, dbeta)
+        })
+        .collect();
+    let (dgamma, dbeta) = grads.into_iter().unzip();
+    (dx, dgamma, dbeta)
+}
+
+/// Elements per parallel chunk of the element-wise ops.
+const CHUNK: usize = 1 << 15;
+
+/// ELU with α = 1: `x` if `x > 0`, else `exp(x) − 1`.
+///
+/// # Shapes
+/// any -> the same.
+pub fn elu(x: &[f32]) -> Vec<f32> {
+    let mut y = vec![0.0f32; x.len()];
+    y.par_chunks_mut(CHUNK)
+        .zip(x.par_chunks(CHUNK))
+        .for_each(|(d, s)| {
+            for (o, &v) in d.iter_mut().zip(s) {
+                *o = if v > 0.0 { v } else { v.exp_m1() };
+            }
+        });
+    y
+}
+
+/// Gradient of [`elu`] from its output: `dy` where `y > 0`, else `dy · (y + 1)`.
+///
+/// # Shapes
+/// `y`, `dy` any (equal) -> the same.
+pub fn elu_backward(y: &[f32], dy: &[f32]) -> Vec<f32> {
+    let mut dx = vec![0.0f32; y.len()];
+    dx.par_chunks_mut(CHUNK)
+        .zip(y.par_chunks(CHUNK).zip(dy.par_chunks(CHUNK)))
+        .for_each(|(d, (ys, ds))| {
+            for ((o, &v), &g) in d.iter_mut().zip(ys).zip(ds) {
+                *o = if v > 0.0 { g } else { g * (v + 1.0) };
+            }
+        });
+    dx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (s >> 8) as f32 / (1u32 << 24) as f32 * 4.0 - 1.5
+            })
+            .collect()
+    }
+
+    /// Central differences of `sum(y · w)` against the analytic gradients, with and without ReLU.
+    #[test]
+    fn batch_norm_gradients_match_finite_differences() {
+        let dims = [3, 4, 10];
+        let x = values(120, 1);
+        let w = values(120, 2);
+        let (gamma, beta) = (vec![0.7, 1.3, -0.9, 1.1], vec![0.1, -0.2, 0.3, 0.0]);
+        for relu in [false, true] {
+            let loss = |x: &[f32], g: &[f32], b: &[f32]| {
+                let (y, _) = batch_norm_train(x, dims, g, b, 1e-5, relu);
+                y.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+            };
+            let (_, stats) = batch_norm_train(&x, dims, &gamma, &beta, 1e-5, relu);
+            let (dx, dg, db) =
+                batch_norm_train_backward(&x, &w, dims, &gamma, &beta, &stats, 1e-5, relu);
+            let h = 1e-2f32;
+            for i in [0, 7, 33, 61, 119] {
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[i] += h;
+                xm[i] -= h;
+                let fd = (loss(&xp, &gamma, &beta) - loss(&xm, &gamma, &beta)) / f64::from(2.0 * h);
+                assert!(
+                    (fd - f64::from(dx[i])).abs() < 2e-2,
+                    "dx[{i}] relu {relu}: {fd} vs {}",
+                    dx[i]
+                );
+            }
+            for c in 0..4 {
+                let (mut gp, mut gm) = (gamma.clone(), gamma.clone());
+                gp[c] += h;
+                gm[c] -= h;
+                let fd = (loss(&x, &gp, &beta) - loss(&x, &gm, &beta)) / f64::from(2.0 * h);
+                assert!(
+                    (fd - f64::from(dg[c])).abs() < 2e-2,
+                    "dgamma[{c}] relu {relu}"
+                );
+                let (mut bp, mut bm) = (beta.clone(), beta.clone());
+                bp[c] += h;
+                bm[c] -= h;
+                let fd = (loss(&x, &gamma, &bp) - loss(&x, &gamma, &bm)) / f64::from(2.0 * h);
+                assert!(
+                    (fd - f64::from(db[c])).abs() < 2e-2,
+                    "dbeta[{c}] relu {relu}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn elu_gradient_matches_finite_differences() {
+        let x = values(50, 3);
+        let y = elu(&x);
+        let dx = elu_backward(&y, &vec![1.0; 50]);
+        for (i, &v) in x.iter().enumerate() {
+            let fd = ((v + 1e-3).max(0.0) + (v + 1e-3).min(0.0).exp_m1()
+                - (v - 1e-3).max(0.0)
+                - (v - 1e-3).min(0.0).exp_m1())
+                / 2e-3;
+            assert!((fd - dx[i]).abs() < 1e-2, "elu'({v}) = {} vs {fd}", dx[i]);
+        }
+    }
+}

@@ -1,0 +1,61 @@
+//! Parity of `kernels::batch_norm` (training mode, with and without ReLU) and `kernels::elu`
+//! with PyTorch: values, gradients and the running-statistics update.
+//!
+//! Fixtures: `tests/fixtures/make_kernel_fixtures.py` (float64 reference of float32 inputs).
+//! Tolerance: |ours - torch| <= 1e-5 + 1e-4 * |torch|. flex runs the project's kernels, ndarray
+//! burn's own ops through the same functions.
+
+mod common;
+
+use burn::module::Param;
+use burn::nn::BatchNormConfig;
+use burn::prelude::*;
+use common::Fixture;
+
+fn check(device: &Device) {
+    let f = Fixture::load("norm_parity.safetensors");
+    let ad = device.clone().autodiff();
+    for (name, relu) in [("bn_plain", false), ("bn_relu", true)] {
+        let key = |t: &str| format!("{name}.{t}");
+        let mut bn = BatchNormConfig::new(5).init(&ad);
+        bn.gamma = Param::from_tensor(f.get(&key("gamma"), &ad).expect("gamma"));
+        bn.beta = Param::from_tensor(f.get(&key("beta"), &ad).expect("beta"));
+        let x: Tensor<4> = f.get(&key("x"), &ad).expect("x").require_grad();
+        let y = kernels::batch_norm(&bn, x.clone(), relu);
+        let gy: Tensor<4> = f.get(&key("gy"), &ad).expect("gy");
+        let grads = (y.clone() * gy).sum().backward();
+        f.assert_close(&key("y"), y);
+        f.assert_close(&key("gx"), x.grad(&grads).expect("x grad"));
+        f.assert_close(&key("ggamma"), bn.gamma.grad(&grads).expect("gamma grad"));
+        f.assert_close(&key("gbeta"), bn.beta.grad(&grads).expect("beta grad"));
+        // burn's update from the initial (0, 1): momentum 0.1 towards the batch mean and the
+        // biased batch variance.
+        f.assert_close(&key("mean"), bn.running_mean.value_sync().div_scalar(0.1));
+        f.assert_close(
+            &key("var"),
+            (bn.running_var.value_sync() - 0.9).div_scalar(0.1),
+        );
+    }
+    let x: Tensor<4> = f.get("elu.x", &ad).expect("x").require_grad();
+    let y = kernels::elu(x.clone());
+    let grads = (y.clone() * f.get::<4>("elu.gy", &ad).expect("gy"))
+        .sum()
+        .backward();
+    f.assert_close("elu.y", y);
+    f.assert_close("elu.gx", x.grad(&grads).expect("x grad"));
+    f.assert_close(
+        "elu.y",
+        kernels::elu(f.get::<4>("elu.x", device).expect("x")),
+    );
+}
+
+#[test]
+fn flex_kernels_match_pytorch() {
+    check(&Device::flex());
+}
+
+#[test]
+#[allow(deprecated)]
+fn ndarray_fallback_matches_pytorch() {
+    check(&Device::ndarray());
+}
