@@ -519,12 +519,24 @@ pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) ->
     out
 }
 
-/// Gradient of the loss with respect to the input. Tiles run one after another (their col2im
-/// writes overlap at the kernel's halo); inside a tile, gemm and col2im use every thread.
+/// Gradient of the loss with respect to the input.
+///
+/// The general path is `dcol = Wᵀ·dy` and col2im; tiles run one after another (their col2im
+/// writes overlap at the kernel's halo), and gemm and col2im use every thread. Its gemm's inner
+/// dimension is `c_out`, too short to run well for the narrow full-resolution layers of the
+/// decoder and the disparity heads. Stride-1 convolutions with `c_out ≤ 32` therefore take the
+/// gradient as a forward convolution of `dy` with the flipped, transposed kernel
+/// ([`input_grad_by_conv`]): inner dimension `c_out·kh·kw`, no scatter. Measured per layer
+/// with `cli bench layers` (192x640): 1.5–2x faster on those layers, 10–20% slower on the wide
+/// ones, hence the threshold.
 ///
 /// # Shapes
 /// `weight` `[c_out, c_in, kh, kw]`, `dy` `[B, c_out, out_h, out_w]` -> `[B, c_in, H, W]`.
 pub fn input_grad(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+    let pads_fit = (0..2).all(|a| g.padding[a].0 < g.kernel[a] && g.padding[a].1 < g.kernel[a]);
+    if g.stride == [1, 1] && g.dilation == [1, 1] && !g.pointwise() && pads_fit && g.c_out <= 32 {
+        return input_grad_by_conv(g, weight, dy);
+    }
     let (k, p, c_out) = (g.k(), g.p(), g.c_out);
     let image = g.c_in * g.in_hw[0] * g.in_hw[1];
     let mut dx = vec![0.0; g.batch * image];
@@ -570,6 +582,85 @@ pub fn input_grad(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
             col2im(g, &tables, &dcol[..k * n], tile, dx_b);
         }
     }
+    dx
+}
+
+/// [`input_grad`] of a stride-1 convolution as a forward convolution.
+///
+/// With zero padding `(pb, pe)`, `dx = conv(dy, W')` padded by `(k − 1 − pb, k − 1 − pe)`, where
+/// `W'[ci, co, i, j] = W[co, ci, k − 1 − i, k − 1 − j]`. With reflection padding the same
+/// convolution padded by `k − 1` gives the gradient of the padded input, whose border is then
+/// folded back onto the positions it reflects.
+fn input_grad_by_conv(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+    let [kh, kw] = g.kernel;
+    let [oh, ow] = g.out_hw().expect("supported");
+    let mut flipped = vec![0.0f32; weight.len()];
+    for co in 0..g.c_out {
+        for ci in 0..g.c_in {
+            for i in 0..kh {
+                for j in 0..kw {
+                    flipped[((ci * g.c_out + co) * kh + i) * kw + j] =
+                        weight[((co * g.c_in + ci) * kh + (kh - 1 - i)) * kw + (kw - 1 - j)];
+                }
+            }
+        }
+    }
+    let full = |a: usize, (b, e): (usize, usize)| match g.mode {
+        Padding::Zeros => (g.kernel[a] - 1 - b, g.kernel[a] - 1 - e),
+        Padding::Reflect => (g.kernel[a] - 1, g.kernel[a] - 1),
+    };
+    let transposed = Geometry {
+        batch: g.batch,
+        c_in: g.c_out,
+        in_hw: [oh, ow],
+        c_out: g.c_in,
+        kernel: g.kernel,
+        stride: [1, 1],
+        padding: [full(0, g.padding[0]), full(1, g.padding[1])],
+        dilation: [1, 1],
+        mode: Padding::Zeros,
+    };
+    let d = forward(&transposed, dy, &flipped, None);
+    match g.mode {
+        Padding::Zeros => d,
+        Padding::Reflect => fold_reflection(g, &d),
+    }
+}
+
+/// Adds the gradient of a reflection-padded input `[B, C, H + pads, W + pads]` onto the input
+/// positions each padded position copies: `[B, C, H, W]`.
+fn fold_reflection(g: &Geometry, padded: &[f32]) -> Vec<f32> {
+    let [h, w] = g.in_hw;
+    let [(pt, pb), (pl, pr)] = g.padding;
+    let (hp, wp) = (h + pt + pb, w + pl + pr);
+    let source = |i: usize, pad: usize, n: usize| {
+        let v = i as isize - pad as isize;
+        let n = n as isize;
+        (if v < 0 {
+            -v
+        } else if v >= n {
+            2 * (n - 1) - v
+        } else {
+            v
+        }) as usize
+    };
+    let rows: Vec<usize> = (0..hp).map(|i| source(i, pt, h)).collect();
+    let cols: Vec<usize> = (0..wp).map(|j| source(j, pl, w)).collect();
+    let mut dx = vec![0.0f32; g.batch * g.c_in * h * w];
+    dx.par_chunks_mut(h * w)
+        .zip(padded.par_chunks(hp * wp))
+        .for_each(|(plane, src)| {
+            for (r, row) in src.chunks(wp).enumerate() {
+                let dst = &mut plane[rows[r] * w..(rows[r] + 1) * w];
+                // The interior columns map one to one; only the borders reflect.
+                for (d, &v) in dst.iter_mut().zip(&row[pl..pl + w]) {
+                    *d += v;
+                }
+                for c in (0..pl).chain(pl + w..wp) {
+                    dst[cols[c]] += row[c];
+                }
+            }
+        });
     dx
 }
 
@@ -795,6 +886,38 @@ mod tests {
             let case = format!("{k}x{k} s{s} p{p} {mode:?} {hw:?}");
             assert!((via_x - lhs).abs() < 1e-6 * scale, "input grad {case}");
             assert!((via_w - lhs).abs() < 1e-6 * scale, "weight grad {case}");
+        }
+    }
+
+    /// Stride-1 layers wider than 32 outputs take the col2im path, the narrow ones the
+    /// transposed convolution: both against the adjoint identity.
+    #[test]
+    fn both_stride_one_input_gradients_are_adjoints() {
+        for (c_out, mode) in [
+            (40, Padding::Reflect),
+            (40, Padding::Zeros),
+            (8, Padding::Reflect),
+        ] {
+            let g = Geometry {
+                c_out,
+                ..geometry(3, 1, 1, mode, [9, 12])
+            };
+            let x = values(2 * 3 * 108, 6);
+            let w = values(c_out * 27, 7);
+            let y = forward(&g, &x, &w, None);
+            let dy = values(y.len(), 8);
+            let dot =
+                |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| f64::from(a * b)).sum::<f64>();
+            let scale: f64 = dy
+                .iter()
+                .zip(&y)
+                .map(|(a, b)| f64::from((a * b).abs()))
+                .sum();
+            let via_x = dot(&input_grad(&g, &w, &dy), &x);
+            assert!(
+                (via_x - dot(&dy, &y)).abs() < 1e-6 * scale,
+                "c_out {c_out} {mode:?}"
+            );
         }
     }
 

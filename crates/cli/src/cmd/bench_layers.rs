@@ -150,14 +150,17 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                     cell(fb, pfb)
                 );
             }
+            let total = |ours: f64, pt: f64| {
+                if pt.is_nan() {
+                    format!("{ours:.1} | skipped | -")
+                } else {
+                    format!("{ours:.1} | {pt:.1} | {:.2}", ours / pt)
+                }
+            };
             println!(
-                "| {label} | **all convolutions** | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.2} |",
-                totals[0],
-                totals[2],
-                totals[0] / totals[2],
-                totals[1],
-                totals[3],
-                totals[1] / totals[3]
+                "| {label} | **all convolutions** | {} | {} |",
+                total(totals[0], totals[2]),
+                total(totals[1], totals[3])
             );
         }
     }
