@@ -62,8 +62,8 @@ pub struct Args {
     /// Synthetic world folder for `train` (made if missing; default `data/synthetic`).
     #[arg(long)]
     pub data: Option<std::path::PathBuf>,
-    /// Also time flex with burn's own convolution (the project's kernels switched off), the
-    /// "before" of the kernels in the same run.
+    /// Also time flex with burn's own ops (the project's kernels switched off: convolution,
+    /// batch norm, ELU), the "before" of the kernels in the same run.
     #[arg(long)]
     pub compare_burn: bool,
     /// Only the `train` cases whose name contains this text (e.g. `MD2 mono step, 1x3x192x640`).
@@ -152,7 +152,7 @@ pub fn variants(b: Backend, compare_burn: bool) -> Vec<(String, bool)> {
     }
     vec![
         (b.name().to_string(), true),
-        ("flex, burn's conv".into(), false),
+        ("flex, burn's ops (no kernels)".into(), false),
     ]
 }
 

@@ -31,8 +31,8 @@ struct Case {
     name: String,
     config: TrainConfig,
     only_k: Option<usize>,
-    /// The reference script's case name, where PyTorch has the same step.
-    reference: Option<String>,
+    /// The reference script's (case name, size, batch), where PyTorch has the same step.
+    reference: Option<(String, (usize, usize), usize)>,
 }
 
 fn base_config(
@@ -134,7 +134,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 name: format!("MD2 mono step, {batch}x3x{h}x{w}"),
                 config: md2_mono(h, w, batch, data)?,
                 only_k: None,
-                reference: Some(format!("md2_train_b{batch}_{h}x{w}")),
+                reference: Some((format!("md2_train_b{batch}_{h}x{w}"), (h, w), batch)),
             });
         }
     }
@@ -150,24 +150,30 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
             bail!("no training case matches `{only}`");
         }
     }
-    let sizes: Vec<String> = MD2_SIZES.iter().map(|(h, w)| format!("{h}x{w}")).collect();
-    let batches: Vec<String> = args.batches.iter().map(ToString::to_string).collect();
-    let mut ref_args = vec![
-        "--sizes".to_string(),
-        sizes.join(","),
-        "--batches".into(),
-        batches.join(","),
-    ];
-    ref_args.extend(reference_reps(args));
-    let reference = Reference::run("train", &ref_args)?;
     println!("training step, median after {warmup} warm-up steps");
     println!("| backend | case | steps timed | BaseBoost ms | PyTorch ms | ratio |");
     println!("|---|---|---|---|---|---|");
-    for &b in backends {
-        let device = b.autodiff_device()?;
-        for (label, on) in variants(b, args.compare_burn) {
-            kernels::set_enabled(on);
-            for case in &cases {
+    let mut skipped = None;
+    // Case by case, the reference right before ours: the machine's speed drifts over minutes.
+    for case in &cases {
+        let reference = match &case.reference {
+            Some((_, (h, w), batch)) => {
+                let mut a = vec![
+                    "--sizes".to_string(),
+                    format!("{h}x{w}"),
+                    "--batches".into(),
+                    batch.to_string(),
+                ];
+                a.extend(reference_reps(args));
+                Reference::run("train", &a)?
+            }
+            None => Reference::default(),
+        };
+        skipped = skipped.or(reference.note());
+        for &b in backends {
+            let device = b.autodiff_device()?;
+            for (label, on) in variants(b, args.compare_burn) {
+                kernels::set_enabled(on);
                 let run_dir = scratch.join(format!("{label}-{}", case.config.name));
                 // The k = 7 case skips samples near the sequence ends; run more steps to time `reps`.
                 let steps = warmup
@@ -193,8 +199,8 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 let ms = median(times.clone());
                 let cells = case
                     .reference
-                    .as_deref()
-                    .map_or("- | -".into(), |r| reference.cells(r, ms));
+                    .as_ref()
+                    .map_or("- | -".into(), |(r, _, _)| reference.cells(r, ms));
                 println!(
                     "| {label} | {} | {} | {ms:.0} | {cells} |",
                     case.name,
@@ -203,7 +209,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    if let Some(note) = reference.note() {
+    if let Some(note) = skipped {
         println!("{note}");
     }
     std::fs::remove_dir_all(&scratch).with_context(|| format!("removing {}", scratch.display()))?;
