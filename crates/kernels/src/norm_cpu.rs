@@ -296,7 +296,7 @@ mod tests {
     fn elu_gradient_matches_finite_differences() {
         let x = values(50, 3);
         let y = elu(&x);
-        let dx = elu_backward(&y, &vec![1.0; 50]);
+        let dx = elu_backward(&y, &[1.0; 50]);
         for (i, &v) in x.iter().enumerate() {
             let fd = ((v + 1e-3).max(0.0) + (v + 1e-3).min(0.0).exp_m1()
                 - (v - 1e-3).max(0.0)
