@@ -157,29 +157,28 @@ pub fn variants(b: Backend, compare_burn: bool) -> Vec<(String, bool)> {
 }
 
 fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
-    let reference = match args.backbone {
-        Backbone::Resnet18 => {
-            let sizes: Vec<String> = FORWARD_SIZES
-                .iter()
-                .map(|(h, w)| format!("{h}x{w}"))
-                .collect();
-            let mut a = vec!["--sizes".to_string(), sizes.join(",")];
-            a.extend(reference_reps(args));
-            super::bench_reference::Reference::run("forward", &a)?
-        }
-        // The reference script has Monodepth2's networks only.
-        Backbone::Monovit => super::bench_reference::Reference::default(),
-    };
     println!(
         "depth network ({:?}), batch 1, median of {} after {} warm-up",
         args.backbone, args.reps, args.warmup
     );
     println!("| backend | case | BaseBoost ms | PyTorch ms | ratio |");
     println!("|---|---|---|---|---|");
-    for &b in backends {
-        for (label, on) in variants(b, args.compare_burn) {
-            kernels::set_enabled(on);
-            for (h, w) in FORWARD_SIZES {
+    let mut skipped = None;
+    // Size by size, the reference right before ours: the machine's speed drifts over minutes.
+    for (h, w) in FORWARD_SIZES {
+        let reference = match args.backbone {
+            Backbone::Resnet18 => {
+                let mut a = vec!["--sizes".to_string(), format!("{h}x{w}")];
+                a.extend(reference_reps(args));
+                super::bench_reference::Reference::run("forward", &a)?
+            }
+            // The reference script has Monodepth2's networks only.
+            Backbone::Monovit => super::bench_reference::Reference::default(),
+        };
+        skipped = skipped.or(reference.note());
+        for &b in backends {
+            for (label, on) in variants(b, args.compare_burn) {
+                kernels::set_enabled(on);
                 let (fwd, fb) = forward_depth_net(b, h, w, args)?;
                 for (case, ms) in [
                     (format!("depth_fwd_{h}x{w}"), fwd),
@@ -193,7 +192,7 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    if let Some(note) = reference.note() {
+    if let Some(note) = skipped {
         println!("{note}");
     }
     Ok(())
