@@ -6,6 +6,8 @@
 //!   gemm each ([`conv_cpu`] has the formulation and why burn-flex's own path is slow).
 //! - [`batch_norm`]: training batch norm with its ReLU fused, in three passes forward and two
 //!   backward ([`norm_cpu`]); [`elu`]: one pass each way.
+//! - [`max_pool2d_module`] and [`upsample_cat`] (the decoder's nearest x2 upsampling with its
+//!   skip concatenated): one pass each way ([`pool_cpu`]).
 //!
 //! `BASEBOOST_KERNELS=burn` in the environment (or [`set_enabled`]) switches the flex kernels off,
 //! which is how benchmarks compare both paths in one binary.
@@ -14,22 +16,27 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 use burn::backend::{Dispatch, DispatchDevice};
 use burn::nn::conv::Conv2d;
+use burn::nn::pool::MaxPool2d;
 use burn::nn::{BatchNorm, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::DType;
 use burn::tensor::activation;
 use burn::tensor::module;
-use burn::tensor::ops::{ConvOptions, PadMode};
+use burn::tensor::ops::{ConvOptions, InterpolateMode, InterpolateOptions, PadMode};
 
 pub mod conv_cpu;
 mod conv_ext;
 mod flex_io;
 pub mod norm_cpu;
 mod norm_ext;
+pub mod pool_cpu;
+mod pool_ext;
 
 pub use conv_cpu::Padding;
 pub use conv_ext::ConvKernels;
 pub use norm_ext::NormKernels;
+pub use pool_cpu::PoolWindow;
+pub use pool_ext::PoolKernels;
 
 /// 0 = not read yet, 1 = on, 2 = off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
@@ -223,4 +230,63 @@ pub fn elu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
         return activation::elu(x, 1.0);
     }
     Tensor::from_dispatch(<Dispatch as NormKernels>::kernel_elu(x.into_dispatch()))
+}
+
+/// `pool.forward(x)`; on flex, f32, with explicit symmetric padding, dilation 1 and floor mode
+/// (the ResNet stem's pool), one pass each way through [`pool_cpu`].
+///
+/// # Shapes
+/// `[B, C, H, W]` -> `[B, C, out_h, out_w]` as the module computes it.
+pub fn max_pool2d_module(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
+    let [_, _, h, w] = x.dims();
+    let window = match pool.padding {
+        PaddingConfig2d::Explicit(t, l, b, r) if t == b && l == r => Some(PoolWindow {
+            kernel: pool.kernel_size,
+            stride: pool.stride,
+            padding: [t, l],
+        }),
+        _ => None,
+    }
+    .filter(|win| {
+        pool.dilation == [1, 1] && !pool.ceil_mode && win.out_hw([h, w]).is_some() && fast_f32(&x)
+    });
+    match window {
+        Some(window) => Tensor::from_dispatch(<Dispatch as PoolKernels>::kernel_max_pool2d(
+            x.into_dispatch(),
+            window,
+        )),
+        None => pool.forward(x),
+    }
+}
+
+/// `cat([F.interpolate(x, scale_factor=2, mode="nearest"), skip], 1)`, or the upsampling alone
+/// without `skip`: one pass each way on flex, burn's `interpolate` and `cat` elsewhere.
+///
+/// # Shapes
+/// `x` `[B, c_x, H, W]`, `skip` `[B, c_skip, 2H, 2W]` -> `[B, c_x + c_skip, 2H, 2W]`.
+pub fn upsample_cat(x: Tensor<4>, skip: Option<Tensor<4>>) -> Tensor<4> {
+    let [b, _, h, w] = x.dims();
+    let fits = skip.as_ref().is_none_or(|s| {
+        let [sb, _, sh, sw] = s.dims();
+        (sb, sh, sw) == (b, 2 * h, 2 * w) && fast_f32(s)
+    });
+    if fits && fast_f32(&x) {
+        let out = match skip {
+            Some(s) => {
+                <Dispatch as PoolKernels>::kernel_upsample_cat(x.into_dispatch(), s.into_dispatch())
+            }
+            None => <Dispatch as PoolKernels>::kernel_upsample(x.into_dispatch()),
+        };
+        return Tensor::from_dispatch(out);
+    }
+    let up = module::interpolate(
+        x,
+        InterpolateOptions::new(InterpolateMode::Nearest)
+            .with_output_size([2 * h, 2 * w])
+            .with_align_corners(false),
+    );
+    match skip {
+        Some(s) => Tensor::cat(vec![up, s], 1),
+        None => up,
+    }
 }

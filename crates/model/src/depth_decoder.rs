@@ -7,8 +7,6 @@
 
 use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
-use burn::tensor::module::interpolate;
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 
 use crate::conv_block::{Conv3x3, ConvBlock};
 
@@ -61,20 +59,6 @@ pub struct DepthDecoder {
     pub dispconvs: Vec<Conv3x3>,
 }
 
-/// Nearest-neighbour x2 upsampling (`F.interpolate(scale_factor=2, mode="nearest")`).
-///
-/// # Shapes
-/// `[B, C, H, W]` -> `[B, C, 2H, 2W]`.
-pub fn upsample_nearest2(x: Tensor<4>) -> Tensor<4> {
-    let [_, _, h, w] = x.dims();
-    interpolate(
-        x,
-        InterpolateOptions::new(InterpolateMode::Nearest)
-            .with_output_size([2 * h, 2 * w])
-            .with_align_corners(false),
-    )
-}
-
 impl DepthDecoder {
     /// Decodes encoder features into sigmoid disparities.
     ///
@@ -94,10 +78,8 @@ impl DepthDecoder {
         let mut x = features[4].clone();
         for (step, i) in (0..5).rev().enumerate() {
             x = self.upconvs[2 * step].forward(x);
-            x = upsample_nearest2(x);
-            if i > 0 {
-                x = Tensor::cat(vec![x, features[i - 1].clone()], 1);
-            }
+            // Nearest x2, then the skip of the next-finer encoder level (none at the finest).
+            x = kernels::upsample_cat(x, (i > 0).then(|| features[i - 1].clone()));
             x = self.upconvs[2 * step + 1].forward(x);
             if i < NUM_SCALES {
                 disps[i] = Some(sigmoid(self.dispconvs[i].forward(x.clone())));

@@ -10,7 +10,7 @@ use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Initializer, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use kernels::{batch_norm, conv2d_module};
+use kernels::{batch_norm, conv2d_module, max_pool2d_module};
 
 /// Monodepth2 normalises the input with one scalar mean and std, not per channel.
 pub const INPUT_MEAN: f32 = 0.45;
@@ -196,7 +196,7 @@ impl ResnetEncoder {
         let e = &self.encoder;
         let x = (x - INPUT_MEAN).div_scalar(INPUT_STD);
         let f0 = batch_norm(&e.bn1, conv2d_module(&e.conv1, x, None), true);
-        let mut x = e.maxpool.forward(f0.clone());
+        let mut x = max_pool2d_module(&e.maxpool, f0.clone());
         let mut features = vec![f0];
         for layer in [&e.layer1, &e.layer2, &e.layer3, &e.layer4] {
             for block in layer {

@@ -10,26 +10,16 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::{relu, sigmoid};
-use burn::tensor::module::interpolate;
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 
 /// Channel reduction of the squeeze-excitation MLPs.
 pub const SE_REDUCTION: usize = 16;
-/// Nearest-neighbour upsampling factor between decoder levels.
-const UPSAMPLE: usize = 2;
 
 /// Nearest-neighbour x2 upsampling (`F.interpolate(scale_factor=2, mode="nearest")`).
 ///
 /// # Shapes
 /// `[B, C, H, W]` -> `[B, C, 2H, 2W]`.
 pub fn upsample(x: Tensor<4>) -> Tensor<4> {
-    let [_, _, h, w] = x.dims();
-    interpolate(
-        x,
-        InterpolateOptions::new(InterpolateMode::Nearest)
-            .with_output_size([UPSAMPLE * h, UPSAMPLE * w])
-            .with_align_corners(false),
-    )
+    kernels::upsample_cat(x, None)
 }
 
 /// Squeeze-excitation weights `sigmoid(fc1(relu(fc0(mean_hw x))))` applied to `x`.
