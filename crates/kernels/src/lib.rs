@@ -183,12 +183,33 @@ fn fast_f32<const D: usize>(x: &Tensor<D>) -> bool {
 
 /// `relu(bn.forward(x))` if `relu`, else `bn.forward(x)`, with burn's semantics: batch
 /// statistics and a running-average update (momentum, biased variance) when `x` is on an
-/// autodiff device and the layer is training; the running statistics otherwise.
+/// autodiff device and the layer is training; the running statistics otherwise (on flex without
+/// autodiff as one fused multiply-add pass).
 ///
 /// # Shapes
 /// `[B, C, H, W]` -> `[B, C, H, W]`.
 pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
-    let training = x.device().is_autodiff() && bn.training.is_enabled();
+    let autodiff = x.device().is_autodiff();
+    let training = autodiff && bn.training.is_enabled();
+    if !autodiff && fast_f32(&x) {
+        // Inference: the running statistics folded into one multiply-add per element.
+        let device = x.device();
+        let std = bn
+            .running_var
+            .value_sync()
+            .to_device(&device)
+            .add_scalar(bn.epsilon)
+            .sqrt();
+        let scale = bn.gamma.val().to_device(&device).div(std);
+        let shift = bn.beta.val().to_device(&device)
+            - bn.running_mean.value_sync().to_device(&device) * scale.clone();
+        return Tensor::from_dispatch(<Dispatch as NormKernels>::kernel_scale_shift(
+            x.into_dispatch(),
+            scale.into_dispatch(),
+            shift.into_dispatch(),
+            relu,
+        ));
+    }
     if !(training && fast_f32(&x)) {
         let y = bn.forward(x);
         return if relu { activation::relu(y) } else { y };

@@ -82,6 +82,37 @@ impl Planes {
     }
 }
 
+/// Inference batch norm (running statistics folded into a per-channel `scale` and `shift`),
+/// optionally followed by ReLU: `y = x·scale + shift`, one pass where burn takes five.
+///
+/// # Shapes
+/// `x` `[B, C, HW]` (flat), `scale`, `shift` `[C]` -> `[B, C, HW]`.
+pub fn scale_shift(
+    x: &[f32],
+    [_, channels, hw]: [usize; 3],
+    scale: &[f32],
+    shift: &[f32],
+    relu: bool,
+) -> Vec<f32> {
+    let mut y = vec![0.0f32; x.len()];
+    y.par_chunks_mut(hw)
+        .zip(x.par_chunks(hw))
+        .enumerate()
+        .for_each(|(i, (dst, src))| {
+            let (a, b) = (scale[i % channels], shift[i % channels]);
+            if relu {
+                for (d, &v) in dst.iter_mut().zip(src) {
+                    *d = (v * a + b).max(0.0);
+                }
+            } else {
+                for (d, &v) in dst.iter_mut().zip(src) {
+                    *d = v * a + b;
+                }
+            }
+        });
+    y
+}
+
 /// Batch norm with batch statistics, optionally followed by ReLU.
 ///
 /// # Shapes

@@ -47,6 +47,17 @@ pub trait NormKernels: Backend {
         relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
 
+    /// Inference batch norm as `x·scale + shift` per channel, then ReLU if `relu`.
+    ///
+    /// # Shapes
+    /// `x` `[B, C, ...]`, `scale`, `shift` `[C]` -> `[B, C, ...]`.
+    fn kernel_scale_shift(
+        x: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
+        shift: FloatTensor<Self>,
+        relu: bool,
+    ) -> FloatTensor<Self>;
+
     /// ELU with α = 1.
     ///
     /// # Shapes
@@ -116,6 +127,16 @@ impl NormKernels for Flex {
             flex_tensor(dg, [c]),
             flex_tensor(db, [c]),
         )
+    }
+
+    fn kernel_scale_shift(
+        x: FlexTensor,
+        scale: FlexTensor,
+        shift: FlexTensor,
+        relu: bool,
+    ) -> FlexTensor {
+        let y = norm_cpu::scale_shift(&f32s(&x), bchw(&x), &f32s(&scale), &f32s(&shift), relu);
+        flex_tensor(y, x.layout().shape().to_vec())
     }
 
     fn kernel_elu(x: FlexTensor) -> FlexTensor {
@@ -247,6 +268,17 @@ impl<B: Backend + NormKernels, C: CheckpointStrategy> NormKernels for Autodiff<B
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         // As burn's own batch_norm_train_backward: no loss here differentiates a gradient.
         panic!("the batch-norm backward is not differentiable");
+    }
+
+    fn kernel_scale_shift(
+        _x: FloatTensor<Self>,
+        _scale: FloatTensor<Self>,
+        _shift: FloatTensor<Self>,
+        _relu: bool,
+    ) -> FloatTensor<Self> {
+        // `crate::batch_norm` sends only tensors without autodiff here: with autodiff, an
+        // inference-mode layer goes through burn's differentiable `BatchNorm::forward`.
+        panic!("the inference batch norm kernel is not differentiable");
     }
 
     fn kernel_elu(x: FloatTensor<Self>) -> FloatTensor<Self> {

@@ -36,6 +36,18 @@ fn check(device: &Device) {
             (bn.running_var.value_sync() - 0.9).div_scalar(0.1),
         );
     }
+    // Inference mode, on the plain device: the running statistics, one fused pass on flex.
+    let mut bn = BatchNormConfig::new(5).init(device);
+    bn.gamma = Param::from_tensor(f.get("bn_eval.gamma", device).expect("gamma"));
+    bn.beta = Param::from_tensor(f.get("bn_eval.beta", device).expect("beta"));
+    bn.running_mean =
+        burn::module::RunningState::new(f.get("bn_eval.running_mean", device).expect("mean"));
+    bn.running_var =
+        burn::module::RunningState::new(f.get("bn_eval.running_var", device).expect("var"));
+    for (relu, key) in [(false, "bn_eval.y_plain"), (true, "bn_eval.y_relu")] {
+        let x = f.get::<4>("bn_eval.x", device).expect("x");
+        f.assert_close(key, kernels::batch_norm(&bn, x, relu));
+    }
     let x: Tensor<4> = f.get("elu.x", &ad).expect("x").require_grad();
     let y = kernels::elu(x.clone());
     let grads = (y.clone() * f.get::<4>("elu.gy", &ad).expect("gy"))
