@@ -168,13 +168,26 @@ def bench_train(args):
             t = md2_trainer(h, w, batch)
             inputs = md2_inputs(h, w, batch)
 
+            phases = {"forward": [], "backward": [], "optimizer": []}
+
             def step():
+                t0 = time.perf_counter()
                 _, losses = t.process_batch(dict(inputs))
+                t1 = time.perf_counter()
                 t.model_optimizer.zero_grad()
                 losses["loss"].backward()
+                t2 = time.perf_counter()
                 t.model_optimizer.step()
+                t3 = time.perf_counter()
+                for k, a, b in (("forward", t0, t1), ("backward", t1, t2), ("optimizer", t2, t3)):
+                    phases[k].append((b - a) * 1e3)
 
-            emit(f"md2_train_b{batch}_{h}x{w}", median_ms(step, args.warmup, args.reps))
+            case = f"md2_train_b{batch}_{h}x{w}"
+            emit(case, median_ms(step, args.warmup, args.reps))
+            # The timed steps' phases (the warm-up's are dropped): depth + pose + loss forward,
+            # backward (zero_grad included), Adam step.
+            for k, v in phases.items():
+                emit(f"{case}.{k}", statistics.median(v[args.warmup:]))
 
 
 def bench_loss(args):

@@ -217,6 +217,8 @@ pub struct ScheduleConfig {
     pub encoder_learning_rate: Option<f64>,
     /// Weight decay (AdamW).
     pub weight_decay: f64,
+    /// Adam's ε: PyTorch's 1e-8, as the paper, Monodepth2 and MonoViT train with.
+    pub adam_epsilon: f64,
     /// MultiStepLR milestones in run epochs (scheduler counter after the start-of-epoch step).
     pub lr_milestones: Vec<usize>,
     /// LR factor at each milestone.
@@ -240,6 +242,7 @@ impl Default for ScheduleConfig {
             learning_rate: PAPER_LR,
             encoder_learning_rate: None,
             weight_decay: 0.0,
+            adam_epsilon: 1e-8,
             lr_milestones: PAPER_LR_MILESTONES.to_vec(),
             lr_gamma: PAPER_LR_GAMMA,
             scales: vec![0, 1, 2, 3],
@@ -463,6 +466,12 @@ impl TrainConfig {
             return bad(
                 "schedule.weight_decay",
                 format!("must be ≥ 0, got {}", s.weight_decay),
+            );
+        }
+        if !(s.adam_epsilon.is_finite() && s.adam_epsilon > 0.0) {
+            return bad(
+                "schedule.adam_epsilon",
+                format!("must be > 0, got {}", s.adam_epsilon),
             );
         }
         if !(s.lr_gamma > 0.0 && s.lr_gamma <= 1.0) {

@@ -8,6 +8,7 @@
 //!   backward ([`norm_cpu`]); [`elu`]: one pass each way.
 //! - [`max_pool2d_module`] and [`upsample_cat`] (the decoder's nearest x2 upsampling with its
 //!   skip concatenated): one pass each way ([`pool_cpu`]).
+//! - [`adam_step`]: an Adam / AdamW parameter update in one in-place pass ([`adam_cpu`]).
 //!
 //! `BASEBOOST_KERNELS=burn` in the environment (or [`set_enabled`]) switches the flex kernels off,
 //! which is how benchmarks compare both paths in one binary.
@@ -24,6 +25,8 @@ use burn::tensor::activation;
 use burn::tensor::module;
 use burn::tensor::ops::{ConvOptions, InterpolateMode, InterpolateOptions, PadMode};
 
+pub mod adam_cpu;
+mod adam_ext;
 pub mod conv_cpu;
 mod conv_ext;
 mod flex_io;
@@ -32,6 +35,8 @@ mod norm_ext;
 pub mod pool_cpu;
 mod pool_ext;
 
+pub use adam_cpu::AdamHyper;
+pub use adam_ext::AdamKernels;
 pub use conv_cpu::Padding;
 pub use conv_ext::ConvKernels;
 pub use norm_ext::NormKernels;
@@ -310,4 +315,46 @@ pub fn upsample_cat(x: Tensor<4>, skip: Option<Tensor<4>>) -> Tensor<4> {
         Some(s) => Tensor::cat(vec![up, s], 1),
         None => up,
     }
+}
+
+/// One Adam / AdamW step (PyTorch's formulas, [`adam_cpu::adam_step`]): returns the updated
+/// parameter and moments. On flex, f32, one in-place pass; elsewhere burn's tensor ops.
+///
+/// # Shapes
+/// `param`, `grad`, `m`, `v`: any, all equal -> three tensors of that shape.
+pub fn adam_step<const D: usize>(
+    param: Tensor<D>,
+    grad: Tensor<D>,
+    m: Tensor<D>,
+    v: Tensor<D>,
+    hyper: &AdamHyper,
+) -> (Tensor<D>, Tensor<D>, Tensor<D>) {
+    if fast_f32(&param) && grad.dtype() == DType::F32 {
+        let (p, m, v) = <Dispatch as AdamKernels>::kernel_adam(
+            param.into_dispatch(),
+            grad.into_dispatch(),
+            m.into_dispatch(),
+            v.into_dispatch(),
+            *hyper,
+        );
+        return (
+            Tensor::from_dispatch(p),
+            Tensor::from_dispatch(m),
+            Tensor::from_dispatch(v),
+        );
+    }
+    let t = i32::try_from(hyper.time).unwrap_or(i32::MAX);
+    let (b1, b2) = (hyper.beta_1, hyper.beta_2);
+    let m = m.mul_scalar(b1).add(grad.clone().mul_scalar(1.0 - b1));
+    let v = v.mul_scalar(b2).add(grad.square().mul_scalar(1.0 - b2));
+    let bc1 = 1.0 - b1.powi(t);
+    let bc2_sqrt = (1.0 - b2.powi(t)).sqrt();
+    let denom = v
+        .clone()
+        .sqrt()
+        .div_scalar(bc2_sqrt)
+        .add_scalar(hyper.epsilon);
+    let update = m.clone().div(denom).mul_scalar(hyper.lr / bc1);
+    let p = param.mul_scalar(1.0 - hyper.lr * hyper.weight_decay) - update;
+    (p, m, v)
 }

@@ -12,6 +12,7 @@
 //! | validation / test scoring and the constant-prediction floor | `validate.rs` |
 //! | the loop | `trainer.rs` |
 
+pub mod adam;
 pub mod batch;
 pub mod checkpoint;
 mod error;

@@ -31,6 +31,29 @@ pub struct StepRecord {
     pub automask_share: f32,
     /// Wall time of the step in milliseconds.
     pub step_ms: f64,
+    /// Where the step's time went (milliseconds).
+    pub phase_ms: PhaseTimes,
+}
+
+/// Wall time of each phase of one training step, in milliseconds (they add up to `step_ms`).
+/// CPU backends run synchronously, so each figure is that phase's own work; on a GPU backend
+/// work queued in one phase may be counted in a later one.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PhaseTimes {
+    /// Waiting for the loader's next batch (zero when prefetching keeps up).
+    pub data_wait: f64,
+    /// Stacking the samples into tensors on the device.
+    pub collate: f64,
+    /// Depth network forward.
+    pub depth: f64,
+    /// Pose network forward(s) and pose composition.
+    pub pose: f64,
+    /// Warping, photometric and smoothness terms, and the total (its value read back).
+    pub loss: f64,
+    /// Backward pass.
+    pub backward: f64,
+    /// Optimiser step.
+    pub optimizer: f64,
 }
 
 /// Appends records to `metrics.jsonl`.

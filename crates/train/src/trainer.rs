@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use burn::module::ParamGroup;
 use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
-use burn::optim::{AdamConfig, AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use curriculum::config::Optimizer;
 use curriculum::tri_min::IdentityNoise as NoiseName;
@@ -21,11 +21,12 @@ use model::DepthModel;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 
+use crate::adam::Adam;
 use crate::batch::collate;
 use crate::checkpoint::{Checkpoints, Position};
 use crate::error::{Result, TrainError};
 use crate::loss::{LossSettings, batch_loss};
-use crate::metrics::{MetricsLog, StepRecord, plot_loss_curve};
+use crate::metrics::{MetricsLog, PhaseTimes, StepRecord, plot_loss_curve};
 use crate::networks::Networks;
 use crate::pose::slot_poses;
 use crate::validate::{SplitScore, score_split};
@@ -154,12 +155,15 @@ fn init_networks(config: &TrainConfig, device: &Device) -> Result<Networks> {
 }
 
 fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
-    match config.schedule.optimizer {
-        Optimizer::Adam => AdamConfig::new().init(),
-        Optimizer::Adamw => AdamWConfig::new()
-            .with_weight_decay(config.schedule.weight_decay as f32)
-            .init(),
+    let s = &config.schedule;
+    Adam {
+        epsilon: s.adam_epsilon,
+        weight_decay: match s.optimizer {
+            Optimizer::Adam => 0.0,
+            Optimizer::Adamw => s.weight_decay,
+        },
     }
+    .init()
 }
 
 /// The step's learning rates: `lr` for every parameter, and when the config gives the encoder
@@ -311,7 +315,10 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         for (i, samples) in loader.enumerate() {
             let step_in_epoch = skip + i;
             let started = Instant::now();
+            let mut clock = PhaseClock::new(started);
+            let mut phase_ms = PhaseTimes::default();
             let samples = samples?;
+            phase_ms.data_wait = clock.lap();
             let batch_plans = plan_chunks
                 .next()
                 .map(<[SamplePlan]>::to_vec)
@@ -323,8 +330,11 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 k_histogram[p.selection.k.min(MAX_K)] += 1;
             }
             let (batch, images) = collate(&samples, batch_plans, num_scales, device)?;
+            phase_ms.collate = clock.lap();
             let disps = nets.depth.forward(batch.target_aug.clone());
+            phase_ms.depth = clock.lap();
             let poses = slot_poses(&nets.pose, &batch, &images, device)?;
+            phase_ms.pose = clock.lap();
             let settings = LossSettings {
                 scales: step_plan.scales.clone(),
                 smoothness: config.loss.smoothness,
@@ -339,6 +349,7 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
             };
             let out = batch_loss(&disps, &batch, &poses, &warper, &settings)?;
             let value = out.total.clone().into_scalar::<f32>();
+            phase_ms.loss = clock.lap();
             let step = pos.global_step + 1;
             if !value.is_finite() {
                 return Err(TrainError::NonFinite {
@@ -349,8 +360,10 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 });
             }
             let grads = GradientsParams::from_grads(out.total.backward(), &nets);
+            phase_ms.backward = clock.lap();
             let lrs = learning_rates(config, encoder_group.as_ref(), epoch_plan.lr);
             nets = optim.step(lrs, nets, grads);
+            phase_ms.optimizer = clock.lap();
             pos = Position {
                 epoch,
                 step_in_epoch: step_in_epoch + 1,
@@ -372,6 +385,7 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 k_histogram,
                 automask_share: out.automask_share.into_scalar::<f32>(),
                 step_ms: started.elapsed().as_secs_f64() * 1e3,
+                phase_ms,
             })?;
             bar.set_position(step as u64);
             bar.set_message(format!("epoch {epoch} loss {value:.4}"));
@@ -454,4 +468,21 @@ fn save_final(run: &Path, nets: &Networks) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Milliseconds between successive calls, for [`PhaseTimes`].
+struct PhaseClock(Instant);
+
+impl PhaseClock {
+    fn new(start: Instant) -> Self {
+        Self(start)
+    }
+
+    /// Milliseconds since the previous lap (or the start).
+    fn lap(&mut self) -> f64 {
+        let now = Instant::now();
+        let ms = now.duration_since(self.0).as_secs_f64() * 1e3;
+        self.0 = now;
+        ms
+    }
 }

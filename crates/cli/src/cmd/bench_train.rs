@@ -92,8 +92,24 @@ fn boosting(
     Ok(c)
 }
 
-/// Step times (ms) of the steps that pass `only_k`, after the first `warmup` steps.
-fn step_times(metrics: &Path, warmup: usize, only_k: Option<usize>) -> anyhow::Result<Vec<f64>> {
+/// The phases of `metrics.jsonl`'s `phase_ms`, in the order a step runs them.
+const PHASES: [&str; 7] = [
+    "data_wait",
+    "collate",
+    "depth",
+    "pose",
+    "loss",
+    "backward",
+    "optimizer",
+];
+
+/// Step time (ms) and the time of each of [`PHASES`] of the steps that pass `only_k`, after the
+/// first `warmup` steps.
+fn step_times(
+    metrics: &Path,
+    warmup: usize,
+    only_k: Option<usize>,
+) -> anyhow::Result<Vec<(f64, [f64; PHASES.len()])>> {
     let text = std::fs::read_to_string(metrics)
         .with_context(|| format!("reading {}", metrics.display()))?;
     let mut out = Vec::new();
@@ -111,7 +127,14 @@ fn step_times(metrics: &Path, warmup: usize, only_k: Option<usize>) -> anyhow::R
                 continue;
             }
         }
-        out.push(v["step_ms"].as_f64().context("step without step_ms")?);
+        let ms = v["step_ms"].as_f64().context("step without step_ms")?;
+        let mut phases = [0.0; PHASES.len()];
+        for (p, name) in phases.iter_mut().zip(PHASES) {
+            *p = v["phase_ms"][name]
+                .as_f64()
+                .with_context(|| format!("step without phase_ms.{name}"))?;
+        }
+        out.push((ms, phases));
     }
     Ok(out)
 }
@@ -154,6 +177,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     println!("| backend | case | steps timed | BaseBoost ms | PyTorch ms | ratio |");
     println!("|---|---|---|---|---|---|");
     let mut skipped = None;
+    let mut phase_rows = Vec::new();
     // Case by case, the reference right before ours: the machine's speed drifts over minutes.
     for case in &cases {
         let reference = match &case.reference {
@@ -196,7 +220,34 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 if times.is_empty() {
                     bail!("{}: no step qualified for timing", case.name);
                 }
-                let ms = median(times.clone());
+                let ms = median(times.iter().map(|t| t.0).collect());
+                let phases: Vec<String> = (0..PHASES.len())
+                    .map(|i| format!("{:.0}", median(times.iter().map(|t| t.1[i]).collect())))
+                    .collect();
+                phase_rows.push(format!(
+                    "| {label} | {} | {} |",
+                    case.name,
+                    phases.join(" | ")
+                ));
+                if let Some((r, _, _)) = case
+                    .reference
+                    .as_ref()
+                    .filter(|(r, _, _)| reference.ms(&format!("{r}.forward")).is_some())
+                {
+                    let pt = |p: &str| {
+                        reference
+                            .ms(&format!("{r}.{p}"))
+                            .map_or("-".to_string(), |v| format!("{v:.0}"))
+                    };
+                    // PyTorch's process_batch is depth + pose + loss together.
+                    phase_rows.push(format!(
+                        "| PyTorch | {} | - | - | {} (depth + pose + loss) | | | {} | {} |",
+                        case.name,
+                        pt("forward"),
+                        pt("backward"),
+                        pt("optimizer")
+                    ));
+                }
                 let cells = case
                     .reference
                     .as_ref()
@@ -211,6 +262,12 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     }
     if let Some(note) = skipped {
         println!("{note}");
+    }
+    println!("\nwhere the time goes (median ms per phase, `phase_ms` of metrics.jsonl)");
+    println!("| backend | case | {} |", PHASES.join(" | "));
+    println!("|---|---|{}", "---|".repeat(PHASES.len()));
+    for row in phase_rows {
+        println!("{row}");
     }
     std::fs::remove_dir_all(&scratch).with_context(|| format!("removing {}", scratch.display()))?;
     Ok(())
