@@ -275,6 +275,41 @@ mod tests {
     }
 
     #[test]
+    fn a_mono_run_has_no_stereo_source_frame_or_candidate() {
+        let mut cfg = TrainConfig::default();
+        cfg.method.stereo = false;
+        let c = Curriculum::new(&cfg).unwrap();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        for (epoch, stereo_in_data) in [(0, true), (9, true), (0, false), (9, false)] {
+            let e = c.epoch_plan(epoch, 0.0);
+            let sample = SampleContext {
+                stereo_available: stereo_in_data,
+                ..ctx(0.2)
+            };
+            for _ in 0..20 {
+                let plan = c.plan_sample(&e, &sample, &mut rng).unwrap();
+                assert!(plan.selection.k >= 1, "k = 0 is stereo only");
+                assert!(!plan.sources.sources.contains(&Source::Stereo));
+                assert!(!plan.sources.frames_to_load().1, "no stereo frame loaded");
+                // Tri-minimization keeps its monocular terms: 2 reprojections + 2 identities
+                // per offset k, k − 1.
+                assert_eq!(
+                    plan.sources.candidates.len(),
+                    4 * plan.selection.k.min(2),
+                    "{:?}",
+                    plan.sources.sources
+                );
+            }
+        }
+        // Stereo data with stereo on: the partner joins k = 1 and 2.
+        let c = Curriculum::new(&TrainConfig::default()).unwrap();
+        let plan = c
+            .plan_sample(&c.epoch_plan(0, 0.0), &ctx(0.2), &mut rng)
+            .unwrap();
+        assert!(plan.sources.sources.contains(&Source::Stereo));
+    }
+
+    #[test]
     fn warmup_sample_has_no_error_induced_terms() {
         let c = Curriculum::new(&TrainConfig::default()).unwrap();
         let e = c.epoch_plan(9, 0.0);

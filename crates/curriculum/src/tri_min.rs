@@ -129,16 +129,26 @@ pub fn plain_sources(k: usize) -> Vec<Source> {
 }
 
 /// The sources of one target: for the curriculum from the selection, for a fixed mode its offsets
-/// that exist in the sequence (plus stereo when available).
+/// that exist in the sequence; stereo in either only when `stereo_available` (the run uses stereo
+/// and the sample has its partner).
 pub fn sources_for(
     mode: &SourceMode,
     selection: &Selection,
     room: SequenceRoom,
     stereo_available: bool,
 ) -> Vec<Source> {
+    // The stereo partner is a source only where the run asks for it and the sample has one
+    // (`stereo_available` is both): a mono ablation must stay mono, and mono-only data must not
+    // ask for a frame it lacks.
+    let mono_unless_stereo = |sources: Vec<Source>| -> Vec<Source> {
+        sources
+            .into_iter()
+            .filter(|s| stereo_available || *s != Source::Stereo)
+            .collect()
+    };
     match mode {
-        SourceMode::Curriculum { trimin: true } => tri_min_sources(selection.k),
-        SourceMode::Curriculum { trimin: false } => plain_sources(selection.k),
+        SourceMode::Curriculum { trimin: true } => mono_unless_stereo(tri_min_sources(selection.k)),
+        SourceMode::Curriculum { trimin: false } => mono_unless_stereo(plain_sources(selection.k)),
         SourceMode::Fixed { offsets, stereo } => {
             let mut out: Vec<Source> = offsets
                 .iter()

@@ -1,6 +1,12 @@
-//! Poses of every (sample, slot): the pose network runs once on all pairs the batch's plans need
-//! (one forward over `[N, 6, H, W]`), then each sample's [`curriculum::PoseProgram`]s compose them
-//! (direct, incremental in both directions, partial, error-induced) with `[1, 4, 4]` tensors.
+//! Poses of every (sample, slot): the pose network runs on the pairs the batch's plans need, one
+//! forward per pair position (the j-th pair of every sample, `[B_j, 6, H, W]`), then each sample's
+//! [`curriculum::PoseProgram`]s compose them (direct, incremental in both directions, partial,
+//! error-induced) with `[1, 4, 4]` tensors.
+//!
+//! One forward per pair position, not one over all pairs: the pose encoder's training-mode batch
+//! norm takes its statistics over the forward's batch, and Monodepth2 and the official code run
+//! the pose network once per frame pair on a batch of B. For a Monodepth2 plan the positions are
+//! exactly its pairs (-1, 0) and (0, 1).
 
 use std::collections::HashMap;
 
@@ -71,7 +77,29 @@ fn identity(device: &Device) -> Tensor<3> {
     Tensor::<2>::eye(4, device).reshape([1, 4, 4])
 }
 
-/// Runs the pose network on every pair the batch needs and composes each slot's poses.
+/// The pose network's forwards: group `j` holds the j-th pair of every sample that has one, as
+/// `(sample, pair)` in sample order. Every pair appears once.
+///
+/// # Shapes
+/// per sample its pairs -> per pair position the `(sample, pair)` entries.
+pub fn pair_groups<I>(pairs_per_sample: impl IntoIterator<Item = I>) -> Vec<Vec<(usize, PosePair)>>
+where
+    I: IntoIterator<Item = PosePair>,
+{
+    let mut groups: Vec<Vec<(usize, PosePair)>> = Vec::new();
+    for (b, pairs) in pairs_per_sample.into_iter().enumerate() {
+        for (j, pair) in pairs.into_iter().enumerate() {
+            if groups.len() <= j {
+                groups.push(Vec::new());
+            }
+            groups[j].push((b, pair));
+        }
+    }
+    groups
+}
+
+/// Runs the pose network once per pair position (see [`pair_groups`]) and composes each slot's
+/// poses.
 ///
 /// # Shapes
 /// -> per slot `[B, 4, 4]` reprojection and error-induced poses.
@@ -81,25 +109,18 @@ pub fn slot_poses(
     images: &PoseImages,
     device: &Device,
 ) -> Result<SlotPoses> {
-    // Every (sample, pair) the plans read, in a fixed order.
-    let mut entries: Vec<(usize, PosePair)> = Vec::new();
-    for (b, plan) in batch.plans.iter().enumerate() {
-        for pair in plan.pose.pairs() {
-            entries.push((b, pair));
-        }
-    }
-    let index: HashMap<(usize, PosePair), usize> =
-        entries.iter().enumerate().map(|(i, e)| (*e, i)).collect();
-
-    let (forward, inverse) = if entries.is_empty() {
-        (None, None)
-    } else {
+    let groups = pair_groups(batch.plans.iter().map(|p| p.pose.pairs()));
+    let mut index: HashMap<(usize, PosePair), (usize, usize)> = HashMap::new();
+    let mut forward = Vec::with_capacity(groups.len());
+    let mut inverse = Vec::with_capacity(groups.len());
+    for (g, entries) in groups.iter().enumerate() {
         let first = images
             .get(entries[0].0, entries[0].1.earlier)
             .ok_or_else(|| TrainError::Config("pose input frame missing".into()))?;
         let (h, w) = (first.height, first.width);
         let mut data = Vec::with_capacity(entries.len() * 6 * h * w);
-        for (b, pair) in &entries {
+        for (i, (b, pair)) in entries.iter().enumerate() {
+            index.insert((*b, *pair), (g, i));
             for off in [pair.earlier, pair.later] {
                 let im = images.get(*b, off).ok_or_else(|| {
                     TrainError::Config(format!(
@@ -113,9 +134,9 @@ pub fn slot_poses(
         let input = Tensor::<4>::from_data(TensorData::new(data, [entries.len(), 6, h, w]), device);
         let (axisangle, translation) = pose_net.forward(input);
         let m = transformation_from_parameters(axisangle, translation, false)?;
-        let inv = invert_rigid(m.clone())?;
-        (Some(m), Some(inv))
-    };
+        inverse.push(invert_rigid(m.clone())?);
+        forward.push(m);
+    }
 
     let mut algebra = TensorAlgebra::new(device);
     let num_slots = batch.slots.len();
@@ -132,15 +153,9 @@ pub fn slot_poses(
                         ))
                     })?;
                     let mut factor = |f: &curriculum::PoseFactor| {
-                        let i = index[&(b, f.pair)];
-                        let src = if f.invert {
-                            inverse.as_ref()
-                        } else {
-                            forward.as_ref()
-                        };
-                        src.expect("pairs exist when a plan reads them")
-                            .clone()
-                            .narrow(0, i, 1)
+                        let (g, i) = index[&(b, f.pair)];
+                        let src = if f.invert { &inverse } else { &forward };
+                        src[g].clone().narrow(0, i, 1)
                     };
                     let rep = execute(&sp.pose, &mut algebra, &mut factor);
                     let err = match &sp.error_induced {
@@ -166,4 +181,42 @@ pub fn slot_poses(
             .map(|v| Tensor::cat(v, 0))
             .collect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pair(earlier: i32, later: i32) -> PosePair {
+        PosePair { earlier, later }
+    }
+
+    #[test]
+    fn a_monodepth2_batch_runs_one_forward_per_frame_pair() {
+        // Three samples of Monodepth2's plan: pairs (-1, 0) and (0, 1) each.
+        let md2 = vec![vec![pair(-1, 0), pair(0, 1)]; 3];
+        let groups = pair_groups(md2);
+        assert_eq!(groups.len(), 2);
+        for (j, want) in [pair(-1, 0), pair(0, 1)].into_iter().enumerate() {
+            assert_eq!(
+                groups[j],
+                (0..3).map(|b| (b, want)).collect::<Vec<_>>(),
+                "forward {j}: the same pair of every sample, in sample order"
+            );
+        }
+    }
+
+    #[test]
+    fn samples_with_more_pairs_fill_later_forwards() {
+        // Curriculum batches differ per sample (k = 1 vs an incremental k = 3).
+        let groups = pair_groups(vec![
+            vec![pair(-1, 0), pair(0, 1)],
+            vec![pair(-3, -2), pair(-2, -1), pair(-1, 0), pair(0, 1)],
+        ]);
+        let sizes: Vec<usize> = groups.iter().map(Vec::len).collect();
+        assert_eq!(sizes, [2, 2, 1, 1]);
+        let total: usize = sizes.iter().sum();
+        assert_eq!(total, 6, "every pair once");
+        assert_eq!(groups[3], [(1, pair(0, 1))]);
+    }
 }
