@@ -4,6 +4,7 @@
 
 mod backend;
 mod cmd;
+mod output;
 
 use std::process::ExitCode;
 

@@ -86,6 +86,43 @@ fn eval_and_infer_run_on_the_synthetic_world() {
             .expect("per-image values")
             .is_empty()
     );
+    // The same command again: the report exists now and is not replaced without --overwrite;
+    // `--json` onto the weights is refused even with it, before any work.
+    let kitti_args = |json: &str, overwrite: bool| {
+        let mut a = vec![
+            "eval",
+            "kitti",
+            "--weights",
+            WEIGHTS,
+            "--data",
+            &kitti,
+            "--split",
+            "eigen",
+            "--split-file",
+            &split,
+            "--json",
+        ];
+        a.push(json);
+        if overwrite {
+            a.push("--overwrite");
+        }
+        a.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let weights_file = Path::new(WEIGHTS).join("encoder.pth");
+    let weights_file = weights_file.to_str().expect("utf-8");
+    let weights_before = std::fs::read(weights_file).expect("weights");
+    for (target, overwrite, why) in [
+        (json.as_str(), false, "exists"),
+        (weights_file, true, "input"),
+    ] {
+        let args = kitti_args(target, overwrite);
+        let (ok, _, err) = cli(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(!ok && err.contains(why), "--json {target}: {err}");
+    }
+    assert_eq!(
+        std::fs::read(weights_file).expect("weights"),
+        weights_before
+    );
 
     let (ok, out, err) = cli(&[
         "eval",

@@ -20,6 +20,16 @@ use crate::tri_min::{IdentityNoise, SourceMode};
 
 /// Network inputs must be divisible by 2⁵ (five stride-2 stages in the encoders).
 pub const SIZE_MULTIPLE: usize = 32;
+/// Smallest input side: the decoder reflection-pads its deepest features (side / 32) by one,
+/// which needs at least two pixels there.
+pub const MIN_INPUT_SIDE: usize = 2 * SIZE_MULTIPLE;
+
+/// `None` if `side` is a valid network input side, else what is wrong with it.
+pub fn input_side_problem(side: usize) -> Option<String> {
+    (side < MIN_INPUT_SIDE || !side.is_multiple_of(SIZE_MULTIPLE)).then(|| {
+        format!("must be a multiple of {SIZE_MULTIPLE} and at least {MIN_INPUT_SIDE}, got {side}")
+    })
+}
 /// The largest decoder scale (disparities at 1, 1/2, 1/4, 1/8).
 pub const MAX_SCALE: usize = 3;
 /// What [`CurriculumError::ConfigInvalid`] names when a config did not come from a file.
@@ -416,11 +426,8 @@ impl TrainConfig {
             );
         }
         for (v, field) in [(d.width, "data.width"), (d.height, "data.height")] {
-            if v == 0 || v % SIZE_MULTIPLE != 0 {
-                return bad(
-                    field,
-                    format!("must be a positive multiple of {SIZE_MULTIPLE}, got {v}"),
-                );
+            if let Some(problem) = input_side_problem(v) {
+                return bad(field, problem);
             }
         }
         if s.epochs == 0 {
@@ -808,8 +815,13 @@ mod tests {
         let (field, problem) = invalid("[data]\nwidth = 650");
         assert_eq!(
             (field, problem.as_str()),
-            ("data.width", "must be a positive multiple of 32, got 650")
+            (
+                "data.width",
+                "must be a multiple of 32 and at least 64, got 650"
+            )
         );
+        // 32 divides by 32 but leaves one pixel where the decoder reflection-pads by one.
+        assert_eq!(invalid("[data]\nheight = 32").0, "data.height");
     }
 
     #[test]

@@ -26,11 +26,10 @@ use model::{Backbone, DepthModel, PoseNet, PoseNetConfig};
 
 use crate::backend::Backend;
 use crate::cmd::{infer, report};
+use crate::output;
 
 /// Network input size when neither the weights nor the flags give one (Monodepth2's 640 x 192).
 const DEFAULT_SIZE: (usize, usize) = (640, 192);
-/// Input sizes must be multiples of this (five stride-2 stages of the ResNet encoder).
-const SIZE_MULTIPLE: usize = 32;
 /// Default ResNet width of a bare `.bpk` file with no `config.toml` beside it.
 const DEFAULT_BASE_WIDTH: usize = 64;
 
@@ -99,6 +98,9 @@ pub struct KittiArgs {
     /// Write the report (mean and per-image values) as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Replace an existing `--json` file.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Write an HTML report (tables, example input | prediction | GT rows) into this folder.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -130,6 +132,9 @@ pub struct SynsArgs {
     /// Write the report as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Replace existing `--json` / `--plot` files.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Write an HTML report (tables, example input | prediction | GT rows) into this folder.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -155,6 +160,9 @@ pub struct PoseArgs {
     /// Write the report as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Replace existing `--json` / `--plot` files.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Write the ATE-against-separation plot as a PNG here.
     #[arg(long)]
     pub plot: Option<PathBuf>,
@@ -238,8 +246,10 @@ fn layout(w: &WeightsArgs) -> anyhow::Result<WeightsLayout> {
 fn checked_size(w: &WeightsArgs, stored: Option<(usize, usize)>) -> anyhow::Result<(usize, usize)> {
     let (sw, sh) = stored.unwrap_or(DEFAULT_SIZE);
     let (width, height) = (w.width.unwrap_or(sw), w.height.unwrap_or(sh));
-    if width == 0 || height == 0 || width % SIZE_MULTIPLE != 0 || height % SIZE_MULTIPLE != 0 {
-        bail!("network size {width} x {height} must be positive multiples of {SIZE_MULTIPLE}");
+    for (side, name) in [(width, "width"), (height, "height")] {
+        if let Some(problem) = curriculum::config::input_side_problem(side) {
+            bail!("network {name} {problem}");
+        }
     }
     Ok((width, height))
 }
@@ -333,9 +343,16 @@ fn method_name(w: &WeightsArgs) -> String {
         .unwrap_or_else(|| w.weights.display().to_string())
 }
 
+/// The inputs an evaluation output must not replace: the weights and the given files.
+fn json_inputs<'a>(w: &'a WeightsArgs, files: &[Option<&'a Path>]) -> Vec<&'a Path> {
+    std::iter::once(w.weights.as_path())
+        .chain(files.iter().flatten().copied())
+        .collect()
+}
+
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    output::write(path, text.as_bytes())?;
     tracing::info!(out = %path.display(), "JSON report written");
     Ok(())
 }
@@ -346,6 +363,11 @@ fn parse_scaling(s: &str) -> anyhow::Result<Scaling> {
 }
 
 fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
+    output::check_opt(
+        a.json.as_deref(),
+        a.overwrite,
+        &json_inputs(&a.weights, &[a.gt.as_deref(), a.split_file.as_deref()]),
+    )?;
     let (split, source) = match a.split.as_str() {
         "eigen" => (KittiSplit::Eigen, GtSource::Velodyne),
         "eigen_benchmark" => (KittiSplit::EigenBenchmark, GtSource::Improved),
@@ -377,6 +399,10 @@ fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
         &split_file,
         DatasetConfig::eval(pred.width, pred.height),
     )?;
+    if dataset.is_empty() {
+        // Metrics of nothing would print as zeros and pass for a result.
+        bail!("{}: the split lists no images", split_file.display());
+    }
     if gt.lines.as_slice() != dataset.lines() {
         bail!(
             "ground truth ({} images) does not list the images of {} ({})",
@@ -423,6 +449,11 @@ fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
 }
 
 fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
+    output::check_opt(
+        a.json.as_deref(),
+        a.overwrite,
+        &json_inputs(&a.weights, &[]),
+    )?;
     let edges = EdgeRecipe::parse(&a.edges)
         .with_context(|| format!("--edges must be bbd-sobel or mdb-canny, got {:?}", a.edges))?;
     if a.cap.is_nan() || a.cap <= eval::syns::SYNS_MIN_DEPTH {
@@ -569,6 +600,9 @@ fn pair_poses(
 }
 
 fn run_pose(a: PoseArgs) -> anyhow::Result<()> {
+    for out in [a.json.as_deref(), a.plot.as_deref()] {
+        output::check_opt(out, a.overwrite, &json_inputs(&a.weights, &[]))?;
+    }
     if a.max_separation == 0 {
         bail!("--max-separation must be at least 1");
     }

@@ -25,6 +25,9 @@ pub struct Args {
     /// Output file (`.safetensors`).
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace an existing `--out` file.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// Runs `cli export-gt`.
@@ -46,6 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None if args.split.contains("benchmark") => GtSource::Improved,
         None => GtSource::Velodyne,
     };
+    crate::output::check(&args.out, args.overwrite, &[&split_file])?;
     let gt = collect_gt(&args.data, &split_file, source).with_context(|| {
         format!(
             "collecting {} ground truth of {}",
@@ -53,8 +57,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             split_file.display()
         )
     })?;
-    write_gt(&args.out, &split_file, &gt)
-        .with_context(|| format!("writing {}", args.out.display()))?;
+    crate::output::write_with(&args.out, |tmp| {
+        write_gt(tmp, &split_file, &gt).with_context(|| format!("writing {}", args.out.display()))
+    })?;
     let valid: usize = gt
         .depths
         .iter()
