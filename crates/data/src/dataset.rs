@@ -189,7 +189,7 @@ pub struct Sample {
     /// Neighbours on disk.
     pub available: AvailableOffsets,
     /// Five-column baseline `b`, if the split has it.
-    pub baseline: Option<f32>,
+    pub baseline: Option<f64>,
     /// Original (on-disk) image size `(width, height)`.
     pub full_size: (usize, usize),
 }
@@ -313,7 +313,7 @@ impl Dataset {
     }
 
     /// Per-frame baseline of sample `index` (five-column splits).
-    pub fn baseline(&self, index: usize) -> Option<f32> {
+    pub fn baseline(&self, index: usize) -> Option<f64> {
         self.lines[index].baseline
     }
 

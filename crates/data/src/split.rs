@@ -62,8 +62,9 @@ pub struct SplitLine {
     pub frame: u32,
     /// Camera side.
     pub side: Side,
-    /// Per-frame baseline `b` of the five-column format, if present.
-    pub baseline: Option<f32>,
+    /// Per-frame baseline `b` of the five-column format, if present (f64 end to end: the
+    /// curriculum compares `k·b` with τ exactly).
+    pub baseline: Option<f64>,
 }
 
 impl fmt::Display for SplitLine {
@@ -76,6 +77,9 @@ impl fmt::Display for SplitLine {
         Ok(())
     }
 }
+
+/// Largest per-frame baseline a split may give: 1000 units is 5.4 km between frames.
+pub const MAX_BASELINE: f64 = 1000.0;
 
 /// Parses one split line (`path` and 1-based `line_no` for errors).
 pub fn parse_line(path: &Path, line_no: usize, line: &str) -> Result<SplitLine> {
@@ -111,13 +115,15 @@ pub fn parse_line(path: &Path, line_no: usize, line: &str) -> Result<SplitLine> 
                 fields[3]
             )));
         }
+        // 0 is a stationary camera (the curriculum then allows every offset); above
+        // MAX_BASELINE no real sequence goes (0.1 is KITTI's 0.54 m stereo baseline).
         let b = fields[4]
-            .parse::<f32>()
+            .parse::<f64>()
             .ok()
-            .filter(|b| b.is_finite() && *b >= 0.0);
+            .filter(|b| b.is_finite() && (0.0..=MAX_BASELINE).contains(b));
         Some(b.ok_or_else(|| {
             err(format!(
-                "baseline {:?} is not a non-negative number",
+                "baseline {:?} is not a number in [0, {MAX_BASELINE}]",
                 fields[4]
             ))
         })?)
@@ -197,8 +203,20 @@ mod tests {
             e.contains("bad_files.txt:1") && e.contains("unknown side"),
             "{e}"
         );
-        std::fs::write(&p, "a/b 1 l kt nan\n").unwrap();
-        assert!(read_split(&p).unwrap_err().to_string().contains("baseline"));
+        for bad in ["nan", "1e30", "-0.1", "inf"] {
+            std::fs::write(&p, format!("a/b 1 l kt {bad}\n")).unwrap();
+            let e = read_split(&p).unwrap_err().to_string();
+            assert!(
+                e.contains("baseline") && e.contains("bad_files.txt:1"),
+                "{bad}: {e}"
+            );
+        }
+        // f64 end to end: a value f32 cannot hold survives exactly.
+        std::fs::write(&p, "a/b 1 l kt 0.1000000000000001\n").unwrap();
+        assert_eq!(
+            read_split(&p).unwrap()[0].baseline,
+            Some(0.1000000000000001)
+        );
         std::fs::write(&p, "a/b -3 l\n").unwrap();
         assert!(
             read_split(&p)

@@ -199,7 +199,7 @@ fn plan_epoch(
         let ep = curriculum.epoch_plan(epoch, progress);
         let avail = dataset.available_offsets(index);
         let ctx = SampleContext {
-            baseline: dataset.baseline(index).map(f64::from),
+            baseline: dataset.baseline(index),
             room: SequenceRoom {
                 backward: avail.max_backward().max(0) as usize,
                 forward: avail.max_forward().max(0) as usize,

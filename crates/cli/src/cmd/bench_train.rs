@@ -23,7 +23,7 @@ use crate::cmd::train::{DEFAULT_CONFIG, resolve_data};
 /// Image sizes of the Monodepth2 cases (H, W).
 const MD2_SIZES: [(usize, usize); 2] = [(192, 640), (96, 320)];
 /// Baseline written into the k = 7 case's split (pose-net units; small enough for τ's minimum).
-const TINY_BASELINE: f32 = 0.01;
+const TINY_BASELINE: f64 = 0.01;
 /// Offset of the boosting case.
 const BOOST_K: usize = 7;
 

@@ -535,12 +535,12 @@ fn generate(dir: &Path, config: &SynthConfig) -> Result<Manifest> {
         // Split lines: train/val frames with both neighbours, test every frame (left camera).
         let m = config.frames;
         let units = MD2_STEREO_BASELINE as f64 / KITTI_STEREO_BASELINE_M;
-        let baseline = |f: usize, side: Side| -> f32 {
+        let baseline = |f: usize, side: Side| -> f64 {
             let (a, b) = if f + 1 < m { (f, f + 1) } else { (f - 1, f) };
             let t = drive.relative_pose(side.camera(), a, side.camera(), b);
-            ((t[0][3].powi(2) + t[1][3].powi(2) + t[2][3].powi(2)).sqrt() * units) as f32
+            (t[0][3].powi(2) + t[1][3].powi(2) + t[2][3].powi(2)).sqrt() * units
         };
-        let line = |f: usize, side: Side, b: Option<f32>| SplitLine {
+        let line = |f: usize, side: Side, b: Option<f64>| SplitLine {
             folder: folder.clone(),
             frame: f as u32,
             side,
