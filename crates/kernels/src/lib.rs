@@ -9,6 +9,8 @@
 //! - [`max_pool2d_module`] and [`upsample_cat`] (the decoder's nearest x2 upsampling with its
 //!   skip concatenated): one pass each way ([`pool_cpu`]).
 //! - [`adam_step`]: an Adam / AdamW parameter update in one in-place pass ([`adam_cpu`]).
+//! - [`ssim_dissimilarity`]: Monodepth2's SSIM of an image against a target's terms, one pass
+//!   each way ([`ssim_cpu`]).
 //!
 //! `BASEBOOST_KERNELS=burn` in the environment (or [`set_enabled`]) switches the flex kernels off,
 //! which is how benchmarks compare both paths in one binary.
@@ -34,6 +36,8 @@ pub mod norm_cpu;
 mod norm_ext;
 pub mod pool_cpu;
 mod pool_ext;
+pub mod ssim_cpu;
+mod ssim_ext;
 
 pub use adam_cpu::AdamHyper;
 pub use adam_ext::AdamKernels;
@@ -42,6 +46,7 @@ pub use conv_ext::ConvKernels;
 pub use norm_ext::NormKernels;
 pub use pool_cpu::PoolWindow;
 pub use pool_ext::PoolKernels;
+pub use ssim_ext::SsimKernels;
 
 /// 0 = not read yet, 1 = on, 2 = off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
@@ -357,4 +362,36 @@ pub fn adam_step<const D: usize>(
     let update = m.clone().div(denom).mul_scalar(hyper.lr / bc1);
     let p = param.mul_scalar(1.0 - hyper.lr * hyper.weight_decay) - update;
     (p, m, v)
+}
+
+/// Monodepth2's per-pixel SSIM dissimilarity of `x` against a target given by its image `y`, `μ_y`,
+/// `μ_y² + C1` and `σ_y² + C2` (all data: no gradient flows to them), on flex in one pass each
+/// way ([`ssim_cpu`]). `None` elsewhere (other backends, other dtypes, planes under 2x2): the
+/// caller then composes it from tensor ops.
+///
+/// # Shapes
+/// all `[B, C, H, W]` -> `[B, C, H, W]`.
+pub fn ssim_dissimilarity(
+    x: &Tensor<4>,
+    y: &Tensor<4>,
+    mu_y: &Tensor<4>,
+    mean_term: &Tensor<4>,
+    var_term: &Tensor<4>,
+) -> Option<Tensor<4>> {
+    let [_, _, h, w] = x.dims();
+    let same = [y, mu_y, mean_term, var_term]
+        .iter()
+        .all(|t| t.dims() == x.dims() && t.dtype() == DType::F32);
+    if !(fast_f32(x) && same && h >= 2 && w >= 2) {
+        return None;
+    }
+    Some(Tensor::from_dispatch(
+        <Dispatch as SsimKernels>::kernel_ssim(
+            x.clone().into_dispatch(),
+            y.clone().into_dispatch(),
+            mu_y.clone().into_dispatch(),
+            mean_term.clone().into_dispatch(),
+            var_term.clone().into_dispatch(),
+        ),
+    ))
 }

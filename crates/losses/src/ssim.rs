@@ -99,6 +99,11 @@ impl SsimTarget {
             &dims.map(Some),
             &format!("{dims:?} (the shape of the target)"),
         )?;
+        if let Some(out) =
+            kernels::ssim_dissimilarity(&x, &self.y, &self.mu_y, &self.mean_term, &self.var_term)
+        {
+            return Ok(out);
+        }
         // x's three statistics in one pass (one padding, one mean filter).
         let stack = Tensor::cat(
             vec![x.clone(), x.clone() * x.clone(), x * self.y.clone()],

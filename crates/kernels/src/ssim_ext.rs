@@ -1,0 +1,142 @@
+//! The SSIM dissimilarity as a burn backend extension: flex runs [`crate::ssim_cpu`], autodiff
+//! records one node whose backward (to `x` only: the target's terms are data) calls the same
+//! kernels. [`crate::ssim_dissimilarity`] routes other backends to the caller's tensor ops.
+
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend, Flex, backend_extension};
+use burn_autodiff::Autodiff;
+use burn_autodiff::checkpoint::base::Checkpointer;
+use burn_autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn_autodiff::grads::Gradients;
+use burn_autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn_flex::FlexTensor;
+
+use crate::flex_io::{f32s, flex_tensor};
+use crate::ssim_cpu::{self, SsimTargetTerms};
+
+/// SSIM dissimilarity of `x` against a target's precomputed terms, and its gradient.
+#[backend_extension(Flex, Autodiff)]
+pub trait SsimKernels: Backend {
+    /// `clamp((1 − SSIM(x, y))/2, 0, 1)` per pixel.
+    ///
+    /// # Shapes
+    /// `x`, `y`, `mu_y`, `mean_term`, `var_term` `[B, C, H, W]` -> `[B, C, H, W]`.
+    fn kernel_ssim(
+        x: FloatTensor<Self>,
+        y: FloatTensor<Self>,
+        mu_y: FloatTensor<Self>,
+        mean_term: FloatTensor<Self>,
+        var_term: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+
+    /// Gradient of [`SsimKernels::kernel_ssim`] with respect to `x`.
+    ///
+    /// # Shapes
+    /// all `[B, C, H, W]` -> `[B, C, H, W]`.
+    fn kernel_ssim_backward(
+        x: FloatTensor<Self>,
+        y: FloatTensor<Self>,
+        mu_y: FloatTensor<Self>,
+        mean_term: FloatTensor<Self>,
+        var_term: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+}
+
+fn hw(t: &FlexTensor) -> [usize; 2] {
+    let s = t.layout().shape();
+    [s[2], s[3]]
+}
+
+impl SsimKernels for Flex {
+    fn kernel_ssim(
+        x: FlexTensor,
+        y: FlexTensor,
+        mu_y: FlexTensor,
+        mean_term: FlexTensor,
+        var_term: FlexTensor,
+    ) -> FlexTensor {
+        let (ys, mus, a, v) = (f32s(&y), f32s(&mu_y), f32s(&mean_term), f32s(&var_term));
+        let terms = SsimTargetTerms {
+            y: &ys,
+            mu_y: &mus,
+            mean_term: &a,
+            var_term: &v,
+        };
+        let out = ssim_cpu::ssim(&f32s(&x), terms, hw(&x));
+        flex_tensor(out, x.layout().shape().to_vec())
+    }
+
+    fn kernel_ssim_backward(
+        x: FlexTensor,
+        y: FlexTensor,
+        mu_y: FlexTensor,
+        mean_term: FlexTensor,
+        var_term: FlexTensor,
+        grad: FlexTensor,
+    ) -> FlexTensor {
+        let (ys, mus, a, v) = (f32s(&y), f32s(&mu_y), f32s(&mean_term), f32s(&var_term));
+        let terms = SsimTargetTerms {
+            y: &ys,
+            mu_y: &mus,
+            mean_term: &a,
+            var_term: &v,
+        };
+        let dx = ssim_cpu::ssim_backward(&f32s(&x), terms, hw(&x), &f32s(&grad));
+        flex_tensor(dx, x.layout().shape().to_vec())
+    }
+}
+
+#[derive(Debug)]
+struct SsimBackward;
+
+impl<B: Backend + SsimKernels> Backward<B, 1> for SsimBackward {
+    /// `x`, `y`, `μ_y`, `μ_y² + C1`, `σ_y² + C2`.
+    type State = [B::FloatTensorPrimitive; 5];
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [x, y, mu_y, a, v] = ops.state;
+        unary::<B, _>(ops.parents, ops.node, grads, |grad| {
+            B::kernel_ssim_backward(x, y, mu_y, a, v, grad)
+        });
+    }
+}
+
+impl<B: Backend + SsimKernels, C: CheckpointStrategy> SsimKernels for Autodiff<B, C> {
+    fn kernel_ssim(
+        x: FloatTensor<Self>,
+        y: FloatTensor<Self>,
+        mu_y: FloatTensor<Self>,
+        mean_term: FloatTensor<Self>,
+        var_term: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        // The target's terms are data (the caller detaches them): only x is tracked.
+        let prep = SsimBackward
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful();
+        let (x, y, mu_y, a, v) = (
+            x.into_primitive(),
+            y.into_primitive(),
+            mu_y.into_primitive(),
+            mean_term.into_primitive(),
+            var_term.into_primitive(),
+        );
+        let out = B::kernel_ssim(x.clone(), y.clone(), mu_y.clone(), a.clone(), v.clone());
+        match prep {
+            OpsKind::Tracked(prep) => prep.finish([x, y, mu_y, a, v], out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        }
+    }
+
+    fn kernel_ssim_backward(
+        _x: FloatTensor<Self>,
+        _y: FloatTensor<Self>,
+        _mu_y: FloatTensor<Self>,
+        _mean_term: FloatTensor<Self>,
+        _var_term: FloatTensor<Self>,
+        _grad: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        panic!("the SSIM backward is not differentiable");
+    }
+}
