@@ -14,10 +14,11 @@
 
 use rayon::prelude::*;
 
-/// SSIM stabiliser of the means, `(0.01 · L)²` with `L = 1`.
-const C1: f32 = 0.01 * 0.01;
-/// SSIM stabiliser of the variances, `(0.03 · L)²`.
-const C2: f32 = 0.03 * 0.03;
+/// SSIM stabiliser of the means, `(0.01 · L)²` with dynamic range `L = 1` (the one home of
+/// this constant: `losses::ssim` uses it too).
+pub const C1: f32 = 0.01 * 0.01;
+/// SSIM stabiliser of the variances, `(0.03 · L)²` with `L = 1`.
+pub const C2: f32 = 0.03 * 0.03;
 
 /// The target's per-pixel terms, each `[planes, H, W]` like `x`.
 #[derive(Debug, Clone, Copy)]

@@ -5,10 +5,10 @@ use burn::prelude::*;
 
 use crate::error::{LossError, Result, check_shape};
 
-/// SSIM stabiliser of the means, `(0.01 · L)²` with dynamic range `L = 1`.
-pub const SSIM_C1: f64 = 0.01 * 0.01;
-/// SSIM stabiliser of the variances, `(0.03 · L)²` with `L = 1`.
-pub const SSIM_C2: f64 = 0.03 * 0.03;
+/// SSIM stabiliser of the means (`kernels::ssim_cpu::C1`, which the flex kernel uses).
+pub const SSIM_C1: f64 = kernels::ssim_cpu::C1 as f64;
+/// SSIM stabiliser of the variances (`kernels::ssim_cpu::C2`).
+pub const SSIM_C2: f64 = kernels::ssim_cpu::C2 as f64;
 
 /// Reflection padding by one pixel on both spatial sides (`nn.ReflectionPad2d(1)`), built from
 /// slices and concatenation: on flex this is 2-4x faster than `pad(.., PadMode::Reflect)`,
