@@ -245,10 +245,12 @@ def bench_loss(args):
 
 
 def bench_layers(args):
-    """One convolution at a time: `--layers cin,cout,k,s,p,reflect,h,w;...` (as `cli bench layers`)."""
+    """One convolution at a time: `--layers cin,cout,k,s,p,reflect,h,w;...` (as `cli bench layers`),
+    at the first of `--batches` images."""
+    n = int(args.batches.split(",")[0])
     for i, spec in enumerate(l for l in args.layers.split(";") if l):
         ci, co, k, s, p, reflect, h, w = (int(v) for v in spec.split(","))
-        x = torch.rand(1, ci, h, w) * 2 - 1
+        x = torch.rand(n, ci, h, w) * 2 - 1
         wt = torch.rand(co, ci, k, k) * 2 - 1
         b = torch.zeros(co) if reflect else None
 

@@ -11,6 +11,8 @@
 //! - [`adam_step`]: an Adam / AdamW parameter update in one in-place pass ([`adam_cpu`]).
 //! - [`ssim_dissimilarity`]: Monodepth2's SSIM of an image against a target's terms, one pass
 //!   each way ([`ssim_cpu`]).
+//! - [`grid_sample_border`]: bilinear, border-padded, corner-aligned grid sampling (the inverse
+//!   warp's sampler), one pass each way ([`grid_cpu`]).
 //!
 //! `BASEBOOST_KERNELS=burn` in the environment (or [`set_enabled`]) switches the flex kernels off,
 //! which is how benchmarks compare both paths in one binary.
@@ -25,13 +27,18 @@ use burn::prelude::*;
 use burn::tensor::DType;
 use burn::tensor::activation;
 use burn::tensor::module;
-use burn::tensor::ops::{ConvOptions, InterpolateMode, InterpolateOptions, PadMode};
+use burn::tensor::ops::{
+    ConvOptions, GridSampleOptions, GridSamplePaddingMode, InterpolateMode, InterpolateOptions,
+    PadMode,
+};
 
 pub mod adam_cpu;
 mod adam_ext;
 pub mod conv_cpu;
 mod conv_ext;
 mod flex_io;
+pub mod grid_cpu;
+mod grid_ext;
 pub mod norm_cpu;
 mod norm_ext;
 pub mod pool_cpu;
@@ -43,6 +50,7 @@ pub use adam_cpu::AdamHyper;
 pub use adam_ext::AdamKernels;
 pub use conv_cpu::Padding;
 pub use conv_ext::ConvKernels;
+pub use grid_ext::GridKernels;
 pub use norm_ext::NormKernels;
 pub use pool_cpu::PoolWindow;
 pub use pool_ext::PoolKernels;
@@ -394,4 +402,24 @@ pub fn ssim_dissimilarity(
             var_term.clone().into_dispatch(),
         ),
     ))
+}
+
+/// `F.grid_sample(source, grid, "bilinear", "border", align_corners=True)`, differentiable with
+/// respect to both inputs: on flex, f32, one pass each way ([`grid_cpu`]); elsewhere burn's
+/// `grid_sample_2d`.
+///
+/// # Shapes
+/// `source` `[B, C, Hs, Ws]`, `grid` `[B, H, W, 2]` (x, y in `[-1, 1]`) -> `[B, C, H, W]`.
+pub fn grid_sample_border(source: Tensor<4>, grid: Tensor<4>) -> Tensor<4> {
+    let [hs, ws] = [source.dims()[2], source.dims()[3]];
+    if fast_f32(&source) && grid.dtype() == DType::F32 && hs > 0 && ws > 0 {
+        return Tensor::from_dispatch(<Dispatch as GridKernels>::kernel_grid_sample(
+            source.into_dispatch(),
+            grid.into_dispatch(),
+        ));
+    }
+    let options = GridSampleOptions::new(InterpolateMode::Bilinear)
+        .with_padding_mode(GridSamplePaddingMode::Border)
+        .with_align_corners(true);
+    source.grid_sample_2d(grid, options)
 }

@@ -45,41 +45,89 @@ fn reflect(i: isize, n: usize) -> usize {
     }
 }
 
-/// The three 3x3 reflected means of one plane: `μ_x`, mean of `x²`, mean of `x·y`.
-fn moments(x: &[f32], y: &[f32], [h, w]: [usize; 2]) -> [Vec<f32>; 3] {
-    // Row sums first (three taps along the row), then column sums: separable.
-    let mut rows = [
-        vec![0.0f32; h * w],
-        vec![0.0f32; h * w],
-        vec![0.0f32; h * w],
-    ];
-    for r in 0..h {
-        let (xr, yr) = (&x[r * w..(r + 1) * w], &y[r * w..(r + 1) * w]);
-        for c in 0..w {
-            let (mut s, mut ss, mut sy) = (0.0f32, 0.0f32, 0.0f32);
-            for dc in -1..=1isize {
-                let cc = reflect(c as isize + dc, w);
-                let v = xr[cc];
-                s += v;
-                ss += v * v;
-                sy += v * yr[cc];
-            }
-            rows[0][r * w + c] = s;
-            rows[1][r * w + c] = ss;
-            rows[2][r * w + c] = sy;
+/// Sums of three along each row with reflection at both ends (`w ≥ 2`):
+/// `dst[c] = src[c − 1] + src[c] + src[c + 1]`, `src[−1] = src[1]`, `src[w] = src[w − 2]`.
+fn row_sums(src: &[f32], w: usize, dst: &mut [f32]) {
+    for (s, d) in src.chunks_exact(w).zip(dst.chunks_exact_mut(w)) {
+        d[0] = 2.0 * s[1] + s[0];
+        d[w - 1] = 2.0 * s[w - 2] + s[w - 1];
+        // The interior as three shifted slices, so it vectorises.
+        for (d, ((a, b), c)) in d[1..w - 1]
+            .iter_mut()
+            .zip(s.iter().zip(&s[1..]).zip(&s[2..]))
+        {
+            *d = a + b + c;
         }
     }
-    rows.map(|row| {
-        let mut out = vec![0.0f32; h * w];
-        for r in 0..h {
-            let (a, b, c) = (reflect(r as isize - 1, h), r, reflect(r as isize + 1, h));
-            let dst = &mut out[r * w..(r + 1) * w];
-            for (k, d) in dst.iter_mut().enumerate() {
-                *d = (row[a * w + k] + row[b * w + k] + row[c * w + k]) / 9.0;
+}
+
+/// Sums of three rows with reflection at the top and bottom (`h ≥ 2`), times `scale`.
+fn col_sums(src: &[f32], [h, w]: [usize; 2], scale: f32, dst: &mut [f32]) {
+    for (r, d) in dst.chunks_exact_mut(w).enumerate() {
+        let (a, c) = (reflect(r as isize - 1, h), reflect(r as isize + 1, h));
+        let (ra, rb, rc) = (&src[a * w..][..w], &src[r * w..][..w], &src[c * w..][..w]);
+        for (d, ((a, b), c)) in d.iter_mut().zip(ra.iter().zip(rb).zip(rc)) {
+            *d = (a + b + c) * scale;
+        }
+    }
+}
+
+/// The adjoint of [`row_sums`]: what each input element receives from the sums that read it.
+fn row_sums_adjoint(g: &[f32], w: usize, dst: &mut [f32]) {
+    for (g, d) in g.chunks_exact(w).zip(dst.chunks_exact_mut(w)) {
+        if w == 2 {
+            // Both neighbours of each element are the other one.
+            d[0] = g[0] + 2.0 * g[1];
+            d[1] = 2.0 * g[0] + g[1];
+            continue;
+        }
+        // Interior: the symmetric window; then the reflected reads at both ends.
+        for (d, ((a, b), c)) in d[1..w - 1]
+            .iter_mut()
+            .zip(g.iter().zip(&g[1..]).zip(&g[2..]))
+        {
+            *d = a + b + c;
+        }
+        d[0] = g[0] + g[1];
+        d[w - 1] = g[w - 2] + g[w - 1];
+        d[1] += g[0];
+        d[w - 2] += g[w - 1];
+    }
+}
+
+/// The adjoint of [`col_sums`] (with `scale`).
+fn col_sums_adjoint(g: &[f32], [h, w]: [usize; 2], scale: f32, dst: &mut [f32]) {
+    dst.fill(0.0);
+    for r in 0..h {
+        let gr = &g[r * w..][..w];
+        for src_row in [reflect(r as isize - 1, h), r, reflect(r as isize + 1, h)] {
+            for (d, g) in dst[src_row * w..][..w].iter_mut().zip(gr) {
+                *d += g * scale;
             }
         }
-        out
-    })
+    }
+}
+
+/// The three 3x3 reflected means of one plane: `μ_x`, mean of `x²`, mean of `x·y`.
+fn moments(x: &[f32], y: &[f32], hw: [usize; 2]) -> [Vec<f32>; 3] {
+    let n = hw[0] * hw[1];
+    let mut rows = vec![0.0f32; n];
+    let mut prod = vec![0.0f32; n];
+    let mut means = [vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]];
+    for (k, mean) in means.iter_mut().enumerate() {
+        match k {
+            0 => row_sums(x, hw[1], &mut rows),
+            _ => {
+                let other = if k == 1 { x } else { y };
+                for (p, (a, b)) in prod.iter_mut().zip(x.iter().zip(other)) {
+                    *p = a * b;
+                }
+                row_sums(&prod, hw[1], &mut rows);
+            }
+        }
+        col_sums(&rows, hw, 1.0 / 9.0, mean);
+    }
+    means
 }
 
 /// SSIM dissimilarity of `x` against the target.
@@ -146,23 +194,20 @@ pub fn ssim_backward(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], grad: &[
             gm[1][i] = ds / 9.0;
             gm[2][i] = dq * 2.0 / 9.0;
         }
-        // Adjoint of the reflected 3x3 window: every output adds its moment gradients to the
-        // (reflected) inputs it read, then the chain rule through x, x² and x·y.
-        for rr_ in 0..h {
-            for c in 0..w {
-                let i = rr_ * w + c;
-                let (g0, g1, g2) = (gm[0][i], gm[1][i], gm[2][i]);
-                if g0 == 0.0 && g1 == 0.0 && g2 == 0.0 {
-                    continue;
-                }
-                for dr_ in -1..=1isize {
-                    let row = reflect(rr_ as isize + dr_, h) * w;
-                    for dc in -1..=1isize {
-                        let j = row + reflect(c as isize + dc, w);
-                        dst[j] += g0 + 2.0 * xs[j] * g1 + ys[j] * g2;
-                    }
-                }
-            }
+        // Adjoint of the reflected 3x3 window, separably (columns, then rows), for each moment
+        // map; then the chain rule through x, x² and x·y: dx = S(g0) + 2x·S(g1) + y·S(g2).
+        let mut cols = vec![0.0f32; plane];
+        let mut spread = [
+            vec![0.0f32; plane],
+            vec![0.0f32; plane],
+            vec![0.0f32; plane],
+        ];
+        for (g, out) in gm.iter().zip(spread.iter_mut()) {
+            col_sums_adjoint(g, hw, 1.0, &mut cols);
+            row_sums_adjoint(&cols, w, out);
+        }
+        for (j, d) in dst.iter_mut().enumerate() {
+            *d = spread[0][j] + 2.0 * xs[j] * spread[1][j] + ys[j] * spread[2][j];
         }
     });
     dx
@@ -184,6 +229,24 @@ mod tests {
         let a = mu.iter().map(|m| m * m + C1).collect();
         let v = myy.iter().zip(&mu).map(|(s, m)| s - m * m + C2).collect();
         (mu, a, v)
+    }
+
+    #[test]
+    fn the_window_adjoints_are_adjoint() {
+        // <S a, b> = <a, Sᵀ b> for every plane size down to the smallest (2).
+        let dot =
+            |a: &[f32], b: &[f32]| -> f64 { a.iter().zip(b).map(|(x, y)| f64::from(x * y)).sum() };
+        for hw in [[2, 2], [2, 5], [3, 3], [4, 2], [6, 7]] {
+            let n = hw[0] * hw[1];
+            let (a, b) = (values(n, 0.9), values(n, 2.3));
+            let (mut sa, mut tb) = (vec![0.0; n], vec![0.0; n]);
+            row_sums(&a, hw[1], &mut sa);
+            row_sums_adjoint(&b, hw[1], &mut tb);
+            assert!((dot(&sa, &b) - dot(&a, &tb)).abs() < 1e-4, "rows {hw:?}");
+            col_sums(&a, hw, 0.5, &mut sa);
+            col_sums_adjoint(&b, hw, 0.5, &mut tb);
+            assert!((dot(&sa, &b) - dot(&a, &tb)).abs() < 1e-4, "columns {hw:?}");
+        }
     }
 
     #[test]

@@ -6,7 +6,6 @@
 //! `align_corners=True` where Monodepth2 left torch's default).
 
 use burn::prelude::*;
-use burn::tensor::ops::{GridSampleOptions, GridSamplePaddingMode, InterpolateMode};
 
 use crate::backproject::BackprojectDepth;
 use crate::error::{Result, check_shape};
@@ -28,10 +27,7 @@ pub fn sample_bilinear_border(source: Tensor<4>, grid: Tensor<4>) -> Result<Tens
         &[Some(b), None, None, Some(2)],
         "[B, H, W, 2]",
     )?;
-    let options = GridSampleOptions::new(InterpolateMode::Bilinear)
-        .with_padding_mode(GridSamplePaddingMode::Border)
-        .with_align_corners(true);
-    Ok(source.grid_sample_2d(grid, options))
+    Ok(kernels::grid_sample_border(source, grid))
 }
 
 /// Back-projection and projection for one image size, reusable across sources and steps (the

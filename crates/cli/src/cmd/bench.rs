@@ -69,9 +69,12 @@ pub struct Args {
     /// Only the `train` cases whose name contains this text (e.g. `MD2 mono step, 1x3x192x640`).
     #[arg(long)]
     pub only: Option<String>,
-    /// Batch sizes of the `train` cases (repeatable).
+    /// Batch sizes of the `train` cases (repeatable); `layers` uses the first.
     #[arg(long = "batch", default_values_t = [1, 4])]
     pub batches: Vec<usize>,
+    /// `layers` at a 96x320 network input (every layer at half the side) instead of 192x640.
+    #[arg(long)]
+    pub half: bool,
 }
 
 /// Runs `f` `warmup` times untimed, then `reps` times, and returns the median in milliseconds.

@@ -1,5 +1,5 @@
-//! `cli bench layers`: every convolution of the Monodepth2 depth network at 1x3x192x640, forward
-//! and forward + backward (input and weight gradients) one layer at a time, beside PyTorch's
+//! `cli bench layers`: every convolution of the Monodepth2 depth network at 1x3x192x640 (or
+//! `--half`: 96x320; `--batch N`: N images), forward and forward + backward (input and weight gradients) one layer at a time, beside PyTorch's
 //! `F.conv2d` on the same shapes: the per-op view of where the depth network's time goes.
 
 use burn::prelude::*;
@@ -62,9 +62,17 @@ fn count(name: &str) -> f64 {
     }
 }
 
-/// The `--layers` argument of the reference script: `cin,cout,k,s,p,reflect,h,w;...`.
-fn layer_arg() -> String {
+/// The table's layers with the input sides divided by `div` (1 or 2).
+fn layers(div: usize) -> Vec<Layer> {
     LAYERS
+        .iter()
+        .map(|&(n, ci, co, k, s, p, r, h, w)| (n, ci, co, k, s, p, r, h / div, w / div))
+        .collect()
+}
+
+/// The `--layers` argument of the reference script: `cin,cout,k,s,p,reflect,h,w;...`.
+fn layer_arg(layers: &[Layer]) -> String {
+    layers
         .iter()
         .map(|&(_, ci, co, k, s, p, r, h, w)| {
             format!("{ci},{co},{k},{s},{p},{},{h},{w}", u8::from(r))
@@ -73,8 +81,9 @@ fn layer_arg() -> String {
         .join(";")
 }
 
-/// Forward and forward + backward medians (ms) of one layer on `device` (an autodiff device).
-fn time_layer(layer: &Layer, device: &Device, args: &Args) -> (f64, f64) {
+/// Forward and forward + backward medians (ms) of one layer at batch `n` on `device` (an
+/// autodiff device).
+fn time_layer(layer: &Layer, n: usize, device: &Device, args: &Args) -> (f64, f64) {
     let &(_, ci, co, k, s, p, reflect, h, w) = layer;
     let spec = Conv2dSpec {
         stride: [s, s],
@@ -92,12 +101,12 @@ fn time_layer(layer: &Layer, device: &Device, args: &Args) -> (f64, f64) {
     };
     let bias = |dev: &Device| reflect.then(|| Tensor::<1>::zeros([co], dev));
     let plain = device.clone().without_autodiff();
-    let (x, wt) = (rand([1, ci, h, w], &plain), rand([co, ci, k, k], &plain));
+    let (x, wt) = (rand([n, ci, h, w], &plain), rand([co, ci, k, k], &plain));
     let fwd = median_ms(args.warmup, args.reps, || {
         let y = conv2d(x.clone(), wt.clone(), bias(&plain), &spec);
         let _ = y.sum().into_scalar::<f32>();
     });
-    let x = rand([1, ci, h, w], device).require_grad();
+    let x = rand([n, ci, h, w], device).require_grad();
     let wt = rand([co, ci, k, k], device).require_grad();
     let fb = median_ms(args.warmup, args.reps, || {
         let y = conv2d(x.clone(), wt.clone(), bias(device), &spec);
@@ -111,11 +120,23 @@ fn time_layer(layer: &Layer, device: &Device, args: &Args) -> (f64, f64) {
 
 /// Runs the per-layer benchmark.
 pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
-    let mut ref_args = vec!["--layers".to_string(), layer_arg()];
+    let (div, size) = if args.half {
+        (2, "96x320")
+    } else {
+        (1, "192x640")
+    };
+    let batch = args.batches.first().copied().unwrap_or(1).max(1);
+    let layers = layers(div);
+    let mut ref_args = vec![
+        "--layers".to_string(),
+        layer_arg(&layers),
+        "--batches".to_string(),
+        batch.to_string(),
+    ];
     ref_args.extend(reference_reps(args));
     let reference = Reference::run("layers", &ref_args)?;
     println!(
-        "depth-network convolutions at 1x3x192x640, batch 1, median of {} after {} warm-up; \
+        "depth-network convolutions at {batch}x3x{size}, median of {} after {} warm-up; \
          ms per layer (a `(xN)` row is one of N identical layers)",
         args.reps, args.warmup
     );
@@ -128,8 +149,8 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
         for (label, on) in variants(b, args.compare_burn) {
             kernels::set_enabled(on);
             let mut totals = [0.0; 4];
-            for (i, layer) in LAYERS.iter().enumerate() {
-                let (fwd, fb) = time_layer(layer, &device, args);
+            for (i, layer) in layers.iter().enumerate() {
+                let (fwd, fb) = time_layer(layer, batch, &device, args);
                 let (pf, pfb) = (
                     reference.ms(&format!("layer{i}_fwd")),
                     reference.ms(&format!("layer{i}_fwd_bwd")),
