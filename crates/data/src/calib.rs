@@ -9,6 +9,10 @@ use std::path::{Path, PathBuf};
 use crate::error::{DataError, Result, read_text, write_file};
 use crate::geometry::{IDENTITY, Mat3, Mat4, from_rt};
 
+/// Largest image side a calibration may give (KITTI's is 1242): a typo such as `100000` would
+/// otherwise size buffers of tens of gigabytes.
+pub const MAX_IMAGE_SIDE: f64 = 20_000.0;
+
 /// Number of cameras of the KITTI rig (0, 1 grey; 2, 3 colour).
 pub const NUM_CAMERAS: usize = 4;
 
@@ -127,10 +131,12 @@ impl CamToCam {
         let mut p_rect = [[[0.0; 4]; 3]; NUM_CAMERAS];
         for cam in 0..NUM_CAMERAS {
             let s = f.floats(&format!("S_rect_0{cam}"), 2)?;
-            if s[0] < 1.0 || s[1] < 1.0 {
+            if !(1.0..=MAX_IMAGE_SIDE).contains(&s[0]) || !(1.0..=MAX_IMAGE_SIDE).contains(&s[1]) {
                 return Err(DataError::parse_file(
                     f.path(),
-                    format!("S_rect_0{cam} must be positive, got {s:?}"),
+                    format!(
+                        "S_rect_0{cam} must be an image size in [1, {MAX_IMAGE_SIDE}] pixels, got {s:?}"
+                    ),
                 ));
             }
             s_rect[cam] = (s[0], s[1]);
@@ -357,6 +363,24 @@ mod tests {
             })
             .collect::<Vec<_>>()
             .join("\n");
+        // An image size past the cap (a typo that would size a 40 GB buffer) is refused.
+        let huge: String = text
+            .lines()
+            .map(|l| {
+                if l.starts_with("S_rect_02") {
+                    "S_rect_02: 1.000000e+05 1.000000e+05".to_string()
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        std::fs::write(&p, &huge).unwrap();
+        let e = CamToCam::read(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("calib_cam_to_cam.txt") && e.contains("S_rect_02 must be an image size"),
+            "{e}"
+        );
         std::fs::write(&p, &bad).unwrap();
         let line = bad
             .lines()

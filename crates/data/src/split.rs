@@ -97,6 +97,17 @@ pub fn parse_line(path: &Path, line_no: usize, line: &str) -> Result<SplitLine> 
             fields.len()
         )));
     }
+    // The folder is joined onto the data root: it must stay inside it.
+    let folder = Path::new(fields[0]);
+    let inside = folder
+        .components()
+        .all(|c| matches!(c, std::path::Component::Normal(_)));
+    if !inside {
+        return Err(err(format!(
+            "folder {:?} must be a relative path inside the data root (no `..`, no leading `/`)",
+            fields[0]
+        )));
+    }
     let frame = fields[1].parse::<u32>().map_err(|_| {
         err(format!(
             "frame index {:?} is not a non-negative integer",
@@ -217,6 +228,14 @@ mod tests {
             read_split(&p).unwrap()[0].baseline,
             Some(0.1000000000000001)
         );
+        for bad in ["../x/y", "/abs/drive", "a/../../b", "./a"] {
+            std::fs::write(&p, format!("{bad} 1 l\n")).unwrap();
+            let e = read_split(&p).unwrap_err().to_string();
+            assert!(
+                e.contains("inside the data root") && e.contains("bad_files.txt:1"),
+                "{bad}: {e}"
+            );
+        }
         std::fs::write(&p, "a/b -3 l\n").unwrap();
         assert!(
             read_split(&p)

@@ -85,7 +85,20 @@ impl Checkpoints {
             return Ok(None);
         }
         let name = std::fs::read_to_string(&ptr).map_err(|e| TrainError::io(&ptr, e))?;
-        let dir = self.dir.join(name.trim());
+        let name = name.trim();
+        // LATEST names one checkpoint folder of this run, nothing outside it.
+        let plain = !name.is_empty()
+            && Path::new(name)
+                .components()
+                .all(|c| matches!(c, std::path::Component::Normal(_)))
+            && Path::new(name).components().count() == 1;
+        if !plain {
+            return Err(TrainError::io(
+                &ptr,
+                format!("expected the name of a checkpoint folder of this run, found {name:?}"),
+            ));
+        }
+        let dir = self.dir.join(name);
         if !dir.join(STATE).exists() {
             return Err(TrainError::io(
                 &dir,
@@ -109,5 +122,31 @@ impl Checkpoints {
             .map_err(|e| TrainError::io(dir.join(STATE), e))?;
         let pos = serde_json::from_str(&text).map_err(|e| TrainError::io(dir.join(STATE), e))?;
         Ok((optim, pos))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latest_must_name_a_checkpoint_folder_of_the_run() {
+        let run = tempfile::tempdir().unwrap();
+        let cps = Checkpoints::new(run.path());
+        assert!(cps.latest().unwrap().is_none());
+        std::fs::create_dir_all(cps.dir.join("step_5")).unwrap();
+        std::fs::write(cps.dir.join("step_5").join(STATE), "{}").unwrap();
+        // An intact pointer, trailing newline and all.
+        std::fs::write(cps.dir.join(LATEST), "step_5\n").unwrap();
+        assert_eq!(cps.latest().unwrap(), Some(cps.dir.join("step_5")));
+        // Outside the run, nested, or empty: refused with the pointer file named.
+        for bad in ["../../elsewhere", "/tmp", "a/b", ""] {
+            std::fs::write(cps.dir.join(LATEST), bad).unwrap();
+            let e = cps.latest().unwrap_err().to_string();
+            assert!(
+                e.contains("LATEST") && e.contains("checkpoint folder of this run"),
+                "{bad:?}: {e}"
+            );
+        }
     }
 }

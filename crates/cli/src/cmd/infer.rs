@@ -60,8 +60,9 @@ pub struct Args {
     /// Also write a coloured point cloud (`<stem>.ply`).
     #[arg(long)]
     pub ply: bool,
-    /// Multiply the depth by this (5.4 for stereo-trained models gives metres).
-    #[arg(long, default_value_t = 1.0)]
+    /// Multiply the depth by this (5.4 for stereo-trained models gives metres); a positive,
+    /// finite number.
+    #[arg(long, default_value_t = 1.0, value_parser = positive_finite)]
     pub depth_scale: f32,
     /// Images per forward pass.
     #[arg(long, default_value_t = 4)]
@@ -69,6 +70,17 @@ pub struct Args {
     /// Replace existing outputs.
     #[arg(long)]
     pub overwrite: bool,
+}
+
+/// Parses a positive, finite number (`--depth-scale`): 0, a negative, NaN or infinity would
+/// write all-NaN or empty outputs.
+fn positive_finite(s: &str) -> Result<f32, String> {
+    let v: f32 = s.parse().map_err(|_| format!("{s:?} is not a number"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be a positive, finite number, got {s}"))
+    }
 }
 
 /// The magma colour (8-bit) of `t` in [0, 1] (clipped).
@@ -271,6 +283,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn depth_scale_must_be_positive_and_finite() {
+        assert_eq!(positive_finite("5.4"), Ok(5.4));
+        for bad in ["0", "-1", "NaN", "inf", "abc"] {
+            assert!(positive_finite(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn magma_ends_and_anchor_match_the_table() {
