@@ -35,6 +35,29 @@ fn world() -> PathBuf {
         .clone()
 }
 
+/// Every file below `dir`.
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).expect("read dir") {
+        let p = e.expect("entry").path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Copies the tree at `from` to `to`.
+fn copy_tree(from: &Path, to: &Path) {
+    for f in walk(from) {
+        let dst = to.join(f.strip_prefix(from).expect("inside"));
+        std::fs::create_dir_all(dst.parent().expect("parent")).expect("mkdir");
+        std::fs::copy(&f, &dst).expect("copy");
+    }
+}
+
 /// The numbers of the first Markdown table row after the header separator.
 fn first_row_numbers(table: &str) -> Vec<f64> {
     let row = table
@@ -136,6 +159,29 @@ fn eval_and_infer_run_on_the_synthetic_world() {
     assert!(
         first_row_numbers(&out).iter().all(|v| v.is_finite()),
         "{out}"
+    );
+    // A transposed depth map (same values, shape header swapped) is refused, not scored.
+    let bad = dir.join("syns_transposed");
+    let _ = std::fs::remove_dir_all(&bad);
+    copy_tree(&dir.join("syns_bbd"), &bad);
+    for f in walk(&bad)
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "npy"))
+    {
+        let mut bytes = std::fs::read(&f).expect("npy");
+        let (from, to) = (b"(376, 1242)", b"(1242, 376)");
+        let at = bytes[..128]
+            .windows(from.len())
+            .position(|w| w == from)
+            .expect("the world's depth maps are 376x1242");
+        bytes[at..at + to.len()].copy_from_slice(to);
+        let out = bytes;
+        std::fs::write(&f, out).expect("write npy");
+    }
+    let (ok, _, err) = cli(&["eval", "syns", "--weights", WEIGHTS, "--data", &s(bad)]);
+    assert!(
+        !ok && err.contains(".npy") && err.contains("ground truth is 376x1242"),
+        "{err}"
     );
 
     let (ok, out, err) = cli(&[

@@ -243,6 +243,22 @@ fn layout(w: &WeightsArgs) -> anyhow::Result<WeightsLayout> {
     Ok(WeightsLayout::Burnpack { dir, file, config })
 }
 
+/// Refuses ground truth whose `(width, height)` is not the image's: a transposed or wrongly sized
+/// map would otherwise be scored after the prediction is resized to it.
+fn same_size(image: &Path, gt: (usize, usize), gt_name: &str) -> anyhow::Result<()> {
+    let (w, h) = image::image_dimensions(image)
+        .with_context(|| format!("reading the size of {}", image.display()))?;
+    if (w as usize, h as usize) != gt {
+        bail!(
+            "{gt_name}: ground truth is {}x{} (width x height) but the image {} is {w}x{h}",
+            gt.0,
+            gt.1,
+            image.display()
+        );
+    }
+    Ok(())
+}
+
 fn checked_size(w: &WeightsArgs, stored: Option<(usize, usize)>) -> anyhow::Result<(usize, usize)> {
     let (sw, sh) = stored.unwrap_or(DEFAULT_SIZE);
     let (width, height) = (w.width.unwrap_or(sw), w.height.unwrap_or(sh));
@@ -426,6 +442,14 @@ fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
             .with_context(|| format!("{}: target frame missing", sample.line))?;
         let disp = pred.predict(&[&frame.color[0]])?.swap_remove(0);
         let id = sample.line.to_string();
+        let l = &sample.line;
+        let image = dataset.kitti().image_path(&l.folder, l.frame, l.side);
+        let gt_file =
+            a.gt.as_deref()
+                .map_or("the computed ground truth".into(), |f| {
+                    f.display().to_string()
+                });
+        same_size(&image, (g.width, g.height), &format!("{gt_file} ({id})"))?;
         let gt_map = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data.clone())?;
         results.push(evaluate_kitti_image(&id, &disp, &gt_map, &protocol)?);
         if html.is_some() && examples.len() < report::EXAMPLE_ROWS {
@@ -498,6 +522,8 @@ fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
         let rgb = layout.load_image(it)?;
         let disp = pred.predict(&[&pred.prepare(&rgb)])?.swap_remove(0);
         let g = layout.load_depth(it)?;
+        let depth_file = layout.depth_path(it).display().to_string();
+        same_size(&layout.image_path(it), (g.width, g.height), &depth_file)?;
         let gt = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data)?;
         let gt_edges = match (edges, layout.load_edges(it)?) {
             (EdgeRecipe::MdbCanny, Some(e)) => Some(EdgeMap::new(
