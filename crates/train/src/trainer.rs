@@ -85,7 +85,10 @@ fn mix(seed: u64, a: u64, b: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-fn prepare_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
+/// Checks the run folder before any work: a new run needs a missing or empty folder (a folder
+/// of other files is never written into), a resumed one the run's own `config.toml` with the
+/// same configuration. Nothing is written here.
+fn check_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
     let dir = &opts.run_dir;
     let cfg_path = dir.join("config.toml");
     if cfg_path.exists() {
@@ -106,6 +109,26 @@ fn prepare_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
             dir,
             "--resume names a folder without a run (no config.toml)",
         ));
+    }
+    if dir.exists() {
+        let mut entries = std::fs::read_dir(dir).map_err(|e| TrainError::io(dir, e))?;
+        if entries.next().is_some() {
+            return Err(TrainError::io(
+                dir,
+                "the folder is not empty and holds no run; choose a new or empty --out",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Creates the run folder and writes its `config.toml`, once everything the run needs has
+/// loaded: a start that fails earlier leaves nothing behind to block the retry.
+fn start_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
+    let dir = &opts.run_dir;
+    let cfg_path = dir.join("config.toml");
+    if opts.resume {
+        return Ok(());
     }
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     let text = config.to_toml()?;
@@ -219,7 +242,7 @@ fn plan_epoch(
 /// Trains `config` as `opts` says; see the crate docs.
 pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     config.validate()?;
-    prepare_run_dir(config, opts)?;
+    check_run_dir(config, opts)?;
     let curriculum = Curriculum::new(config)?;
     let device = &opts.device;
     let (w, h) = (config.data.width, config.data.height);
@@ -257,7 +280,6 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         .schedule
         .encoder_learning_rate
         .map(|_| nets.depth.encoder_params());
-    let mut log = MetricsLog::open(&opts.run_dir)?;
     let warper = InverseWarp::new(h, w, device)?;
     let full_batches = dataset.len() / config.run.batch_size;
     let steps_per_epoch = config
@@ -273,6 +295,8 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         )));
     }
     let total_steps = steps_per_epoch * curriculum.epochs().len();
+    start_run_dir(config, opts)?;
+    let mut log = MetricsLog::open(&opts.run_dir)?;
     let bar = if opts.progress {
         let bar = indicatif::ProgressBar::new(total_steps as u64);
         bar.set_style(

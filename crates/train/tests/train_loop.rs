@@ -127,6 +127,33 @@ fn a_few_dozen_steps_lower_the_loss() {
 }
 
 #[test]
+fn a_foreign_folder_is_never_written_and_a_failed_start_leaves_nothing() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    // A folder of the user's own files: refused before any work, the files untouched.
+    let foreign = tmp.path().join("mine");
+    std::fs::create_dir_all(&foreign).unwrap();
+    std::fs::write(foreign.join("depth.bpk"), b"user data").unwrap();
+    let cfg = tiny_config(2, 1);
+    let e = train(&cfg, &options(&foreign)).expect_err("non-empty folder");
+    assert!(e.to_string().contains("not empty and holds no run"), "{e}");
+    assert_eq!(
+        std::fs::read(foreign.join("depth.bpk")).unwrap(),
+        b"user data"
+    );
+    assert_eq!(std::fs::read_dir(&foreign).unwrap().count(), 1);
+    // A start that fails on its data writes no config.toml, so the retry is not blocked.
+    let run = tmp.path().join("run");
+    let mut bad = tiny_config(2, 1);
+    bad.data.train_split = tmp.path().join("no_such_split.txt");
+    let e = train(&bad, &options(&run)).expect_err("missing split");
+    assert!(e.to_string().contains("no_such_split.txt"), "{e}");
+    assert!(!run.join("config.toml").exists());
+    let summary = train(&cfg, &options(&run)).expect("the retry trains");
+    assert_eq!(summary.steps, 2);
+}
+
+#[test]
 fn interrupted_and_resumed_run_equals_uninterrupted_bit_for_bit() {
     let _serial = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
