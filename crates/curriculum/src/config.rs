@@ -182,8 +182,11 @@ pub struct DataConfig {
     pub root: PathBuf,
     /// Training split; the curriculum needs its five-column form with baselines.
     pub train_split: PathBuf,
-    /// Validation split.
+    /// Validation split (scored after every epoch).
     pub val_split: PathBuf,
+    /// Test split scored once at the end of `cli train` (none: no end-of-run test). For KITTI
+    /// the Eigen test split (`splits/eigen/test_files.txt`, velodyne ground truth).
+    pub test_split: Option<PathBuf>,
     /// Network input width (multiple of 32).
     pub width: usize,
     /// Network input height (multiple of 32).
@@ -199,6 +202,7 @@ impl Default for DataConfig {
             root: PathBuf::from("data/synthetic"),
             train_split: PathBuf::from("data/synthetic/splits/train_files_baselines.txt"),
             val_split: PathBuf::from("data/synthetic/splits/val_files.txt"),
+            test_split: Some(PathBuf::from("data/synthetic/splits/test_files.txt")),
             width: 640,
             height: 192,
             augment: true,

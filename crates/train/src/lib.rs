@@ -26,4 +26,4 @@ pub mod validate;
 pub use error::{Result, TrainError};
 pub use networks::Networks;
 pub use trainer::{TrainOptions, TrainSummary, train};
-pub use validate::{SplitScore, score_split};
+pub use validate::{ScoreRules, SplitScore, score_split};

@@ -29,7 +29,7 @@ use crate::loss::{LossSettings, batch_loss};
 use crate::metrics::{MetricsLog, PhaseTimes, StepRecord, plot_loss_curve};
 use crate::networks::Networks;
 use crate::pose::slot_poses;
-use crate::validate::{SplitScore, score_split};
+use crate::validate::{ScoreRules, SplitScore, score_split};
 
 /// Largest offset the histogram of selected `k` tracks.
 const MAX_K: usize = 7;
@@ -442,6 +442,7 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 &nets.depth.valid(),
                 &config.data.root,
                 &config.data.val_split,
+                &ScoreRules::for_run(config, false),
                 (w, h),
                 (config.loss.min_depth as f32, config.loss.max_depth as f32),
                 Some(VAL_IMAGES_PER_EPOCH),

@@ -1,13 +1,21 @@
-//! Validation and test scoring on a split with ground truth: the depth network's disparity,
-//! median-scaled, against the KITTI improved-GT maps, through the eval crate's `md2` protocol
-//! (Eigen-benchmark rules: `gt > 0`, no crop, clamp to 80 m). The score of the best constant
-//! prediction (a flat disparity, which median scaling turns into the per-image GT median) is
-//! computed the same way as the floor a useful model must beat.
+//! Validation and test scoring on a split with ground truth, by the dataset's protocol
+//! ([`ScoreRules`]):
+//!
+//! - KITTI: the projected velodyne ground truth with the Garg crop and 1e-3..80 m, as
+//!   Monodepth2's `val()` and `evaluate_depth.py` do; median scaling, except the end-of-run test
+//!   of a run trained with stereo, whose scale is known (Monodepth2's `--eval_stereo`: × 5.4).
+//! - The synthetic world: its exact dense ground truth (written as improved-GT maps) with the
+//!   Eigen-benchmark rules (`gt > 0`, no crop, clamp to 80 m), median scaling.
+//!
+//! The score of the best constant prediction (a flat disparity, which median scaling turns into
+//! the per-image GT median) is computed with median scaling as the floor a useful model must
+//! beat. An image of the split without ground truth is an error naming its file.
 
 use std::path::Path;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
+use curriculum::config::{DatasetKind, TrainConfig};
 use data::gt_export::{GtSource, collect_gt};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
 use eval::{
@@ -31,20 +39,59 @@ pub struct SplitScore {
     pub protocol: String,
 }
 
+/// Which ground truth and which evaluation rules score a split.
+#[derive(Debug, Clone)]
+pub struct ScoreRules {
+    /// The ground truth read for each image.
+    pub gt: GtSource,
+    /// Mask, crop, depth range and scaling.
+    pub protocol: KittiProtocol,
+}
+
+impl ScoreRules {
+    /// The rules of `config`'s dataset, for per-epoch validation (`test = false`) or the
+    /// end-of-run test.
+    pub fn for_run(config: &TrainConfig, test: bool) -> Self {
+        match config.data.dataset {
+            DatasetKind::Kitti => {
+                let scaling = if test && config.method.stereo {
+                    Scaling::Stereo
+                } else {
+                    Scaling::Median
+                };
+                Self {
+                    gt: GtSource::Velodyne,
+                    protocol: KittiProtocol::md2(KittiSplit::Eigen, scaling),
+                }
+            }
+            DatasetKind::Synthetic => Self {
+                gt: GtSource::Improved,
+                protocol: KittiProtocol::md2(KittiSplit::EigenBenchmark, Scaling::Median),
+            },
+        }
+    }
+}
+
 /// Runs `net` (in eval mode, on `device`) over `split` of the KITTI-layout tree `root` and scores
-/// it; `limit` caps the number of images (validation during training).
+/// it by `rules`; `limit` caps the number of images (validation during training).
+#[allow(clippy::too_many_arguments)]
 pub fn score_split(
     net: &DepthModel,
     root: &Path,
     split: &Path,
+    rules: &ScoreRules,
     (width, height): (usize, usize),
     depth_range: (f32, f32),
     limit: Option<usize>,
     device: &Device,
 ) -> Result<SplitScore> {
     let dataset = Dataset::new(root, split, DatasetConfig::eval(width, height))?;
-    let gt = collect_gt(root, split, GtSource::Improved)?;
-    let protocol = KittiProtocol::md2(KittiSplit::EigenBenchmark, Scaling::Median);
+    let gt = collect_gt(root, split, rules.gt)?;
+    let protocol = rules.protocol.clone();
+    let floor_protocol = KittiProtocol {
+        scaling: Scaling::Median,
+        ..rules.protocol.clone()
+    };
     let n = limit.map_or(dataset.len(), |l| l.min(dataset.len()));
     if n == 0 {
         return Err(TrainError::Config(format!(
@@ -85,10 +132,10 @@ pub fn score_split(
             &protocol,
         )?);
         let flat = map(vec![1.0; img.width * img.height])?;
-        floor_results.push(evaluate_kitti_image(&id, &flat, &gt_map, &protocol)?);
+        floor_results.push(evaluate_kitti_image(&id, &flat, &gt_map, &floor_protocol)?);
     }
     let model = summarize_kitti(&protocol, model_results).mean;
-    let constant_floor = summarize_kitti(&protocol, floor_results).mean;
+    let constant_floor = summarize_kitti(&floor_protocol, floor_results).mean;
     Ok(SplitScore {
         images: n,
         model,

@@ -282,3 +282,55 @@ fn trains_a_few_steps_on_wgpu() {
     );
     assert!(summary.run_dir.join("depth.bpk").exists());
 }
+
+#[test]
+fn kitti_runs_are_scored_on_velodyne_with_the_garg_crop_the_synthetic_world_on_its_exact_gt() {
+    use curriculum::config::DatasetKind;
+    use data::gt_export::GtSource;
+    use eval::Scaling;
+    use train::{ScoreRules, score_split};
+
+    let mut cfg = tiny_config(1, 1);
+    let synth = ScoreRules::for_run(&cfg, true);
+    assert_eq!(synth.gt, GtSource::Improved);
+    assert!(!synth.protocol.garg_crop);
+    cfg.data.dataset = DatasetKind::Kitti;
+    cfg.method.stereo = false;
+    for test in [false, true] {
+        let r = ScoreRules::for_run(&cfg, test);
+        assert_eq!(r.gt, GtSource::Velodyne);
+        assert!(r.protocol.garg_crop);
+        assert_eq!((r.protocol.min_depth, r.protocol.max_depth), (1e-3, 80.0));
+        assert_eq!(r.protocol.scaling, Scaling::Median);
+    }
+    // A stereo-trained model knows its scale: the end-of-run test uses Monodepth2's × 5.4.
+    cfg.method.stereo = true;
+    assert_eq!(
+        ScoreRules::for_run(&cfg, true).protocol.scaling,
+        Scaling::Stereo
+    );
+    assert_eq!(
+        ScoreRules::for_run(&cfg, false).protocol.scaling,
+        Scaling::Median
+    );
+    // This world is made without scans: every image lacks velodyne ground truth, and scoring
+    // stops at the first, naming its file (`cli eval kitti --split eigen` scores the same rules
+    // on a world with scans in the cli tests).
+    let device = Device::flex();
+    let nets = train::Networks::init(&cfg.model, &device);
+    let e = score_split(
+        &nets.depth,
+        &cfg.data.root,
+        &cfg.data.val_split,
+        &ScoreRules::for_run(&cfg, false),
+        (96, 64),
+        (0.1, 100.0),
+        Some(2),
+        &device,
+    )
+    .expect_err("no scans in this world");
+    assert!(
+        e.to_string().contains("velodyne_points") && e.to_string().contains(".bin"),
+        "{e}"
+    );
+}

@@ -58,6 +58,7 @@ pub(crate) fn resolve_data(config: &mut TrainConfig, data: Option<&Path>) -> any
             config.data.root = manifest.kitti_root(&dir);
             config.data.train_split = manifest.split_file(&dir, "train_baselines");
             config.data.val_split = manifest.split_file(&dir, "val");
+            config.data.test_split = Some(manifest.split_file(&dir, "test"));
         }
         _ => {
             if let Some(d) = data {
@@ -70,7 +71,7 @@ pub(crate) fn resolve_data(config: &mut TrainConfig, data: Option<&Path>) -> any
 
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (mut config, run_dir, resume) = match &args.resume {
+    let (config, run_dir, resume) = match &args.resume {
         Some(run) => {
             let cfg = run.join("config.toml");
             (
@@ -112,38 +113,55 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let summary = train::train(&config, &opts)?;
     let minutes = started.elapsed().as_secs_f64() / 60.0;
-    config.data.val_split = config.data.val_split.with_file_name("test_files.txt");
-    let test_split = config.data.val_split.clone();
     let plain = device.clone().inner();
     let net = summary.networks.depth.valid();
-    let score = train::score_split(
-        &net,
-        &config.data.root,
-        &test_split,
-        (config.data.width, config.data.height),
-        (config.loss.min_depth as f32, config.loss.max_depth as f32),
-        None,
-        &plain,
-    )?;
+    let rules = train::ScoreRules::for_run(&config, true);
+    let score = match &config.data.test_split {
+        Some(split) => Some(train::score_split(
+            &net,
+            &config.data.root,
+            split,
+            &rules,
+            (config.data.width, config.data.height),
+            (config.loss.min_depth as f32, config.loss.max_depth as f32),
+            None,
+            &plain,
+        )?),
+        None => {
+            tracing::info!("no data.test_split: the end-of-run test is skipped");
+            None
+        }
+    };
     let results = serde_json::json!({
         "config": config.name,
         "steps": summary.steps,
         "train_minutes": minutes,
-        "test_split": test_split,
+        "test_split": config.data.test_split,
+        "test_ground_truth": rules.gt.as_str(),
         "test": score,
     });
     let results_path = run_dir.join("results.json");
     std::fs::write(&results_path, serde_json::to_string_pretty(&results)?)
         .with_context(|| format!("writing {}", results_path.display()))?;
-    write_depth_pngs(&net, &config, &test_split, &run_dir.join("depth"), &plain)?;
+    let shown = config
+        .data
+        .test_split
+        .as_ref()
+        .unwrap_or(&config.data.val_split);
+    write_depth_pngs(&net, &config, shown, &run_dir.join("depth"), &plain)?;
     println!(
         "run: {} ({} steps, {minutes:.1} min)",
         run_dir.display(),
         summary.steps
     );
+    let Some(score) = score else {
+        return Ok(());
+    };
     println!(
-        "test split: {} images, protocol: {}",
-        score.images, score.protocol
+        "test split: {} images, {} ground truth, protocol: {}",
+        score.images,
+        rules.gt.as_str(),
+        score.protocol
     );
     println!("| prediction | AbsRel | SqRel | RMSE | RMSE log | δ<1.25 | δ<1.25² | δ<1.25³ |");
     println!("|---|---|---|---|---|---|---|---|");
