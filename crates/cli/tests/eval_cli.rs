@@ -246,6 +246,7 @@ dataset = "kitti"
 root = "{root}"
 train_split = "{train}"
 val_split = "{val}"
+test_split = "{test}"
 width = 128
 height = 64
 [schedule]
@@ -259,6 +260,7 @@ batch_size = 2
         root = s(dir.join("kitti")),
         train = s(dir.join("splits/synth/train_files_baselines.txt")),
         val = s(dir.join("splits/synth/val_files.txt")),
+        test = s(dir.join("splits/synth/test_files.txt")),
     );
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, text).expect("config written");

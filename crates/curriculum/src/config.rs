@@ -202,7 +202,7 @@ impl Default for DataConfig {
             root: PathBuf::from("data/synthetic"),
             train_split: PathBuf::from("data/synthetic/splits/train_files_baselines.txt"),
             val_split: PathBuf::from("data/synthetic/splits/val_files.txt"),
-            test_split: Some(PathBuf::from("data/synthetic/splits/test_files.txt")),
+            test_split: None,
             width: 640,
             height: 192,
             augment: true,
