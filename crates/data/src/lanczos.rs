@@ -1,6 +1,6 @@
 //! Lanczos resampling exactly as Pillow's `Image.resize(size, Image.LANCZOS)` on an `RGB` image
 //! (libImaging/Resample.c): a = 3 windowed sinc, support scaled by the scale factor when
-//! downscaling (antialiased), horizontal pass then vertical pass, 8-bit fixed-point coefficients
+//! downscaling (antialiased), two 1-D passes in Pillow's order, 8-bit fixed-point coefficients
 //! with 22 fractional bits and rounding/clipping to `u8` after each pass.
 //!
 //! Monodepth2 and BaseBoostDepth resize with PIL LANCZOS and chain the scales
@@ -145,15 +145,23 @@ pub fn resize_lanczos(src: &Rgb8, width: usize, height: usize) -> Rgb8 {
     assert!(width > 0 && height > 0, "resize target must be non-empty");
     let need_h = width != src.width;
     let need_v = height != src.height;
-    let mut cur = if need_h {
-        horizontal(src, width, &precompute(src.width, width))
-    } else {
-        src.clone()
-    };
-    if need_v {
-        cur = vertical(&cur, height, &precompute(src.height, height));
+    // Pillow 13's order (`ImagingResampleInner`): the vertical pass first when the height loses
+    // more than twice as many pixels as the width, else the horizontal pass first. The passes
+    // round to 8 bits in between, so the order changes the result.
+    let (dw, dh) = (
+        src.width as i64 - width as i64,
+        src.height as i64 - height as i64,
+    );
+    let vertical_first = dh > 0 && dh > 2 * dw;
+    let h_pass = |img: &Rgb8| horizontal(img, width, &precompute(img.width, width));
+    let v_pass = |img: &Rgb8| vertical(img, height, &precompute(img.height, height));
+    match (need_h, need_v) {
+        (false, false) => src.clone(),
+        (true, false) => h_pass(src),
+        (false, true) => v_pass(src),
+        (true, true) if vertical_first => h_pass(&v_pass(src)),
+        (true, true) => v_pass(&h_pass(src)),
     }
-    cur
 }
 
 /// Monodepth2's chained resize: `full -> (W, H) -> (W/2, H/2) -> ...` for `num_scales` scales,

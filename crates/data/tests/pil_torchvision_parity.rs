@@ -40,6 +40,46 @@ fn lanczos_matches_pillow_exactly() {
     }
 }
 
+/// Real image sizes on both sides of Pillow's pass-order rule (vertical first when the height
+/// loses more than twice as many pixels as the width): KITTI's 1242x375 to 640x192 and
+/// 1200x150, and a 741x500 image down to 640x192, mixed to 1024x320 and up to 800x520.
+#[test]
+fn lanczos_follows_pillows_pass_order_on_real_sizes() {
+    for (source, targets) in [
+        (
+            "real_1242x375",
+            [(640, 192, false), (1200, 150, true)].as_slice(),
+        ),
+        (
+            "real_741x500",
+            [(640, 192, true), (1024, 320, true), (800, 520, false)].as_slice(),
+        ),
+    ] {
+        let src = Rgb8::load(&fixture(&format!("{source}.png"))).unwrap();
+        for &(w, h, vertical_first) in targets {
+            let dw = src.width as i64 - w as i64;
+            let dh = src.height as i64 - h as i64;
+            assert_eq!(dh > 0 && dh > 2 * dw, vertical_first, "{source} -> {w}x{h}");
+            let name = format!("lanczos_{}_to_{w}x{h}.png", &source[5..]);
+            let want = Rgb8::load(&fixture(&name)).unwrap();
+            let got = resize_lanczos(&src, w, h);
+            assert_eq!((got.width, got.height), (w, h));
+            let diff = got
+                .data
+                .iter()
+                .zip(&want.data)
+                .filter(|(a, b)| a != b)
+                .count();
+            assert_eq!(
+                diff,
+                0,
+                "{name}: {diff} of {} bytes differ",
+                want.data.len()
+            );
+        }
+    }
+}
+
 fn check(name: &str, got: &Image) {
     let want = npy::read(&fixture(&format!("jitter_{name}.npy"))).unwrap();
     assert_eq!(want.shape, vec![3, got.height, got.width]);
