@@ -96,6 +96,28 @@ fn eval_and_infer_run_on_the_synthetic_world() {
     ]);
     assert!(ok, "eval kitti failed: {err}");
     assert!(out.contains("bbd"), "protocol not named:\n{out}");
+    // The improved ground truth with the Garg crop switched on over the md2 preset (which
+    // leaves it off there); the protocol line says which.
+    for (crop, named) in [("true", "crop garg"), ("false", "crop none")] {
+        let (ok, out, err) = cli(&[
+            "eval",
+            "kitti",
+            "--weights",
+            WEIGHTS,
+            "--data",
+            &kitti,
+            "--split",
+            "eigen_benchmark",
+            "--split-file",
+            &split,
+            "--garg-crop",
+            crop,
+        ]);
+        assert!(
+            ok && out.contains(named),
+            "--garg-crop {crop}: {err}\n{out}"
+        );
+    }
     let nums = first_row_numbers(&out);
     assert!(
         nums.len() >= 7 && nums.iter().all(|v| v.is_finite()),

@@ -95,6 +95,11 @@ pub struct KittiArgs {
     /// Ground truth exported by `cli export-gt` (default: computed from the tree).
     #[arg(long)]
     pub gt: Option<PathBuf>,
+    /// Garg crop on or off, whatever the preset says (`md2` crops the Eigen split only, `bbd`
+    /// both; `--garg-crop true` with `--split eigen_benchmark --protocol md2` is the improved
+    /// ground truth with the crop).
+    #[arg(long)]
+    pub garg_crop: Option<bool>,
     /// Write the report (mean and per-image values) as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -390,8 +395,11 @@ fn run_kitti(a: KittiArgs) -> anyhow::Result<()> {
         other => bail!("--split must be eigen or eigen_benchmark, got {other:?}"),
     };
     let scaling = parse_scaling(&a.scaling)?;
-    let protocol = KittiProtocol::from_name(&a.protocol, split, scaling)
+    let mut protocol = KittiProtocol::from_name(&a.protocol, split, scaling)
         .with_context(|| format!("--protocol must be md2 or bbd, got {:?}", a.protocol))?;
+    if let Some(crop) = a.garg_crop {
+        protocol.garg_crop = crop;
+    }
     let split_file = a.split_file.clone().unwrap_or_else(|| {
         a.data
             .join("..")
