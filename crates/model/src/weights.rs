@@ -386,6 +386,8 @@ pub fn save_safetensors<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()
     }
     let mut store =
         SafetensorsStore::from_file(path).with_to_adapter(burn::store::BurnToPyTorchAdapter);
+    // The running statistics' latest update, as in `save_burnpack`.
+    let _ = module.valid();
     module.save_into(&mut store).map_err(|e| store_err(path, e))
 }
 
@@ -416,6 +418,11 @@ pub fn save_burnpack<M: ModuleSnapshot>(module: &M, path: &Path, overwrite: bool
     let mut store = BurnpackStore::from_file(path)
         .auto_extension(false)
         .overwrite(overwrite);
+    // burn's BatchNorm running statistics keep their latest update aside until synced, and a
+    // snapshot reads the synced value: without this a checkpoint holds the statistics of one
+    // step before, and a resumed run drifts from the uninterrupted one. `valid()` syncs them in
+    // place (the states are shared with the module).
+    let _ = module.valid();
     module.save_into(&mut store).map_err(|e| store_err(path, e))
 }
 

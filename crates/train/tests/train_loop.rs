@@ -1,6 +1,6 @@
 //! The training loop end to end on a tiny synthetic world (ResNet width 8, 96x64 input):
 //! training lowers the loss, and an interrupted-then-resumed run equals an uninterrupted one
-//! bit for bit on flex.
+//! bit for bit on flex (every tensor, BatchNorm running statistics included).
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -74,12 +74,14 @@ fn options(run: &Path) -> TrainOptions {
     }
 }
 
-/// Every trained parameter of both networks (BN running statistics excluded), by name.
+/// Every tensor of both networks, BN running statistics included, by name.
 fn weights(nets: &train::Networks) -> Vec<(String, Vec<f32>)> {
     use burn::store::ModuleSnapshot;
+    // burn's running statistics hold their last update aside until synced; `valid()` syncs
+    // them (in place: the states are shared) so the snapshot sees the current values.
+    let _ = nets.valid();
     nets.collect(None, None, true)
         .into_iter()
-        .filter(|t| !t.name.contains("running_"))
         .map(|t| {
             let name = t.name.clone();
             let bytes = t.to_bytes().expect("tensor bytes");
