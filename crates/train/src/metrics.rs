@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::checkpoint::Position;
 use crate::error::{Result, TrainError};
 
 /// One training step, as logged.
@@ -73,6 +74,37 @@ impl MetricsLog {
             .open(&path)
             .map_err(|e| TrainError::io(&path, e))?;
         Ok(Self { path, file })
+    }
+
+    /// Opens `run/metrics.jsonl` for a run resumed at `pos`, first cutting it back to what that
+    /// position had logged: step records up to `pos.global_step`, validation records of the
+    /// epochs before `pos.epoch`. The steps after the checkpoint are trained again and logged
+    /// again, so without the cut they would appear twice; a line cut short by a kill is dropped.
+    /// The file is rewritten beside itself and renamed into place.
+    pub fn open_resumed(run: &Path, pos: Position) -> Result<Self> {
+        let path = run.join("metrics.jsonl");
+        if path.exists() {
+            let text = std::fs::read_to_string(&path).map_err(|e| TrainError::io(&path, e))?;
+            let kept: String = text
+                .lines()
+                .filter(|line| {
+                    let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+                        return false;
+                    };
+                    let n = |k: &str| v[k].as_u64().map(|x| x as usize);
+                    match v["kind"].as_str() {
+                        Some("step") => n("step").is_some_and(|s| s <= pos.global_step),
+                        Some("validation") => n("epoch").is_some_and(|e| e < pos.epoch),
+                        _ => true,
+                    }
+                })
+                .map(|l| format!("{l}\n"))
+                .collect();
+            let tmp = run.join(".metrics.jsonl.tmp");
+            std::fs::write(&tmp, kept).map_err(|e| TrainError::io(&tmp, e))?;
+            std::fs::rename(&tmp, &path).map_err(|e| TrainError::io(&path, e))?;
+        }
+        Self::open(run)
     }
 
     /// Writes one record as a JSON line.

@@ -296,7 +296,11 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
     }
     let total_steps = steps_per_epoch * curriculum.epochs().len();
     start_run_dir(config, opts)?;
-    let mut log = MetricsLog::open(&opts.run_dir)?;
+    let mut log = if opts.resume {
+        MetricsLog::open_resumed(&opts.run_dir, pos)?
+    } else {
+        MetricsLog::open(&opts.run_dir)?
+    };
     let bar = if opts.progress {
         let bar = indicatif::ProgressBar::new(total_steps as u64);
         bar.set_style(

@@ -165,12 +165,14 @@ fn interrupted_and_resumed_run_equals_uninterrupted_bit_for_bit() {
 
     let run = tmp.path().join("split");
     let mut first = options(&run);
-    first.stop_after_steps = Some(4); // killed after step 4 (epoch 1, step 1; checkpoint at step 4)
+    // Killed after step 5 (epoch 1, step 2); the last checkpoint is step 4's, so step 5 is
+    // trained (and logged) again after the resume.
+    first.stop_after_steps = Some(5);
     let stopped = train(&cfg, &first).expect("first part");
-    assert_eq!(stopped.steps, 4);
+    assert_eq!(stopped.steps, 5);
     assert_eq!(
         stopped.losses,
-        whole.losses[..4].to_vec(),
+        whole.losses[..5].to_vec(),
         "training itself is deterministic"
     );
     let mut second = options(&run);
@@ -178,6 +180,18 @@ fn interrupted_and_resumed_run_equals_uninterrupted_bit_for_bit() {
     let resumed = train(&cfg, &second).expect("resumed");
     assert_eq!(resumed.steps, 6);
     assert_eq!(resumed.losses, whole.losses[4..].to_vec());
+    // The log holds each step once, as the uninterrupted run's does.
+    let steps = |dir: &Path| -> Vec<u64> {
+        std::fs::read_to_string(dir.join("metrics.jsonl"))
+            .expect("metrics")
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("json line"))
+            .filter(|v| v["kind"] == "step")
+            .map(|v| v["step"].as_u64().expect("step"))
+            .collect()
+    };
+    assert_eq!(steps(&run), steps(&tmp.path().join("whole")));
+    assert_eq!(steps(&run), (1..=6).collect::<Vec<_>>());
     let (a, b) = (weights(&resumed.networks), weights(&whole.networks));
     let differ: Vec<&String> = a
         .iter()
