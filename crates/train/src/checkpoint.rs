@@ -108,6 +108,39 @@ impl Checkpoints {
         Ok(Some(dir))
     }
 
+    /// The checkpoints to resume from, best first: the one `LATEST` names, then every other
+    /// complete checkpoint of the run, latest position first. A resume falls back along this
+    /// list when a checkpoint cannot be read (a corrupt latest must not strand an intact older
+    /// one); an unreadable `LATEST` is logged and skipped.
+    pub fn resume_candidates(&self) -> Result<Vec<PathBuf>> {
+        let mut out = Vec::new();
+        match self.latest() {
+            Ok(Some(dir)) => out.push(dir),
+            Ok(None) => {}
+            Err(e) => tracing::warn!(error = %e, "LATEST unusable; trying the other checkpoints"),
+        }
+        if !self.dir.exists() {
+            return Ok(out);
+        }
+        let mut others: Vec<(usize, PathBuf)> = std::fs::read_dir(&self.dir)
+            .map_err(|e| TrainError::io(&self.dir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_dir() && !out.contains(p))
+            .filter(|p| {
+                !p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+            })
+            .filter_map(|p| {
+                let text = std::fs::read_to_string(p.join(STATE)).ok()?;
+                let pos: Position = serde_json::from_str(&text).ok()?;
+                Some((pos.global_step, p))
+            })
+            .collect();
+        others.sort_by(|a, b| b.0.cmp(&a.0).then_with(|| b.1.cmp(&a.1)));
+        out.extend(others.into_iter().map(|(_, p)| p));
+        Ok(out)
+    }
+
     /// Loads a checkpoint folder into `nets` and `optim`.
     pub fn load(
         dir: &Path,

@@ -237,9 +237,11 @@ fn monovit_backbone_trains_with_its_own_encoder_learning_rate() {
         let mut max = 0.0f32;
         for ((name, a), (name_b, b)) in init.iter().zip(&after) {
             assert_eq!(name, name_b);
-            if name
-                .replacen("depth.Monovit.", "depth.", 1)
-                .starts_with(prefix)
+            // Learned parameters only: BatchNorm running statistics move at any rate.
+            if !name.contains("running_")
+                && name
+                    .replacen("depth.Monovit.", "depth.", 1)
+                    .starts_with(prefix)
             {
                 seen += 1;
                 for (x, y) in a.iter().zip(b) {
@@ -347,6 +349,46 @@ fn kitti_runs_are_scored_on_velodyne_with_the_garg_crop_the_synthetic_world_on_i
     .expect_err("no scans in this world");
     assert!(
         e.to_string().contains("velodyne_points") && e.to_string().contains(".bin"),
+        "{e}"
+    );
+}
+
+#[test]
+fn resume_falls_back_past_a_corrupt_checkpoint_and_refuses_positions_off_the_schedule() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(3, 2);
+    let whole = train(&cfg, &options(&tmp.path().join("whole"))).expect("uninterrupted");
+    let run = tmp.path().join("split");
+    let mut first = options(&run);
+    first.stop_after_steps = Some(5); // checkpoints after steps 2, 3 (epoch end) and 4
+    train(&cfg, &first).expect("first part");
+    // The latest checkpoint is torn: resume takes the next one and still ends where the
+    // uninterrupted run does.
+    let cps = run.join("checkpoints");
+    let latest = std::fs::read_to_string(cps.join("LATEST")).expect("LATEST");
+    std::fs::write(cps.join(latest.trim()).join("networks.bpk"), b"torn").expect("corrupt");
+    let mut again = options(&run);
+    again.resume = true;
+    let resumed = train(&cfg, &again).expect("resumed from an older checkpoint");
+    assert_eq!(resumed.steps, 6);
+    assert_eq!(weights(&resumed.networks), weights(&whole.networks));
+    // A state past the schedule (a hand-edited state.json) is refused, not "trained" to exit 0.
+    let latest = std::fs::read_to_string(cps.join("LATEST")).expect("LATEST");
+    std::fs::write(
+        cps.join(latest.trim()).join("state.json"),
+        r#"{"epoch":99,"step_in_epoch":0,"global_step":297}"#,
+    )
+    .expect("edit state");
+    for dir in std::fs::read_dir(&cps).expect("checkpoints") {
+        let dir = dir.expect("entry").path();
+        if dir.is_dir() && dir.file_name() != Some(std::ffi::OsStr::new(latest.trim())) {
+            std::fs::remove_dir_all(dir).expect("drop older checkpoints");
+        }
+    }
+    let e = train(&cfg, &again).expect_err("off the schedule");
+    assert!(
+        e.to_string().contains("state.json") && e.to_string().contains("outside the schedule"),
         "{e}"
     );
 }
