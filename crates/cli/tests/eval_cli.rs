@@ -244,6 +244,59 @@ fn eval_and_infer_run_on_the_synthetic_world() {
     assert!(n >= 3);
     let (ok, _, err) = cli(&["infer", "--weights", WEIGHTS, &folder, "--out", &out_dir]);
     assert!(!ok && err.contains("not overwriting"), "{err}");
+    // A link in --out where an output goes is never written through (it pointed outside).
+    let image = std::fs::read_dir(&folder)
+        .expect("images")
+        .map(|e| e.expect("entry").path())
+        .min()
+        .expect("an image");
+    let stem = image
+        .file_stem()
+        .expect("stem")
+        .to_string_lossy()
+        .into_owned();
+    let link_out = dir.join("infer_link_out");
+    let _ = std::fs::remove_dir_all(&link_out);
+    std::fs::create_dir_all(&link_out).expect("mkdir");
+    let outside = dir.join("outside_target.png");
+    let _ = std::fs::remove_file(&outside);
+    std::os::unix::fs::symlink(&outside, link_out.join(format!("{stem}_disp.png"))).expect("link");
+    let (ok, _, err) = cli(&[
+        "infer",
+        "--weights",
+        WEIGHTS,
+        &s(image.clone()),
+        "--out",
+        &s(link_out),
+        "--overwrite",
+    ]);
+    assert!(!ok && err.contains("symbolic link"), "{err}");
+    assert!(!outside.exists(), "written through the link");
+    // --out = the input folder: the second run's inputs include the first run's outputs,
+    // which --overwrite must not replace.
+    let self_out = dir.join("infer_self_out");
+    let _ = std::fs::remove_dir_all(&self_out);
+    std::fs::create_dir_all(&self_out).expect("mkdir");
+    std::fs::copy(&image, self_out.join(format!("{stem}.png"))).expect("copy");
+    let run = |overwrite: bool| {
+        let mut a = vec!["infer", "--weights", WEIGHTS];
+        let d = s(self_out.clone());
+        let a_owned = [d.clone(), "--out".into(), d];
+        a.extend(a_owned.iter().map(String::as_str));
+        if overwrite {
+            a.push("--overwrite");
+        }
+        cli(&a)
+    };
+    let (ok, _, err) = run(false);
+    assert!(ok, "first run into the input folder: {err}");
+    let before = std::fs::read(self_out.join(format!("{stem}_disp.png"))).expect("output");
+    let (ok, _, err) = run(true);
+    assert!(!ok && err.contains("also an input"), "{err}");
+    assert_eq!(
+        std::fs::read(self_out.join(format!("{stem}_disp.png"))).expect("output"),
+        before
+    );
     let (ok, _, err) = cli(&[
         "infer",
         "--weights",

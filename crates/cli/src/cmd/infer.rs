@@ -19,6 +19,7 @@ use data::intrinsics::MD2_KITTI_NORMALISED;
 use eval::DepthMap;
 
 use crate::cmd::eval::{DepthPredictor, WeightsArgs};
+use crate::output;
 
 /// Image file extensions picked up from folders.
 const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
@@ -237,15 +238,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             depth_npy: args.out.join(format!("{stem}_depth.npy")),
             ply: args.ply.then(|| args.out.join(format!("{stem}.ply"))),
         };
-        if !args.overwrite
-            && let Some(e) = o.all().into_iter().find(|f| f.exists())
-        {
-            bail!(
-                "{}: already exists; not overwriting (pass --overwrite)",
-                e.display()
-            );
-        }
         outputs.push(o);
+    }
+    // The output policy of every command (`crate::output`): an existing output only with
+    // --overwrite, never a symbolic link, never one of the inputs (the images, the weights).
+    let mut input_paths: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    input_paths.push(&args.weights.weights);
+    for f in outputs.iter().flat_map(Outputs::all) {
+        output::check(f, args.overwrite, &input_paths).map_err(|e| {
+            if f.exists() && !args.overwrite && !f.is_symlink() {
+                anyhow::anyhow!(
+                    "{}: already exists; not overwriting (pass --overwrite)",
+                    f.display()
+                )
+            } else {
+                e
+            }
+        })?;
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -264,13 +273,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for ((rgb, disp), o) in rgbs.iter().zip(disps).zip(outs) {
             let disp = eval::resize::resize_linear(&disp, rgb.width, rgb.height);
             let depth_data: Vec<f32> = disp.data.iter().map(|d| args.depth_scale / d).collect();
-            colorize(&disp)
-                .save(&o.disp_png)
-                .with_context(|| format!("writing {}", o.disp_png.display()))?;
-            data::npy::write_f32(&o.depth_npy, &[rgb.height, rgb.width], &depth_data)?;
+            // Each file is written beside its target and renamed into place.
+            output::write_with(&o.disp_png, |tmp| {
+                colorize(&disp)
+                    .save_with_format(tmp, image::ImageFormat::Png)
+                    .with_context(|| format!("writing {}", o.disp_png.display()))
+            })?;
+            output::write_with(&o.depth_npy, |tmp| {
+                Ok(data::npy::write_f32(
+                    tmp,
+                    &[rgb.height, rgb.width],
+                    &depth_data,
+                )?)
+            })?;
             if let Some(ply) = &o.ply {
                 let depth = DepthMap::new("depth", rgb.width, rgb.height, depth_data)?;
-                write_ply(ply, &depth, rgb)?;
+                output::write_with(ply, |tmp| write_ply(tmp, &depth, rgb))?;
             }
             pb.inc(1);
         }
