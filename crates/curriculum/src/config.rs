@@ -301,6 +301,9 @@ pub struct RunConfig {
     pub seed: u64,
     /// Also checkpoint every this many steps (always at the end of each epoch).
     pub checkpoint_every_steps: Option<usize>,
+    /// Keep only this many checkpoints, the latest ones (none: keep every one). At least 2, so
+    /// a resume can fall back past a torn latest checkpoint.
+    pub keep_checkpoints: Option<usize>,
 }
 
 impl Default for RunConfig {
@@ -309,6 +312,7 @@ impl Default for RunConfig {
             batch_size: 12,
             seed: 42,
             checkpoint_every_steps: Some(1700),
+            keep_checkpoints: None,
         }
     }
 }
@@ -544,6 +548,13 @@ impl TrainConfig {
             return bad(
                 "run.checkpoint_every_steps",
                 "must be at least 1 when set".into(),
+            );
+        }
+        if r.keep_checkpoints.is_some_and(|k| k < 2) {
+            return bad(
+                "run.keep_checkpoints",
+                "must be at least 2 when set (a resume falls back to the one before the latest)"
+                    .into(),
             );
         }
         Ok(())

@@ -78,6 +78,16 @@ impl Checkpoints {
         Ok(final_dir)
     }
 
+    /// Deletes the oldest complete checkpoints (by position) beyond the `keep` latest; the one
+    /// `LATEST` names is always kept.
+    pub fn prune(&self, keep: usize) -> Result<()> {
+        let all = self.resume_candidates()?;
+        for dir in all.into_iter().skip(keep) {
+            std::fs::remove_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
+        }
+        Ok(())
+    }
+
     /// The folder `LATEST` points at, if any.
     pub fn latest(&self) -> Result<Option<PathBuf>> {
         let ptr = self.dir.join(LATEST);
@@ -161,6 +171,36 @@ impl Checkpoints {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn prune_keeps_the_latest_checkpoints_by_position() {
+        let run = tempfile::tempdir().unwrap();
+        let cps = Checkpoints::new(run.path());
+        for (name, step) in [
+            ("step-2", 2),
+            ("epoch-000", 3),
+            ("step-4", 4),
+            ("step-6", 6),
+        ] {
+            let dir = cps.dir.join(name);
+            std::fs::create_dir_all(&dir).unwrap();
+            let pos = Position {
+                epoch: 0,
+                step_in_epoch: 0,
+                global_step: step,
+            };
+            std::fs::write(dir.join(STATE), serde_json::to_string(&pos).unwrap()).unwrap();
+        }
+        std::fs::write(cps.dir.join(LATEST), "step-6").unwrap();
+        cps.prune(2).unwrap();
+        let mut left: Vec<String> = std::fs::read_dir(&cps.dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n != LATEST)
+            .collect();
+        left.sort();
+        assert_eq!(left, ["step-4", "step-6"]);
+    }
 
     #[test]
     fn latest_must_name_a_checkpoint_folder_of_the_run() {

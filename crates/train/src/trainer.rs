@@ -485,6 +485,9 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
                 .is_some_and(|n| step.is_multiple_of(n))
             {
                 checkpoints.save(&format!("step-{step:07}"), &nets, &optim, pos)?;
+                if let Some(keep) = config.run.keep_checkpoints {
+                    checkpoints.prune(keep)?;
+                }
             }
             if opts.stop_after_steps == Some(step) {
                 bar.abandon_with_message("stopped");
@@ -503,6 +506,9 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
             global_step: pos.global_step,
         };
         checkpoints.save(&format!("epoch-{epoch:03}"), &nets, &optim, pos)?;
+        if let Some(keep) = config.run.keep_checkpoints {
+            checkpoints.prune(keep)?;
+        }
         if opts.validate {
             let score = score_split(
                 &nets.depth.valid(),

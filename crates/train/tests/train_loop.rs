@@ -357,12 +357,19 @@ fn kitti_runs_are_scored_on_velodyne_with_the_garg_crop_the_synthetic_world_on_i
 fn resume_falls_back_past_a_corrupt_checkpoint_and_refuses_positions_off_the_schedule() {
     let _serial = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
-    let cfg = tiny_config(3, 2);
+    let mut cfg = tiny_config(3, 2);
+    cfg.run.keep_checkpoints = Some(2);
     let whole = train(&cfg, &options(&tmp.path().join("whole"))).expect("uninterrupted");
     let run = tmp.path().join("split");
     let mut first = options(&run);
     first.stop_after_steps = Some(5); // checkpoints after steps 2, 3 (epoch end) and 4
     train(&cfg, &first).expect("first part");
+    // run.keep_checkpoints = 2: step 2's checkpoint is gone, 3's and 4's remain.
+    let kept = std::fs::read_dir(run.join("checkpoints"))
+        .expect("checkpoints")
+        .filter(|e| e.as_ref().is_ok_and(|e| e.path().is_dir()))
+        .count();
+    assert_eq!(kept, 2);
     // The latest checkpoint is torn: resume takes the next one and still ends where the
     // uninterrupted run does.
     let cps = run.join("checkpoints");
