@@ -122,50 +122,40 @@ fn check_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
     Ok(())
 }
 
-/// Refuses a resumed position the schedule does not have (a hand-edited or foreign
-/// `state.json`): past the last epoch, past an epoch's steps, a global step that does not
-/// add up, or a run that is already complete (nothing would train).
+/// Refuses a position resumed from checkpoint `dir` that the schedule does not have (a
+/// hand-edited or foreign `state.json`): past the last epoch, past an epoch's steps, a global
+/// step that does not add up, or a run that is already complete (nothing would train).
 fn check_position(
     pos: Position,
     epochs: std::ops::Range<usize>,
     steps_per_epoch: usize,
-    opts: &TrainOptions,
+    dir: &Path,
 ) -> Result<()> {
-    if !opts.resume {
-        return Ok(());
-    }
-    let state = opts.run_dir.join("checkpoints");
     let expected = pos
         .epoch
         .checked_sub(epochs.start)
         .map(|e| e * steps_per_epoch + pos.step_in_epoch);
     let problem = if pos.epoch < epochs.start || pos.epoch > epochs.end {
-        Some(format!(
+        format!(
             "epoch {} is outside the schedule's epochs {}..{}",
             pos.epoch, epochs.start, epochs.end
-        ))
+        )
     } else if pos.step_in_epoch >= steps_per_epoch {
-        Some(format!(
+        format!(
             "step {} of an epoch of {steps_per_epoch} steps",
             pos.step_in_epoch
-        ))
+        )
     } else if expected != Some(pos.global_step) {
-        Some(format!(
+        format!(
             "global step {} does not match epoch {} step {} ({steps_per_epoch} steps per epoch)",
             pos.global_step, pos.epoch, pos.step_in_epoch
-        ))
+        )
     } else if pos.epoch == epochs.end {
-        Some("the run is already complete; nothing to resume".to_string())
+        "the run is already complete; nothing to resume".to_string()
     } else {
-        None
+        return Ok(());
     };
-    match problem {
-        Some(p) => Err(TrainError::io(
-            state,
-            format!("the latest checkpoint's state.json: {p}"),
-        )),
-        None => Ok(()),
-    }
+    Err(TrainError::io(dir.join("state.json"), problem))
 }
 
 /// Creates the run folder and writes its `config.toml`, once everything the run needs has
@@ -313,25 +303,27 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         step_in_epoch: 0,
         global_step: 0,
     };
+    // The checkpoint resumed from, if any.
+    let mut resumed_from = None;
     if opts.resume {
         let candidates = checkpoints.resume_candidates()?;
-        let mut last_error = None;
+        let mut first_error = None;
         for dir in &candidates {
             let mut trial = nets.clone();
             match Checkpoints::load(dir, &mut trial, optimizer(config)) {
                 Ok((o, p)) => {
                     (nets, optim, pos) = (trial, o, p);
                     tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "resumed");
-                    last_error = None;
+                    resumed_from = Some(dir.clone());
                     break;
                 }
                 Err(e) => {
                     tracing::warn!(checkpoint = %dir.display(), error = %e, "checkpoint unreadable; trying an older one");
-                    last_error = Some(e);
+                    first_error.get_or_insert(e);
                 }
             }
         }
-        if let Some(e) = last_error {
+        if let (None, Some(e)) = (&resumed_from, first_error) {
             // Every checkpoint failed: say why the latest did rather than start over silently.
             return Err(e);
         }
@@ -356,7 +348,9 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         )));
     }
     let total_steps = steps_per_epoch * curriculum.epochs().len();
-    check_position(pos, curriculum.epochs(), steps_per_epoch, opts)?;
+    if let Some(dir) = &resumed_from {
+        check_position(pos, curriculum.epochs(), steps_per_epoch, dir)?;
+    }
     start_run_dir(config, opts)?;
     let mut log = if opts.resume {
         MetricsLog::open_resumed(&opts.run_dir, pos)?
