@@ -78,46 +78,24 @@ fn eval_and_infer_run_on_the_synthetic_world() {
     let split = s(dir.join("splits/synth/test_files.txt"));
     let json = s(dir.join("kitti_report.json"));
     let _ = std::fs::remove_file(&json);
-    let (ok, out, err) = cli(&[
-        "eval",
-        "kitti",
-        "--weights",
-        WEIGHTS,
-        "--data",
-        &kitti,
-        "--split",
-        "eigen",
-        "--protocol",
-        "bbd",
-        "--split-file",
-        &split,
-        "--json",
-        &json,
-    ]);
-    assert!(ok, "eval kitti failed: {err}");
-    assert!(out.contains("bbd"), "protocol not named:\n{out}");
-    // The improved ground truth with the Garg crop switched on over the md2 preset (which
-    // leaves it off there); the protocol line says which.
-    for (crop, named) in [("true", "crop garg"), ("false", "crop none")] {
-        let (ok, out, err) = cli(&[
+    // `cli eval kitti` on the world's test split, with `extra` flags.
+    let eval_kitti = |extra: &[&str]| {
+        let mut a = vec![
             "eval",
             "kitti",
             "--weights",
             WEIGHTS,
             "--data",
             &kitti,
-            "--split",
-            "eigen_benchmark",
             "--split-file",
             &split,
-            "--garg-crop",
-            crop,
-        ]);
-        assert!(
-            ok && out.contains(named),
-            "--garg-crop {crop}: {err}\n{out}"
-        );
-    }
+        ];
+        a.extend_from_slice(extra);
+        cli(&a)
+    };
+    let (ok, out, err) = eval_kitti(&["--split", "eigen", "--protocol", "bbd", "--json", &json]);
+    assert!(ok, "eval kitti failed: {err}");
+    assert!(out.contains("bbd"), "protocol not named:\n{out}");
     let nums = first_row_numbers(&out);
     assert!(
         nums.len() >= 7 && nums.iter().all(|v| v.is_finite()),
@@ -131,28 +109,17 @@ fn eval_and_infer_run_on_the_synthetic_world() {
             .expect("per-image values")
             .is_empty()
     );
+    // The improved ground truth with the Garg crop switched on over the md2 preset (which
+    // leaves it off there); the protocol line says which.
+    for (crop, named) in [("true", "crop garg"), ("false", "crop none")] {
+        let (ok, out, err) = eval_kitti(&["--split", "eigen_benchmark", "--garg-crop", crop]);
+        assert!(
+            ok && out.contains(named),
+            "--garg-crop {crop}: {err}\n{out}"
+        );
+    }
     // The same command again: the report exists now and is not replaced without --overwrite;
     // `--json` onto the weights is refused even with it, before any work.
-    let kitti_args = |json: &str, overwrite: bool| {
-        let mut a = vec![
-            "eval",
-            "kitti",
-            "--weights",
-            WEIGHTS,
-            "--data",
-            &kitti,
-            "--split",
-            "eigen",
-            "--split-file",
-            &split,
-            "--json",
-        ];
-        a.push(json);
-        if overwrite {
-            a.push("--overwrite");
-        }
-        a.into_iter().map(String::from).collect::<Vec<_>>()
-    };
     let weights_file = Path::new(WEIGHTS).join("encoder.pth");
     let weights_file = weights_file.to_str().expect("utf-8");
     let weights_before = std::fs::read(weights_file).expect("weights");
@@ -160,8 +127,11 @@ fn eval_and_infer_run_on_the_synthetic_world() {
         (json.as_str(), false, "exists"),
         (weights_file, true, "input"),
     ] {
-        let args = kitti_args(target, overwrite);
-        let (ok, _, err) = cli(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let mut extra = vec!["--split", "eigen", "--json", target];
+        if overwrite {
+            extra.push("--overwrite");
+        }
+        let (ok, _, err) = eval_kitti(&extra);
         assert!(!ok && err.contains(why), "--json {target}: {err}");
     }
     assert_eq!(
