@@ -36,6 +36,8 @@ enum Command {
     Baselines(cmd::baselines::Args),
     /// Train a depth network (default: the synthetic world with configs/default.toml).
     Train(cmd::train::Args),
+    /// Paired Table 1 ablation on the synthetic world: shared warm-ups, rows resumed from them.
+    Ablation(cmd::ablation::Args),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +63,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(args) => cmd::bench::run(args),
         Command::Baselines(args) => cmd::baselines::run(args),
         Command::Train(args) => cmd::train::run(args),
+        Command::Ablation(args) => cmd::ablation::run(args),
         Command::Synth(args) => cmd::synth::run(args),
         Command::ExportGt(args) => cmd::export_gt::run(args),
         Command::Eval(args) => cmd::eval::run(args),

@@ -471,3 +471,146 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
         );
     }
 }
+
+/// `cli ablation` on the tiny world: two seeds, rows 1 and 7, one warm-up and one boosting
+/// epoch of two steps; every row starts from its seed's warm-up checkpoint, and `--resume`
+/// reuses the finished rows instead of training them again.
+#[test]
+fn ablation_pairs_rows_on_shared_warm_ups_and_resumes() {
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    // Its own world with two small SYNS images: the point-cloud metrics run per row and seed.
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("ablation_world");
+    let (ok, _, err) = cli(&[
+        "synth",
+        "--out",
+        &s(dir.clone()),
+        "--drives",
+        "3",
+        "--frames",
+        "12",
+        "--size",
+        "320x96",
+        "--no-lidar",
+        "--odometry-drives",
+        "0",
+        "--syns-scenes",
+        "1",
+        "--syns-patches",
+        "2",
+        "--syns-size",
+        "414x125",
+    ]);
+    assert!(ok, "synth failed: {err}");
+    let config = dir.join("ablation_base.toml");
+    std::fs::write(
+        &config,
+        r#"name = "ablation_base"
+[method]
+sources = "curriculum"
+trimin = true
+incremental = true
+partial_incremental = true
+[model]
+base_width = 8
+[data]
+dataset = "synthetic"
+root = "unused: --data names the world"
+train_split = "unused"
+val_split = "unused"
+width = 128
+height = 64
+[schedule]
+epochs = 2
+warmup_epochs = 1
+lr_milestones = [2]
+scales = [0, 1, 2, 3]
+boosting_scales = [0]
+[run]
+batch_size = 2
+"#,
+    )
+    .expect("config written");
+    let out = dir.join("ablation_out");
+    let _ = std::fs::remove_dir_all(&out);
+    let args = |extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "ablation",
+            "--config",
+            &s(config.clone()),
+            "--data",
+            &s(dir.clone()),
+            "--rows",
+            "1,7",
+            "--seeds",
+            "1,2",
+            "--steps-per-epoch",
+            "2",
+            "--out",
+            &s(out.clone()),
+            "--quiet",
+        ]
+        .iter()
+        .map(|x| x.to_string())
+        .collect();
+        a.extend(extra.iter().map(|x| x.to_string()));
+        a
+    };
+    let run = |a: Vec<String>| cli(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let (ok, stdout, err) = run(args(&[]));
+    assert!(ok, "ablation failed: {err}");
+    assert!(
+        stdout.contains("| 1 | md2_skip1 |") && stdout.contains("| 7 | bbd_c_tri_partial |"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("Paired difference to row 1"), "{stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("ablation.json")).expect("json"))
+            .expect("valid json");
+    let results = report["results"].as_array().expect("results");
+    assert_eq!(results.len(), 4);
+    for r in results {
+        assert_eq!(r["steps"], 4, "2 warm-up + 2 boosting steps: {r}");
+        for k in ["abs_rel", "rmse", "a1", "edge_acc", "edge_comp"] {
+            let v = r[k].as_f64().unwrap_or(f64::NAN);
+            assert!(v.is_finite(), "{k} of {r}");
+        }
+    }
+    // Each row's own log starts after its seed's warm-up.
+    let first_step = |row: &str| -> u64 {
+        let log = std::fs::read_to_string(out.join("seed-2").join(row).join("metrics.jsonl"))
+            .expect("row metrics");
+        log.lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("json line"))
+            .find(|v| v["kind"] == "step")
+            .and_then(|v| v["step"].as_u64())
+            .expect("a step")
+    };
+    assert_eq!(first_step("row1-md2_skip1"), 3);
+    assert_eq!(first_step("row7-bbd_c_tri_partial"), 3);
+    for chart in ["ablation.png", "ablation_paired.png"] {
+        let png = image::open(out.join(chart)).expect("chart is a PNG");
+        assert_eq!(png.height(), 480, "{chart}");
+    }
+
+    // A new ablation never writes into a used folder; a resume must ask for the same plan.
+    let (ok, _, err) = run(args(&[]));
+    assert!(!ok && err.contains("not empty"), "{err}");
+    let mut other = args(&["--resume"]);
+    let seeds = other.iter().position(|a| a == "--seeds").expect("flag") + 1;
+    other[seeds] = "1".into();
+    let (ok, _, err) = run(other);
+    assert!(!ok && err.contains("same flags"), "{err}");
+    // Resumed with every row finished: nothing is trained again, the same results come back.
+    let mtime = |p: PathBuf| {
+        std::fs::metadata(p)
+            .expect("file")
+            .modified()
+            .expect("mtime")
+    };
+    let weights = out.join("seed-1/row7-bbd_c_tri_partial/depth.bpk");
+    let before = mtime(weights.clone());
+    let (ok, stdout_again, err) = run(args(&["--resume"]));
+    assert!(ok, "resume failed: {err}");
+    assert_eq!(mtime(weights), before);
+    assert_eq!(stdout_again, stdout);
+}

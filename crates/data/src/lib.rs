@@ -44,4 +44,4 @@ pub use error::{DataError, Result};
 pub use loader::{Loader, LoaderConfig, Plan, shuffled_indices};
 pub use rgb::{Image, Rgb8};
 pub use split::{Side, SplitLine};
-pub use synth::{Manifest, SynthConfig, ensure_dataset};
+pub use synth::{Manifest, SynthConfig, ensure_dataset, read_manifest};

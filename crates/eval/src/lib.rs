@@ -25,6 +25,7 @@
 
 pub mod bench;
 pub mod canny;
+pub mod chart;
 pub mod depth_map;
 pub mod distance_transform;
 pub mod edge_metrics;

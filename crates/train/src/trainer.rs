@@ -45,8 +45,14 @@ pub struct TrainOptions {
     pub resume: bool,
     /// An autodiff device.
     pub device: Device,
+    /// Start a new run from this checkpoint folder (networks, optimiser state and position),
+    /// e.g. a shared warm-up; the run folder must be new, as for any new run.
+    pub start_from: Option<PathBuf>,
     /// Stop after this many global steps (tests of interruption).
     pub stop_after_steps: Option<usize>,
+    /// Stop once this many epochs of the schedule are done (after that epoch's checkpoint and
+    /// validation; no final weights are written): a warm-up stage on its own.
+    pub stop_after_epochs: Option<usize>,
     /// Show a progress bar.
     pub progress: bool,
     /// Score on the validation split after each epoch.
@@ -124,7 +130,9 @@ fn check_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
 
 /// Refuses a position resumed from checkpoint `dir` that the schedule does not have (a
 /// hand-edited or foreign `state.json`): past the last epoch, past an epoch's steps, a global
-/// step that does not add up, or a run that is already complete (nothing would train).
+/// step that does not add up, or a run that is already complete (nothing would train). All of
+/// an epoch's steps done is a valid position: a step checkpoint that falls on the epoch's last
+/// step precedes the end-of-epoch checkpoint, and a kill between the two resumes from it.
 fn check_position(
     pos: Position,
     epochs: std::ops::Range<usize>,
@@ -140,7 +148,7 @@ fn check_position(
             "epoch {} is outside the schedule's epochs {}..{}",
             pos.epoch, epochs.start, epochs.end
         )
-    } else if pos.step_in_epoch >= steps_per_epoch {
+    } else if pos.step_in_epoch > steps_per_epoch {
         format!(
             "step {} of an epoch of {steps_per_epoch} steps",
             pos.step_in_epoch
@@ -303,8 +311,19 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         step_in_epoch: 0,
         global_step: 0,
     };
-    // The checkpoint resumed from, if any.
+    // The checkpoint resumed (or started) from, if any.
     let mut resumed_from = None;
+    if let Some(dir) = &opts.start_from {
+        if opts.resume {
+            return Err(TrainError::Config(
+                "a run is either resumed or started from a checkpoint, not both".into(),
+            ));
+        }
+        let (o, p) = Checkpoints::load(dir, &mut nets, optimizer(config))?;
+        (optim, pos) = (o, p);
+        tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "started from a checkpoint");
+        resumed_from = Some(dir.clone());
+    }
     if opts.resume {
         let candidates = checkpoints.resume_candidates()?;
         let mut first_error = None;
@@ -352,6 +371,12 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
         check_position(pos, curriculum.epochs(), steps_per_epoch, dir)?;
     }
     start_run_dir(config, opts)?;
+    if opts.start_from.is_some() {
+        // The run's own first checkpoint: a kill before the next one resumes here, not from
+        // scratch.
+        let name = format!("start-{:07}", pos.global_step);
+        checkpoints.save(&name, &nets, &optim, pos)?;
+    }
     let mut log = if opts.resume {
         MetricsLog::open_resumed(&opts.run_dir, pos)?
     } else {
@@ -525,6 +550,16 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
             )?;
             validation.push((epoch, score));
         }
+        if opts.stop_after_epochs == Some(epoch + 1) {
+            bar.abandon_with_message("stage done");
+            return Ok(TrainSummary {
+                run_dir: opts.run_dir.clone(),
+                steps: pos.global_step,
+                losses: losses_seen,
+                validation,
+                networks: nets,
+            });
+        }
     }
     bar.finish_with_message("done");
     save_final(&opts.run_dir, &nets)?;
@@ -575,5 +610,37 @@ impl PhaseClock {
         let ms = now.duration_since(self.0).as_secs_f64() * 1e3;
         self.0 = now;
         ms
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(epoch: usize, step_in_epoch: usize, global_step: usize) -> Position {
+        Position {
+            epoch,
+            step_in_epoch,
+            global_step,
+        }
+    }
+
+    #[test]
+    fn positions_off_the_schedule_are_refused_and_an_epochs_last_step_is_not() {
+        let dir = Path::new("run/checkpoints/step-9");
+        let check = |p| check_position(p, 0..3, 4, dir);
+        assert!(check(at(1, 2, 6)).is_ok());
+        // A step checkpoint on an epoch's last step, before its end-of-epoch checkpoint.
+        assert!(check(at(1, 4, 8)).is_ok());
+        assert!(check(at(2, 4, 12)).is_ok());
+        for (bad, why) in [
+            (at(4, 0, 16), "outside the schedule"),
+            (at(1, 5, 9), "of an epoch of 4 steps"),
+            (at(1, 2, 7), "does not match"),
+            (at(3, 0, 12), "already complete"),
+        ] {
+            let e = check(bad).expect_err("refused").to_string();
+            assert!(e.contains(why) && e.contains("state.json"), "{bad:?}: {e}");
+        }
     }
 }

@@ -68,7 +68,9 @@ fn options(run: &Path) -> TrainOptions {
         run_dir: run.to_path_buf(),
         resume: false,
         device: Device::flex().autodiff(),
+        start_from: None,
         stop_after_steps: None,
+        stop_after_epochs: None,
         progress: false,
         validate: false,
     }
@@ -206,6 +208,52 @@ fn interrupted_and_resumed_run_equals_uninterrupted_bit_for_bit() {
         a.len(),
         &differ[..differ.len().min(8)]
     );
+}
+
+/// The ablation's pairing: a warm-up stage on its own (`stop_after_epochs`), then a new run
+/// started from its last checkpoint (`start_from`), equals the uninterrupted run bit for bit
+/// when the configuration is the same; and the started run resumes from its own first
+/// checkpoint, never from scratch.
+#[test]
+fn a_run_started_from_a_warm_up_checkpoint_continues_it_exactly() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(3, 2);
+    let whole = train(&cfg, &options(&tmp.path().join("whole"))).expect("uninterrupted");
+
+    let mut warm = options(&tmp.path().join("warmup"));
+    warm.stop_after_epochs = Some(1);
+    let stage = train(&cfg, &warm).expect("warm-up stage");
+    assert_eq!(stage.steps, 3);
+    assert!(
+        !stage.run_dir.join("depth.bpk").exists(),
+        "no final weights after a stage"
+    );
+    let ckpt = stage.run_dir.join("checkpoints/epoch-000");
+
+    let mut row = options(&tmp.path().join("row"));
+    row.start_from = Some(ckpt.clone());
+    let boosted = train(&cfg, &row).expect("started from the checkpoint");
+    assert_eq!(boosted.steps, 6);
+    assert_eq!(boosted.losses, whole.losses[3..].to_vec());
+    assert_eq!(weights(&boosted.networks), weights(&whole.networks));
+    assert!(
+        row.run_dir
+            .join("checkpoints/start-0000003/state.json")
+            .exists()
+    );
+
+    // Killed before its first own checkpoint: the resume starts at the warm-up's position.
+    let mut cut = options(&tmp.path().join("cut"));
+    cut.start_from = Some(ckpt);
+    cut.stop_after_steps = Some(4);
+    train(&cfg, &cut).expect("one step");
+    std::fs::remove_dir_all(cut.run_dir.join("checkpoints/step-0000004")).unwrap();
+    std::fs::write(cut.run_dir.join("checkpoints/LATEST"), "start-0000003").unwrap();
+    let mut again = options(&cut.run_dir);
+    again.resume = true;
+    let resumed = train(&cfg, &again).expect("resumed");
+    assert_eq!(resumed.losses, whole.losses[3..].to_vec());
 }
 
 #[test]

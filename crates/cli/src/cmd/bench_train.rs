@@ -210,7 +210,9 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                     run_dir: run_dir.clone(),
                     resume: false,
                     device: device.clone(),
+                    start_from: None,
                     stop_after_steps: Some(steps),
+                    stop_after_epochs: None,
                     progress: false,
                     validate: false,
                 };

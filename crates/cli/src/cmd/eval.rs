@@ -502,72 +502,105 @@ fn run_syns(a: SynsArgs) -> anyhow::Result<()> {
         point_cloud: !a.no_point_cloud,
         ..SynsProtocol::default()
     };
-    let layout = if a.data.join("images").is_dir() {
-        SynsLayout::Bbd {
-            syns_path: a.data.clone(),
-            data_path: a.data.clone(),
-        }
-    } else {
-        SynsLayout::Patches {
-            root: a.data.clone(),
-        }
-    };
-    let split_file = a
-        .split_file
-        .clone()
-        .unwrap_or_else(|| a.data.join("splits").join("test_files.txt"));
-    let items = read_syns_split(&split_file)?;
-    if items.is_empty() {
-        bail!("{}: the split is empty", split_file.display());
-    }
+    let scenes = SynsScenes::open(&a.data, a.split_file.as_deref())?;
     let pred = DepthPredictor::load(&a.weights)?;
     let html = open_report(a.report.as_deref(), "SYNS evaluation")?;
-    let mut examples = Vec::new();
-    let pb = progress(items.len(), "syns");
-    let mut results = Vec::with_capacity(items.len());
-    for it in &items {
-        let id = format!("{} {}", it.scene, it.item);
-        let rgb = layout.load_image(it)?;
-        let disp = pred.predict(&[&pred.prepare(&rgb)])?.swap_remove(0);
-        let g = layout.load_depth(it)?;
-        let depth_file = layout.depth_path(it).display().to_string();
-        same_size(&layout.image_path(it), (g.width, g.height), &depth_file)?;
-        let gt = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data)?;
-        let gt_edges = match (edges, layout.load_edges(it)?) {
-            (EdgeRecipe::MdbCanny, Some(e)) => Some(EdgeMap::new(
-                &format!("{id} gt edges"),
-                g.width,
-                g.height,
-                e,
-            )?),
-            _ => None,
-        };
-        results.push(evaluate_syns_image(
-            &id,
-            &disp,
-            &gt,
-            gt_edges.as_ref(),
-            &protocol,
-            None,
-        )?);
-        if html.is_some() && examples.len() < report::EXAMPLE_ROWS {
-            examples.push(Example {
-                id,
-                input: report::rgb8_to_image(&rgb)?,
-                prediction: infer::colorize(&disp),
-                gt: report::colorize_gt(&gt)?,
-            });
-        }
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    let report = summarize_syns(&protocol, results);
+    let keep = if html.is_some() {
+        report::EXAMPLE_ROWS
+    } else {
+        0
+    };
+    let (report, examples) = scenes.score(&pred, &protocol, keep)?;
     let md = report.markdown(&method_name(&a.weights));
     println!("{md}");
     if let Some(p) = &a.json {
         write_json(p, &report)?;
     }
     finish_depth_report(html, &md, &examples)
+}
+
+/// A SYNS test set: its layout and the split's items.
+pub(crate) struct SynsScenes {
+    layout: SynsLayout,
+    items: Vec<data::syns::SynsItem>,
+}
+
+impl SynsScenes {
+    /// The scenes under `data` (BBD layout if it has `images/`, else the SYNS-Patches devkit
+    /// layout) listed by `split_file` (default `<data>/splits/test_files.txt`); an empty split is
+    /// an error.
+    pub(crate) fn open(data: &Path, split_file: Option<&Path>) -> anyhow::Result<Self> {
+        let layout = if data.join("images").is_dir() {
+            SynsLayout::Bbd {
+                syns_path: data.to_path_buf(),
+                data_path: data.to_path_buf(),
+            }
+        } else {
+            SynsLayout::Patches {
+                root: data.to_path_buf(),
+            }
+        };
+        let split_file = split_file.map_or_else(
+            || data.join("splits").join("test_files.txt"),
+            Path::to_path_buf,
+        );
+        let items = read_syns_split(&split_file)?;
+        if items.is_empty() {
+            bail!("{}: the split is empty", split_file.display());
+        }
+        Ok(Self { layout, items })
+    }
+
+    /// SYNS metrics of `pred`, with the first `keep_examples` input | prediction | GT rows for a
+    /// report.
+    pub(crate) fn score(
+        &self,
+        pred: &DepthPredictor,
+        protocol: &SynsProtocol,
+        keep_examples: usize,
+    ) -> anyhow::Result<(eval::SynsReport, Vec<Example>)> {
+        let (layout, items) = (&self.layout, &self.items);
+        let mut examples = Vec::new();
+        let pb = progress(items.len(), "syns");
+        let mut results = Vec::with_capacity(items.len());
+        for it in items {
+            let id = format!("{} {}", it.scene, it.item);
+            let rgb = layout.load_image(it)?;
+            let disp = pred.predict(&[&pred.prepare(&rgb)])?.swap_remove(0);
+            let g = layout.load_depth(it)?;
+            let depth_file = layout.depth_path(it).display().to_string();
+            same_size(&layout.image_path(it), (g.width, g.height), &depth_file)?;
+            let gt = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data)?;
+            let gt_edges = match (protocol.edges, layout.load_edges(it)?) {
+                (EdgeRecipe::MdbCanny, Some(e)) => Some(EdgeMap::new(
+                    &format!("{id} gt edges"),
+                    g.width,
+                    g.height,
+                    e,
+                )?),
+                _ => None,
+            };
+            results.push(evaluate_syns_image(
+                &id,
+                &disp,
+                &gt,
+                gt_edges.as_ref(),
+                protocol,
+                None,
+            )?);
+            if examples.len() < keep_examples {
+                examples.push(Example {
+                    id,
+                    input: report::rgb8_to_image(&rgb)?,
+                    prediction: infer::colorize(&disp),
+                    gt: report::colorize_gt(&gt)?,
+                });
+            }
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+        Ok((summarize_syns(protocol, results), examples))
+    }
 }
 
 /// Loads the pose network of `w` and the depth network's input size.
@@ -718,7 +751,7 @@ fn run_pose(a: PoseArgs) -> anyhow::Result<()> {
 }
 
 /// One input | prediction | ground truth row of a depth report.
-struct Example {
+pub(crate) struct Example {
     id: String,
     input: image::RgbImage,
     prediction: image::RgbImage,

@@ -1,5 +1,6 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(args) -> anyhow::Result<()>`.
 
+pub mod ablation;
 pub mod baselines;
 pub mod bench;
 pub mod bench_eval;

@@ -38,6 +38,9 @@ pub struct Args {
     /// SYNS patches per scene.
     #[arg(long, default_value_t = 4)]
     pub syns_patches: usize,
+    /// SYNS image size (SYNS-Patches' own is 1242x376).
+    #[arg(long, default_value = "1242x376", value_parser = parse_size)]
+    pub syns_size: (usize, usize),
 }
 
 /// Parses `WIDTHxHEIGHT`.
@@ -69,6 +72,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         odometry_drives: args.odometry_drives,
         syns_scenes: args.syns_scenes,
         syns_patches: args.syns_patches,
+        syns_size: args.syns_size,
         ..data::SynthConfig::default()
     };
     let start = std::time::Instant::now();

@@ -46,27 +46,64 @@ fn load_config(args: &Args) -> anyhow::Result<TrainConfig> {
     })
 }
 
-/// Points the configuration at the synthetic world (made or reused) or at `--data`.
-pub(crate) fn resolve_data(config: &mut TrainConfig, data: Option<&Path>) -> anyhow::Result<()> {
-    match config.data.dataset {
+/// Points the configuration at the synthetic world (made or reused) or at `--data`; returns the
+/// synthetic world's folder and manifest. The default world must have the default settings (a
+/// stale one is refused); a world named by `--data` (e.g. a small one from `cli synth`) is taken
+/// as its manifest describes it.
+pub(crate) fn resolve_data(
+    config: &mut TrainConfig,
+    data: Option<&Path>,
+) -> anyhow::Result<Option<(PathBuf, data::Manifest)>> {
+    Ok(match config.data.dataset {
         DatasetKind::Synthetic => {
             let dir = data.map_or_else(|| config.data.root.clone(), Path::to_path_buf);
             let started = std::time::Instant::now();
-            let manifest = data::ensure_dataset(&dir, &SynthConfig::default())
-                .with_context(|| format!("making the synthetic dataset in {}", dir.display()))?;
+            let given = match data {
+                Some(d) => data::read_manifest(d)?,
+                None => None,
+            };
+            let manifest = match given {
+                Some(m) => m,
+                None => data::ensure_dataset(&dir, &SynthConfig::default()).with_context(|| {
+                    format!("making the synthetic dataset in {}", dir.display())
+                })?,
+            };
             tracing::info!(dir = %dir.display(), secs = started.elapsed().as_secs_f64(), files = manifest.files, "synthetic dataset ready");
             config.data.root = manifest.kitti_root(&dir);
             config.data.train_split = manifest.split_file(&dir, "train_baselines");
             config.data.val_split = manifest.split_file(&dir, "val");
             config.data.test_split = Some(manifest.split_file(&dir, "test"));
+            Some((dir, manifest))
         }
         _ => {
             if let Some(d) = data {
                 config.data.root = d.to_path_buf();
             }
+            None
         }
-    }
-    Ok(())
+    })
+}
+
+/// The end-of-run test of `net` on `config`'s test split by the dataset's rules (`None` when
+/// the configuration names no test split).
+pub(crate) fn test_score(
+    config: &TrainConfig,
+    net: &model::DepthModel,
+    device: &Device,
+) -> anyhow::Result<Option<train::SplitScore>> {
+    let Some(split) = &config.data.test_split else {
+        return Ok(None);
+    };
+    Ok(Some(train::score_split(
+        net,
+        &config.data.root,
+        split,
+        &train::ScoreRules::for_run(config, true),
+        (config.data.width, config.data.height),
+        (config.loss.min_depth as f32, config.loss.max_depth as f32),
+        None,
+        device,
+    )?))
 }
 
 /// Runs the command.
@@ -91,14 +128,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     if resume && matches!(config.data.dataset, DatasetKind::Synthetic) {
-        // The dataset must still be there and unchanged (the manifest check refuses otherwise).
+        // The dataset must still be there, finished, in this format.
         let dir = config
             .data
             .root
             .parent()
             .map(Path::to_path_buf)
             .context("dataset root has no parent")?;
-        data::ensure_dataset(&dir, &SynthConfig::default())?;
+        data::read_manifest(&dir)?.with_context(|| {
+            format!(
+                "{}: the synthetic dataset of this run is gone (no manifest.json)",
+                dir.display()
+            )
+        })?;
     }
     let device = args.backend.autodiff_device()?;
     tracing::info!(config = %config.name, run = %run_dir.display(), backend = args.backend.name(), "training");
@@ -106,7 +148,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         run_dir: run_dir.clone(),
         resume,
         device: device.clone(),
+        start_from: None,
         stop_after_steps: None,
+        stop_after_epochs: None,
         progress: !args.quiet,
         validate: true,
     };
@@ -116,22 +160,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let plain = device.clone().inner();
     let net = summary.networks.depth.valid();
     let rules = train::ScoreRules::for_run(&config, true);
-    let score = match &config.data.test_split {
-        Some(split) => Some(train::score_split(
-            &net,
-            &config.data.root,
-            split,
-            &rules,
-            (config.data.width, config.data.height),
-            (config.loss.min_depth as f32, config.loss.max_depth as f32),
-            None,
-            &plain,
-        )?),
-        None => {
-            tracing::info!("no data.test_split: the end-of-run test is skipped");
-            None
-        }
-    };
+    let score = test_score(&config, &net, &plain)?;
+    if score.is_none() {
+        tracing::info!("no data.test_split: the end-of-run test is skipped");
+    }
     let results = serde_json::json!({
         "config": config.name,
         "steps": summary.steps,

@@ -405,6 +405,25 @@ fn roles(drives: usize) -> Vec<Role> {
         .collect()
 }
 
+/// The manifest of the finished synthetic world in `dir`, whatever settings made it (`None`
+/// when `dir` holds none); a manifest of another format version is an error naming it.
+pub fn read_manifest(dir: &Path) -> Result<Option<Manifest>> {
+    let mpath = dir.join(MANIFEST);
+    if !mpath.exists() {
+        return Ok(None);
+    }
+    let text = crate::error::read_text(&mpath)?;
+    let m: Manifest = serde_json::from_str(&text)
+        .map_err(|e| DataError::parse_file(&mpath, format!("bad manifest: {e}")))?;
+    if m.format_version != FORMAT_VERSION {
+        return Err(DataError::ManifestMismatch {
+            path: mpath,
+            msg: format!("format version {} vs {FORMAT_VERSION}", m.format_version),
+        });
+    }
+    Ok(Some(m))
+}
+
 /// Returns the manifest of the dataset at `dir`, generating it first if the directory is empty or
 /// missing. A dataset made with the same settings is reused; one made with different settings,
 /// or a non-empty directory that is not a finished synthetic dataset, is an error (never
@@ -412,16 +431,7 @@ fn roles(drives: usize) -> Vec<Role> {
 pub fn ensure_dataset(dir: &Path, config: &SynthConfig) -> Result<Manifest> {
     config.validate()?;
     let mpath = dir.join(MANIFEST);
-    if mpath.exists() {
-        let text = crate::error::read_text(&mpath)?;
-        let m: Manifest = serde_json::from_str(&text)
-            .map_err(|e| DataError::parse_file(&mpath, format!("bad manifest: {e}")))?;
-        if m.format_version != FORMAT_VERSION {
-            return Err(DataError::ManifestMismatch {
-                path: mpath,
-                msg: format!("format version {} vs {FORMAT_VERSION}", m.format_version),
-            });
-        }
+    if let Some(m) = read_manifest(dir)? {
         if &m.config != config {
             return Err(DataError::ManifestMismatch {
                 path: mpath,

@@ -1,0 +1,229 @@
+//! Figures with axes, ticks and text (plotters, drawn into an RGB buffer with an embedded
+//! DejaVu Sans, so no system font is needed): bar charts with error whiskers for result tables.
+
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+use crate::error::{EvalError, Result};
+use crate::plot::Raster;
+
+/// DejaVu Sans (Bitstream Vera licence, `assets/DejaVuSans-LICENSE.txt`).
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+const FAMILY: &str = "sans-serif";
+
+fn register_font() -> Result<()> {
+    static ONCE: Once = Once::new();
+    let mut failed = false;
+    ONCE.call_once(|| {
+        failed = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_err();
+    });
+    if failed {
+        return Err(EvalError::Invalid {
+            what: "chart font".into(),
+            detail: "the embedded font could not be read".into(),
+        });
+    }
+    Ok(())
+}
+
+/// One bar: a labelled value with a symmetric error (NaN: no whisker).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bar {
+    /// Label under the bar.
+    pub label: String,
+    /// Height.
+    pub value: f64,
+    /// Half-length of the whisker (e.g. a standard deviation).
+    pub error: f64,
+    /// Individual values drawn as dots over the bar (e.g. one per seed).
+    pub points: Vec<f64>,
+}
+
+/// A bar chart: `bars` left to right, drawn from 0 (up or down), titled `title`, with `y_label`.
+pub struct BarChart<'a> {
+    /// Title above the plot.
+    pub title: &'a str,
+    /// y axis description.
+    pub y_label: &'a str,
+    /// The bars.
+    pub bars: &'a [Bar],
+    /// Size in pixels.
+    pub size: (u32, u32),
+}
+
+fn plot_error(e: impl std::fmt::Display) -> EvalError {
+    EvalError::Invalid {
+        what: "chart".into(),
+        detail: e.to_string(),
+    }
+}
+
+impl BarChart<'_> {
+    /// Renders the chart.
+    pub fn render(&self) -> Result<Raster> {
+        register_font()?;
+        let (w, h) = self.size;
+        let mut rgb = vec![255u8; (w * h * 3) as usize];
+        // The y range holds 0, every bar with its whisker, and every dot.
+        let (mut lo, mut hi) = (0.0f64, 0.0f64);
+        for b in self.bars {
+            let e = if b.error.is_finite() { b.error } else { 0.0 };
+            for v in [b.value - e, b.value + e]
+                .into_iter()
+                .chain(b.points.iter().copied())
+            {
+                if v.is_finite() {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+        }
+        let pad = if hi > lo { 0.12 * (hi - lo) } else { 1.0 };
+        let (lo, hi) = (if lo < 0.0 { lo - pad } else { 0.0 }, hi + pad);
+        // Enough decimals for ticks about a tenth of the range apart.
+        let decimals = (1.0 - ((hi - lo) / 10.0).log10().floor()).clamp(0.0, 8.0) as usize;
+        {
+            let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+            root.fill(&WHITE).map_err(plot_error)?;
+            let n = self.bars.len();
+            let mut chart = ChartBuilder::on(&root)
+                .caption(self.title, (FAMILY, 22))
+                .margin(12)
+                .x_label_area_size(36)
+                .y_label_area_size(84)
+                .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), lo..hi)
+                .map_err(plot_error)?;
+            let labels: Vec<String> = self.bars.iter().map(|b| b.label.clone()).collect();
+            chart
+                .configure_mesh()
+                .disable_x_mesh()
+                .x_labels(n.max(1))
+                .x_label_formatter(&|x| {
+                    let i = x.round();
+                    if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
+                        labels[i as usize].clone()
+                    } else {
+                        String::new()
+                    }
+                })
+                .y_label_formatter(&|v| {
+                    if decimals > 4 {
+                        format!("{v:.1e}")
+                    } else {
+                        format!("{v:.decimals$}")
+                    }
+                })
+                .y_desc(self.y_label)
+                .label_style((FAMILY, 15))
+                .axis_desc_style((FAMILY, 16))
+                .draw()
+                .map_err(plot_error)?;
+            if lo < 0.0 {
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
+                        BLACK.stroke_width(1),
+                    )))
+                    .map_err(plot_error)?;
+            }
+            let fill = RGBColor(70, 110, 190);
+            for (i, b) in self.bars.iter().enumerate() {
+                let x = i as f64;
+                if b.value.is_finite() {
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(x - 0.3, 0.0), (x + 0.3, b.value)],
+                            fill.mix(0.8).filled(),
+                        )))
+                        .map_err(plot_error)?;
+                }
+                if b.value.is_finite() && b.error.is_finite() {
+                    let (lo, hi) = (b.value - b.error, b.value + b.error);
+                    let whisker = [
+                        vec![(x, lo), (x, hi)],
+                        vec![(x - 0.08, lo), (x + 0.08, lo)],
+                        vec![(x - 0.08, hi), (x + 0.08, hi)],
+                    ];
+                    chart
+                        .draw_series(
+                            whisker
+                                .into_iter()
+                                .map(|p| PathElement::new(p, BLACK.stroke_width(2))),
+                        )
+                        .map_err(plot_error)?;
+                }
+                chart
+                    .draw_series(
+                        b.points
+                            .iter()
+                            .filter(|v| v.is_finite())
+                            .map(|&v| Circle::new((x, v), 4, RGBColor(230, 120, 30).filled())),
+                    )
+                    .map_err(plot_error)?;
+            }
+            root.present().map_err(plot_error)?;
+        }
+        Ok(Raster {
+            width: w,
+            height: h,
+            rgb,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bars_are_drawn_to_their_values_with_text_around_them() {
+        let bars = [
+            Bar {
+                label: "row 1".into(),
+                value: 0.2,
+                error: 0.02,
+                points: vec![0.18, 0.22],
+            },
+            Bar {
+                label: "row 7".into(),
+                value: 0.1,
+                error: f64::NAN,
+                points: vec![],
+            },
+        ];
+        let r = BarChart {
+            title: "AbsRel",
+            y_label: "AbsRel",
+            bars: &bars,
+            size: (480, 320),
+        }
+        .render()
+        .expect("renders");
+        assert_eq!(r.rgb.len(), 480 * 320 * 3);
+        // The bar colour, counted per column: the first bar is about twice as tall.
+        let bar_px = |x0: u32, x1: u32| -> usize {
+            (x0..x1)
+                .map(|x| {
+                    (0..r.height)
+                        .filter(|&y| {
+                            let [red, g, b] = r.pixel(x, y);
+                            b > 150 && red < 150 && g < 160
+                        })
+                        .count()
+                })
+                .max()
+                .unwrap_or(0)
+        };
+        let (first, second) = (bar_px(0, 240), bar_px(240, 480));
+        assert!(first > 0 && second > 0, "{first} {second}");
+        let ratio = first as f64 / second as f64;
+        assert!((ratio - 2.0).abs() < 0.1, "bar heights {first} / {second}");
+        // Text (title, labels, ticks) puts dark pixels outside the plot area: the top band.
+        let dark_top = (0..480)
+            .flat_map(|x| (0..30).map(move |y| (x, y)))
+            .filter(|&(x, y)| r.pixel(x, y)[0] < 100)
+            .count();
+        assert!(dark_top > 20, "no title drawn ({dark_top} dark pixels)");
+    }
+}
