@@ -447,3 +447,97 @@ fn resume_falls_back_past_a_corrupt_checkpoint_and_refuses_positions_off_the_sch
         "{e}"
     );
 }
+
+/// Issue 12 item 4: in training mode the pose network's batch norm sees one frame pair of every
+/// sample at a time, as Monodepth2's `predict_poses` does (one forward of `[B, 6, H, W]` per
+/// source frame). The slot poses of a Monodepth2 batch equal that per-pair reference.
+#[test]
+fn train_mode_pose_of_each_slot_matches_a_per_pair_forward() {
+    use curriculum::{Curriculum, SampleContext, SequenceRoom, Source};
+    use data::{Dataset, DatasetConfig, FrameRequest};
+    use rand::SeedableRng;
+
+    let _serial = serial();
+    let mut cfg = tiny_config(1, 1);
+    cfg.method.sources = curriculum::config::SourcesName::Md2Skip1;
+    cfg.method.trimin = false;
+    cfg.method.incremental = false;
+    cfg.method.partial_incremental = false;
+    cfg.method.error_induced = false;
+    cfg.schedule.warmup_epochs = cfg.schedule.epochs;
+    let device = Device::flex().autodiff();
+    let dataset = Dataset::new(
+        &cfg.data.root,
+        &cfg.data.train_split,
+        DatasetConfig::train(cfg.data.width, cfg.data.height, 7),
+    )
+    .expect("dataset");
+    let curriculum = Curriculum::new(&cfg).expect("curriculum");
+    let epoch = curriculum.epoch_plan(0, 0.0);
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(3);
+    let (mut samples, mut plans) = (Vec::new(), Vec::new());
+    for index in [1, 5, 9] {
+        let avail = dataset.available_offsets(index);
+        let ctx = SampleContext {
+            baseline: dataset.baseline(index),
+            room: SequenceRoom {
+                backward: avail.max_backward().max(0) as usize,
+                forward: avail.max_forward().max(0) as usize,
+            },
+            stereo_available: avail.stereo,
+        };
+        let plan = curriculum
+            .plan_sample(&epoch, &ctx, &mut rng)
+            .expect("plan");
+        let (offsets, stereo) = plan.sources.frames_to_load();
+        samples.push(
+            dataset
+                .sample(index, &FrameRequest { offsets, stereo }, 0)
+                .expect("sample"),
+        );
+        plans.push(plan);
+    }
+    let (batch, images) = train::batch::collate(&samples, plans, 4, &device).expect("collate");
+    device.seed(11);
+    let pose_net = model::PoseNetConfig::new().with_base_width(8).init(&device);
+    let poses = train::pose::slot_poses(&pose_net, &batch, &images, &device).expect("poses");
+
+    for (offset, invert) in [(-1, true), (1, false)] {
+        let slot = batch.plans[0]
+            .sources
+            .sources
+            .iter()
+            .position(|s| *s == Source::Mono(offset))
+            .expect("a Monodepth2 slot");
+        // Monodepth2: the pair in temporal order, inverted for a frame before the target.
+        let (first, second) = if offset < 0 { (offset, 0) } else { (0, offset) };
+        let mut data = Vec::new();
+        for b in 0..samples.len() {
+            for o in [first, second] {
+                data.extend_from_slice(&images.get(b, o).expect("pose frame").data);
+            }
+        }
+        let (h, w) = (cfg.data.height, cfg.data.width);
+        let input = Tensor::<4>::from_data(
+            burn::tensor::TensorData::new(data, [samples.len(), 6, h, w]),
+            &device,
+        );
+        let (axisangle, translation) = pose_net.forward(input);
+        let want = losses::transformation_from_parameters(axisangle, translation, invert)
+            .expect("transform")
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("values");
+        let got = poses.reprojection[slot]
+            .clone()
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("values");
+        let worst = want
+            .iter()
+            .zip(&got)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "slot {offset:+}: max |Δ| {worst}");
+    }
+}
