@@ -3,6 +3,7 @@
 //! - `cargo xtask bench <forward|loss|train|eval> [--backends flex,ndarray,wgpu] [-- ARGS]`:
 //!   builds the CLI in release with the named backends compiled in and runs `cli bench`.
 //! - `cargo xtask eval-syns --weights W --data D [-- ARGS]`: `cli eval syns` in release.
+//! - `cargo xtask fuzz [--inputs N]`: the parser fuzzing with N inputs per reader, in release.
 //! - `cargo xtask fixtures`: reruns the PyTorch/numpy fixture scripts with the Python in
 //!   `$BASEBOOST_PYTHON` (default `python3`).
 
@@ -52,6 +53,12 @@ enum Task {
     },
     /// Regenerates the committed test fixtures (needs the Python reference environment).
     Fixtures,
+    /// Mutation-fuzzes every file reader (`tests/fuzz_parsers.rs`) in release.
+    Fuzz {
+        /// Generated inputs per reader (11 readers).
+        #[arg(long, default_value_t = 100_000)]
+        inputs: usize,
+    },
 }
 
 fn main() -> ExitCode {
@@ -141,6 +148,26 @@ fn run(x: Xtask) -> anyhow::Result<()> {
             ];
             args.extend(rest);
             cargo_cli(&backend_list(&backends)?.join(","), &args)
+        }
+        Task::Fuzz { inputs } => {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let status = Command::new(cargo)
+                .args([
+                    "test",
+                    "--release",
+                    "-p",
+                    "baseboost",
+                    "--test",
+                    "fuzz_parsers",
+                ])
+                .args(["--", "--nocapture"])
+                .env("BASEBOOST_FUZZ_INPUTS", inputs.to_string())
+                .status()
+                .context("running cargo")?;
+            if !status.success() {
+                bail!("the fuzz run failed ({status})");
+            }
+            Ok(())
         }
         Task::Fixtures => {
             let python = std::env::var("BASEBOOST_PYTHON").unwrap_or_else(|_| "python3".into());

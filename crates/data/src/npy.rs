@@ -111,10 +111,12 @@ pub fn read(path: &Path) -> Result<NpyArray> {
     }
     let shape_s = dict_value(header, "shape")
         .ok_or_else(|| DataError::format(path, "header has no 'shape'"))?;
-    let close = shape_s
-        .find(')')
+    let inner = shape_s
+        .strip_prefix('(')
+        .and_then(|s| s.split_once(')'))
+        .map(|(inner, _)| inner)
         .ok_or_else(|| DataError::format(path, "bad shape in header"))?;
-    let shape: Vec<usize> = shape_s[1..close]
+    let shape: Vec<usize> = inner
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
@@ -123,14 +125,17 @@ pub fn read(path: &Path) -> Result<NpyArray> {
                 .map_err(|_| DataError::format(path, format!("bad shape entry {s:?}")))
         })
         .collect::<Result<_>>()?;
-    let n: usize = shape.iter().product();
+    // Checked: a corrupt header must not overflow into a size that happens to match.
+    let needed = shape
+        .iter()
+        .try_fold(elem, |acc: usize, &d| acc.checked_mul(d))
+        .ok_or_else(|| DataError::format(path, format!("shape {shape:?} is too large")))?;
     let body = &bytes[hstart + hlen..];
-    if body.len() != n * elem {
+    if body.len() != needed {
         return Err(DataError::format(
             path,
             format!(
-                "shape {shape:?} needs {} data bytes, file has {}",
-                n * elem,
+                "shape {shape:?} needs {needed} data bytes, file has {}",
                 body.len()
             ),
         ));
@@ -152,6 +157,25 @@ pub fn read(path: &Path) -> Result<NpyArray> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Found by the parser fuzzing (`tests/fuzz_parsers.rs`): a shape whose product overflows
+    /// and a shape without its opening parenthesis panicked instead of being refused.
+    #[test]
+    fn corrupt_shapes_are_refused_with_the_file_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bad.npy");
+        for shape in ["(18446744073709551615, 3)", ")", "(4, 4"] {
+            let dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+            let mut bytes = MAGIC.to_vec();
+            bytes.extend_from_slice(&[1, 0]);
+            bytes.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+            bytes.extend_from_slice(dict.as_bytes());
+            bytes.extend_from_slice(&[0; 16]);
+            std::fs::write(&p, &bytes).unwrap();
+            let e = read(&p).expect_err(shape).to_string();
+            assert!(e.contains("bad.npy") && e.contains("shape"), "{shape}: {e}");
+        }
+    }
 
     #[test]
     fn round_trip() {
