@@ -614,3 +614,150 @@ batch_size = 2
     assert_eq!(mtime(weights), before);
     assert_eq!(stdout_again, stdout);
 }
+
+/// Every tensor of a safetensors file (parameters and BatchNorm buffers), by name.
+fn tensors(path: &Path) -> Vec<(String, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let st = safetensors::SafeTensors::deserialize(&bytes).expect("safetensors");
+    let mut out: Vec<(String, Vec<u8>)> = st
+        .tensors()
+        .into_iter()
+        .map(|(name, view)| (name, view.data().to_vec()))
+        .collect();
+    out.sort();
+    out
+}
+
+/// The loss and schedule fields of every step record (timings differ from run to run).
+fn step_records(run: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .expect("metrics")
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("json line"))
+        .filter(|v| v["kind"] == "step")
+        .map(|v| {
+            serde_json::json!({
+                "epoch": v["epoch"], "step": v["step"], "loss": v["loss"],
+                "loss_per_scale": v["loss_per_scale"], "lr": v["lr"], "tau": v["tau"],
+                "k_histogram": v["k_histogram"], "automask_share": v["automask_share"],
+            })
+        })
+        .collect()
+}
+
+/// Whether a checkpoint's temporary folder exists in `cps` (a write in progress, or torn).
+fn writing_checkpoint(cps: &Path) -> bool {
+    std::fs::read_dir(cps).is_ok_and(|mut d| {
+        d.any(|e| e.is_ok_and(|e| e.file_name().to_string_lossy().ends_with(".tmp")))
+    })
+}
+
+/// Issue 13: the real binary, killed with SIGKILL while it writes a checkpoint, then resumed,
+/// ends with the same networks (every parameter and BatchNorm buffer, bit for bit) and the same
+/// step log as a run that was never interrupted.
+#[test]
+fn a_run_killed_during_a_checkpoint_write_resumes_bit_for_bit() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let config = tiny_run_config(&dir, "killed", "resnet18");
+    let text = std::fs::read_to_string(&config).expect("config");
+    let text = text
+        .replace(
+            "epochs = 1\nwarmup_epochs = 1",
+            "epochs = 2\nwarmup_epochs = 1",
+        )
+        .replace("max_steps_per_epoch = 2", "max_steps_per_epoch = 4")
+        .replace("[run]\n", "[run]\ncheckpoint_every_steps = 1\n");
+    std::fs::write(&config, text).expect("config written");
+    let train = |out: &Path| -> Command {
+        let mut c = Command::new(CLI);
+        c.args([
+            "train",
+            "--config",
+            &s(config.clone()),
+            "--out",
+            &s(out.to_path_buf()),
+            "--quiet",
+        ]);
+        c
+    };
+    let whole = dir.join("killed_whole");
+    let _ = std::fs::remove_dir_all(&whole);
+    let st = train(&whole).output().expect("cli");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+
+    // Kill as soon as a checkpoint's temporary folder appears; a kill that lands after the
+    // rename is retried in a fresh folder, so the test ends with one torn write survived.
+    let mut torn = None;
+    for attempt in 0..20 {
+        let run = dir.join(format!("killed_{attempt}"));
+        let _ = std::fs::remove_dir_all(&run);
+        let mut child = train(&run)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("spawn");
+        let cps = run.join("checkpoints");
+        let started = std::time::Instant::now();
+        let mut killed = false;
+        while started.elapsed() < std::time::Duration::from_secs(120) {
+            let writing = writing_checkpoint(&cps);
+            // Past the first checkpoint, so the resume has one to fall back on.
+            if writing && cps.join("LATEST").exists() {
+                child.kill().expect("SIGKILL");
+                killed = true;
+                break;
+            }
+            if child.try_wait().expect("wait").is_some() {
+                break;
+            }
+        }
+        let status = child.wait().expect("wait");
+        let left = writing_checkpoint(&cps);
+        if killed && !status.success() && left {
+            println!("attempt {attempt}: killed during a checkpoint write");
+            torn = Some(run);
+            break;
+        }
+    }
+    let run = torn.expect("no kill landed during a checkpoint write in 20 attempts");
+    assert!(
+        !run.join("depth.safetensors").exists(),
+        "killed before the end"
+    );
+    let st = Command::new(CLI)
+        .args(["train", "--resume", &s(run.clone()), "--quiet"])
+        .output()
+        .expect("cli");
+    assert!(
+        st.status.success(),
+        "resume: {}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    for f in ["depth.safetensors", "pose.safetensors"] {
+        let (a, b) = (tensors(&run.join(f)), tensors(&whole.join(f)));
+        assert_eq!(a.len(), b.len(), "{f}: tensor count");
+        let differ: Vec<&String> = a
+            .iter()
+            .zip(&b)
+            .filter(|(x, y)| x != y)
+            .map(|(x, _)| &x.0)
+            .collect();
+        assert!(
+            differ.is_empty(),
+            "{f}: {} of {} tensors differ: {differ:?}",
+            differ.len(),
+            a.len()
+        );
+        assert!(
+            a.iter().any(|(n, _)| n.contains("running_var")),
+            "{f}: BatchNorm buffers compared"
+        );
+    }
+    assert_eq!(step_records(&run), step_records(&whole));
+    assert_eq!(step_records(&run).len(), 8);
+}
