@@ -761,3 +761,100 @@ fn a_run_killed_during_a_checkpoint_write_resumes_bit_for_bit() {
     assert_eq!(step_records(&run), step_records(&whole));
     assert_eq!(step_records(&run).len(), 8);
 }
+
+/// Issue 13 item 6: inputs of the wrong kind get a message that says what is wrong, each OS
+/// error once, and a bad image among `infer`'s inputs stops it before any output is written.
+#[test]
+fn wrong_inputs_get_clear_messages() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let kitti = s(dir.join("kitti"));
+    let split = s(dir.join("splits/synth/test_files.txt"));
+    let eval = |weights: &str, extra: &[&str]| {
+        let mut a = vec![
+            "eval",
+            "kitti",
+            "--weights",
+            weights,
+            "--data",
+            &kitti,
+            "--split-file",
+            &split,
+        ];
+        a.extend_from_slice(extra);
+        cli(&a)
+    };
+    let (ok, _, err) = eval(&format!("{WEIGHTS}/encoder.pth"), &[]);
+    assert!(
+        !ok && err.contains("a single .pth file") && err.contains("folder"),
+        "{err}"
+    );
+
+    let config = tiny_run_config(&dir, "messages", "resnet18");
+    let run = dir.join("messages_run");
+    let _ = std::fs::remove_dir_all(&run);
+    let (ok, _, err) = cli(&[
+        "train",
+        "--config",
+        &s(config),
+        "--out",
+        &s(run.clone()),
+        "--quiet",
+    ]);
+    assert!(ok, "train: {err}");
+    let bytes = std::fs::read(run.join("depth.bpk")).expect("depth.bpk");
+    let cut = dir.join("messages_cut");
+    std::fs::create_dir_all(&cut).expect("mkdir");
+    std::fs::copy(run.join("config.toml"), cut.join("config.toml")).expect("config");
+    // Cut inside the header (burn-store's raw "failed to fill whole buffer") and in the data.
+    for len in [1000, bytes.len() / 2] {
+        std::fs::write(cut.join("depth.bpk"), &bytes[..len]).expect("truncated copy");
+        let (ok, _, err) = eval(&s(cut.join("depth.bpk")), &[]);
+        assert!(
+            !ok && err.contains("depth.bpk") && err.contains("truncated"),
+            "{len}: {err}"
+        );
+        assert!(!err.contains("fill whole buffer"), "{err}");
+    }
+
+    let npz = dir.join("messages_gt.npz");
+    std::fs::write(&npz, b"PK\x03\x04 a numpy archive").expect("npz");
+    let (ok, _, err) = eval(WEIGHTS, &["--gt", &s(npz)]);
+    assert!(
+        !ok && err.contains("messages_gt.npz") && err.contains(".npz"),
+        "{err}"
+    );
+
+    let (ok, _, err) = eval(WEIGHTS, &["--gt", &s(dir.join("no_such_gt.safetensors"))]);
+    assert!(!ok && err.contains("no_such_gt.safetensors"), "{err}");
+    assert_eq!(
+        err.matches("os error 2").count(),
+        1,
+        "the OS error once: {err}"
+    );
+
+    let images = dir.join("messages_images");
+    let _ = std::fs::remove_dir_all(&images);
+    std::fs::create_dir_all(&images).expect("mkdir");
+    let frames = dir.join("kitti/2000_01_01/2000_01_01_drive_0001_sync/image_02/data");
+    for i in 0..5 {
+        let name = format!("{i:010}.png");
+        std::fs::copy(frames.join(&name), images.join(&name)).expect("frame");
+    }
+    std::fs::write(images.join("0000000005.png"), b"not a png").expect("bad image");
+    let out = dir.join("messages_infer");
+    let _ = std::fs::remove_dir_all(&out);
+    let (ok, _, err) = cli(&[
+        "infer",
+        "--weights",
+        WEIGHTS,
+        &s(images),
+        "--out",
+        &s(out.clone()),
+    ]);
+    assert!(
+        !ok && err.contains("0000000005.png") && err.contains("nothing was written"),
+        "{err}"
+    );
+    assert!(!out.exists(), "no output folder after a refused start");
+}

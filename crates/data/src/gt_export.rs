@@ -112,9 +112,21 @@ pub fn write_gt(path: &Path, split_file: &Path, gt: &GtDepths) -> Result<()> {
 /// Reads a file written by [`write_gt`].
 pub fn read_gt(path: &Path) -> Result<GtDepths> {
     let buf = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    let (_, meta) =
-        SafeTensors::read_metadata(&buf).map_err(|e| DataError::format(path, e.to_string()))?;
-    let st = SafeTensors::deserialize(&buf).map_err(|e| DataError::format(path, e.to_string()))?;
+    if buf.starts_with(b"PK\x03\x04") {
+        return Err(DataError::format(
+            path,
+            "a zip archive (numpy .npz?); the ground truth is read from the safetensors file \
+             that `cli export-gt` writes",
+        ));
+    }
+    let not_ours = |e: safetensors::SafeTensorError| {
+        DataError::format(
+            path,
+            format!("not a safetensors ground-truth file from `cli export-gt` ({e})"),
+        )
+    };
+    let (_, meta) = SafeTensors::read_metadata(&buf).map_err(not_ours)?;
+    let st = SafeTensors::deserialize(&buf).map_err(not_ours)?;
     let m = meta.metadata().clone().unwrap_or_default();
     if m.get("format").map(String::as_str) != Some(GT_FORMAT) {
         return Err(DataError::format(path, format!("not a {GT_FORMAT} file")));

@@ -192,9 +192,14 @@ fn read_pth(path: &Path) -> Result<PytorchReader> {
 }
 
 fn store_err(path: &Path, e: impl std::fmt::Display) -> WeightsError {
+    let mut message = e.to_string();
+    // burn-store reports a file that ends early as the raw I/O error.
+    if message.contains("failed to fill whole buffer") {
+        message = "the file ends early (truncated or corrupt)".into();
+    }
     WeightsError::Store {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        message,
     }
 }
 

@@ -233,6 +233,14 @@ fn layout(w: &WeightsArgs) -> anyhow::Result<WeightsLayout> {
     if p.is_dir() && p.join("encoder.pth").is_file() {
         return Ok(WeightsLayout::Md2(p.clone()));
     }
+    if p.is_file() && p.extension().is_some_and(|e| e == "pth") {
+        bail!(
+            "{}: a single .pth file; --weights takes the Monodepth2 / BaseBoostDepth folder that \
+             holds encoder.pth and depth.pth (pose_encoder.pth and pose.pth for pose), a run \
+             folder, or a depth .bpk",
+            p.display()
+        );
+    }
     let (dir, file) = if p.is_dir() {
         (p.clone(), None)
     } else {

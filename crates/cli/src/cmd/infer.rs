@@ -256,9 +256,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         })?;
     }
+    // Every input is decoded once before anything is written: a bad image found halfway
+    // would leave outputs behind that refuse the rerun.
+    let unreadable: Vec<String> = inputs
+        .iter()
+        .filter_map(|p| Rgb8::load(p).err().map(|e| format!("  {e}")))
+        .collect();
+    if !unreadable.is_empty() {
+        bail!(
+            "{} of {} inputs cannot be read (nothing was written):\n{}",
+            unreadable.len(),
+            inputs.len(),
+            unreadable.join("\n")
+        );
+    }
+    let pred = DepthPredictor::load(&args.weights)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let pred = DepthPredictor::load(&args.weights)?;
     let pb = indicatif::ProgressBar::new(inputs.len() as u64);
     for (chunk, outs) in inputs
         .chunks(args.batch_size)
