@@ -53,7 +53,7 @@ enum Task {
     },
     /// Regenerates the committed test fixtures (needs the Python reference environment).
     Fixtures,
-    /// Mutation-fuzzes every file reader (`tests/fuzz_parsers.rs`) in release.
+    /// Mutation-fuzzes every file reader (`tests/it/fuzz_parsers.rs`) in release.
     Fuzz {
         /// Generated inputs per reader (11 readers).
         #[arg(long, default_value_t = 100_000)]
@@ -152,15 +152,8 @@ fn run(x: Xtask) -> anyhow::Result<()> {
         Task::Fuzz { inputs } => {
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let status = Command::new(cargo)
-                .args([
-                    "test",
-                    "--release",
-                    "-p",
-                    "baseboost",
-                    "--test",
-                    "fuzz_parsers",
-                ])
-                .args(["--", "--nocapture"])
+                .args(["test", "--release", "-p", "baseboost", "--test", "it"])
+                .args(["--", "fuzz_parsers", "--nocapture"])
                 .env("BASEBOOST_FUZZ_INPUTS", inputs.to_string())
                 .status()
                 .context("running cargo")?;

@@ -158,7 +158,7 @@ pub fn read(path: &Path) -> Result<NpyArray> {
 mod tests {
     use super::*;
 
-    /// Found by the parser fuzzing (`tests/fuzz_parsers.rs`): a shape whose product overflows
+    /// Found by the parser fuzzing (`tests/it/fuzz_parsers.rs`): a shape whose product overflows
     /// and a shape without its opening parenthesis panicked instead of being refused.
     #[test]
     fn corrupt_shapes_are_refused_with_the_file_named() {

@@ -201,24 +201,25 @@ mod tests {
         .render()
         .expect("renders");
         assert_eq!(r.rgb.len(), 480 * 320 * 3);
-        // The bar colour, counted per column: the first bar is about twice as tall.
-        let bar_px = |x0: u32, x1: u32| -> usize {
-            (x0..x1)
-                .map(|x| {
-                    (0..r.height)
-                        .filter(|&y| {
-                            let [red, g, b] = r.pixel(x, y);
-                            b > 150 && red < 150 && g < 160
-                        })
-                        .count()
-                })
-                .max()
-                .unwrap_or(0)
-        };
-        let (first, second) = (bar_px(0, 240), bar_px(240, 480));
-        assert!(first > 0 && second > 0, "{first} {second}");
-        let ratio = first as f64 / second as f64;
-        assert!((ratio - 2.0).abs() < 0.1, "bar heights {first} / {second}");
+        // The bar colour, counted per column; runs of such columns are the bars, left to right,
+        // and the first is about twice as tall.
+        let column: Vec<usize> = (0..r.width)
+            .map(|x| {
+                (0..r.height)
+                    .filter(|&y| {
+                        let [red, g, b] = r.pixel(x, y);
+                        b > 150 && red < 150 && g < 160
+                    })
+                    .count()
+            })
+            .collect();
+        let mut heights = Vec::new();
+        for run in column.split(|&c| c < 10).filter(|run| !run.is_empty()) {
+            heights.push(*run.iter().max().unwrap_or(&0));
+        }
+        assert_eq!(heights.len(), 2, "bars found: {heights:?}");
+        let ratio = heights[0] as f64 / heights[1] as f64;
+        assert!((ratio - 2.0).abs() < 0.1, "bar heights {heights:?}");
         // Text (title, labels, ticks) puts dark pixels outside the plot area: the top band.
         let dark_top = (0..480)
             .flat_map(|x| (0..30).map(move |y| (x, y)))

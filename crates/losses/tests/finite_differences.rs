@@ -2,7 +2,8 @@
 //! `L = mean pe(inverse_warp(I_s, D, T(v, t), K, K⁻¹), I_t)`, with respect to the depth map and
 //! the six pose parameters (axis-angle `v`, translation `t`).
 //!
-//! Runs in float64 on flex (the device's default float type is set to f64 for this test binary),
+//! Runs in float64 on flex (the device's default float type is set to f64 for this test binary, which is
+//! why this file is a binary of its own and not a module of `tests/it`: the setting is per process),
 //! with central differences of step `1e-6`: at that step the piecewise-bilinear sampling is
 //! crossed by a kink with negligible probability, so autodiff and finite differences agree to
 //! `1e-5` relative (stated tolerance below).

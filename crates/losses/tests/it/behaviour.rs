@@ -2,7 +2,7 @@
 //! per-pixel minimum with validity masks and identity noise, error-induced poses, and typed errors
 //! for wrong shapes. Float tolerances are stated per assertion.
 
-mod common;
+use crate::common;
 
 use burn::prelude::*;
 use common::{Fixture, assert_close, values};
@@ -115,10 +115,14 @@ fn ssim_of_identical_images_is_zero_and_smoothness_of_constant_disparity_is_zero
         burn::tensor::Distribution::Uniform(0.0, 1.0),
         &dev,
     );
+    let worst = values(ssim(x.clone(), x.clone()).unwrap())
+        .iter()
+        .fold(0.0f32, |m, v| m.max(v.abs()));
+    // The target's statistics are summed in another order than x's, in f32: the ratio is 1 to
+    // about 20 ulps (1.2e-6 was seen once in 60 random draws), not exactly.
     assert!(
-        values(ssim(x.clone(), x.clone()).unwrap())
-            .iter()
-            .all(|v| v.abs() < 1e-6)
+        worst < 1e-5,
+        "SSIM dissimilarity of x with itself: {worst:e}"
     );
     let disp = Tensor::<4>::ones([1, 1, 6, 9], &dev) * 0.3;
     assert!(values(smooth_loss(disp, x).unwrap())[0].abs() < 1e-7);

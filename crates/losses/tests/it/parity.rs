@@ -3,7 +3,7 @@
 //! from `tests/fixtures/make_loss_fixtures.py` (float64 reference maths, stored as float32).
 //! Tolerance: `|got − want| ≤ 1e-4 · (1 + |want|)` everywhere.
 
-mod common;
+use crate::common;
 
 use burn::prelude::*;
 use common::{Fixture, PARITY_TOL, assert_close};

@@ -5,6 +5,8 @@
 //! kernels slowly).
 #![cfg(feature = "wgpu")]
 
+use crate::wgpu_device;
+
 use std::path::Path;
 
 use burn::prelude::*;
@@ -12,7 +14,7 @@ use burn::tensor::TensorData;
 
 #[test]
 fn depth_network_matches_pytorch_on_wgpu() {
-    let device = Device::wgpu(Default::default());
+    let device = wgpu_device::wgpu_device();
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/model");
     let bytes = std::fs::read(dir.join("md2_w8_io.safetensors")).expect("fixture");
     let st = safetensors::SafeTensors::deserialize(&bytes).expect("safetensors");

@@ -5,7 +5,7 @@
 //! Tolerance: |ours - torch| <= 1e-5 + 1e-4 * |torch|. flex runs the project's kernels, ndarray
 //! burn's own ops through the same functions.
 
-mod common;
+use crate::common;
 
 use burn::module::Param;
 use burn::nn::BatchNormConfig;

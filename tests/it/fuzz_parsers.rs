@@ -172,7 +172,7 @@ fn targets(world: &Path) -> Vec<Target> {
         data::gt_export::write_gt(&gt_file, &split, &gt).expect("gt written");
     }
     let config = world.join("default.toml");
-    std::fs::write(&config, include_str!("../configs/default.toml")).expect("config copy");
+    std::fs::write(&config, include_str!("../../configs/default.toml")).expect("config copy");
     vec![
         Target {
             name: "calib_cam_to_cam",

@@ -4,10 +4,12 @@
 //!
 //! Only built with `--features wgpu` (slow to build; lavapipe compiles kernels slowly, so the
 //! shapes are small and autotuning is minimal):
-//! `CUBECL_AUTOTUNE_LEVEL=minimal cargo test -p losses --features wgpu --test wgpu`.
+//! `CUBECL_AUTOTUNE_LEVEL=minimal cargo test -p losses --features wgpu wgpu`.
 #![cfg(feature = "wgpu")]
 
-mod common;
+use crate::wgpu_device;
+
+use crate::common;
 
 use burn::prelude::*;
 use common::{Fixture, PARITY_TOL, assert_close};
@@ -22,7 +24,7 @@ fn warp_ssim_and_upsample_match_torch_on_wgpu() {
         // SAFETY: this binary has a single test, and no thread reads the environment yet.
         unsafe { std::env::set_var("CUBECL_AUTOTUNE_LEVEL", "minimal") };
     }
-    let dev = Device::wgpu(Default::default()).autodiff();
+    let dev = wgpu_device::wgpu_device().autodiff();
     let host = Device::flex();
 
     let f = Fixture::load("warp.safetensors");

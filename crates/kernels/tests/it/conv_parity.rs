@@ -6,7 +6,7 @@
 //! flex runs the project's kernels; ndarray runs burn's own ops through the same function, which
 //! checks the fallback (including reflection padding by burn's `pad`).
 
-mod common;
+use crate::common;
 
 use burn::prelude::*;
 use common::Fixture;

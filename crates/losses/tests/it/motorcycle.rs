@@ -4,7 +4,7 @@
 //! `Z = f·B / (d + doffs)` and the stereo motion (translation `−B` along x) must reproduce the
 //! left image far better than the unwarped right image does.
 
-mod common;
+use crate::common;
 
 use burn::prelude::*;
 use common::Fixture;
