@@ -19,6 +19,19 @@ fn cli(args: &[&str]) -> (bool, String, String) {
     )
 }
 
+/// `cli train --config CONFIG --out RUN --quiet` into a fresh `RUN`.
+fn train_fresh(config: &Path, run: &Path) -> (bool, String, String) {
+    let _ = std::fs::remove_dir_all(run);
+    cli(&[
+        "train",
+        "--config",
+        config.to_str().expect("utf-8"),
+        "--out",
+        run.to_str().expect("utf-8"),
+        "--quiet",
+    ])
+}
+
 /// The tiny world, made once for all tests of this binary (they run in parallel).
 fn world() -> PathBuf {
     static WORLD: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
@@ -424,15 +437,7 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
         let name = format!("tiny_{backbone}");
         let config = tiny_run_config(&dir, &name, backbone);
         let run = dir.join(format!("run_{backbone}"));
-        let _ = std::fs::remove_dir_all(&run);
-        let (ok, stdout, err) = cli(&[
-            "train",
-            "--config",
-            &s(config),
-            "--out",
-            &s(run.clone()),
-            "--quiet",
-        ]);
+        let (ok, stdout, err) = train_fresh(&config, &run);
         assert!(ok, "{backbone}: train failed: {err}");
         assert!(stdout.contains("AbsRel"), "{stdout}");
         for f in ["depth.bpk", "pose.bpk", "results.json", "loss_curve.png"] {
@@ -792,15 +797,7 @@ fn wrong_inputs_get_clear_messages() {
 
     let config = tiny_run_config(&dir, "messages", "resnet18");
     let run = dir.join("messages_run");
-    let _ = std::fs::remove_dir_all(&run);
-    let (ok, _, err) = cli(&[
-        "train",
-        "--config",
-        &s(config),
-        "--out",
-        &s(run.clone()),
-        "--quiet",
-    ]);
+    let (ok, _, err) = train_fresh(&config, &run);
     assert!(ok, "train: {err}");
     let bytes = std::fs::read(run.join("depth.bpk")).expect("depth.bpk");
     let cut = dir.join("messages_cut");

@@ -2,28 +2,19 @@
 //! fixtures as `parity.rs`, tolerance `1e-4 · (1 + |want|)`. Also checks that disparity
 //! upsampling has a backward pass there (burn's bilinear `interpolate` has none on wgpu).
 //!
-//! Only built with `--features wgpu` (slow to build; lavapipe compiles kernels slowly, so the
-//! shapes are small and autotuning is minimal):
-//! `CUBECL_AUTOTUNE_LEVEL=minimal cargo test -p losses --features wgpu wgpu`.
+//! Only built with `--features wgpu`; lavapipe compiles kernels slowly, so the shapes are small:
+//! `cargo test -p losses --features wgpu wgpu`.
 #![cfg(feature = "wgpu")]
 
+use crate::common::{Fixture, PARITY_TOL, assert_close};
 use crate::wgpu_device;
-
-use crate::common;
-
 use burn::prelude::*;
-use common::{Fixture, PARITY_TOL, assert_close};
 use losses::{
     inverse_warp, photometric_error, ssim, transformation_from_parameters, upsample_bilinear,
 };
 
-/// One test function, so the environment is set before any other thread of this binary exists.
 #[test]
 fn warp_ssim_and_upsample_match_torch_on_wgpu() {
-    if std::env::var_os("CUBECL_AUTOTUNE_LEVEL").is_none() {
-        // SAFETY: this binary has a single test, and no thread reads the environment yet.
-        unsafe { std::env::set_var("CUBECL_AUTOTUNE_LEVEL", "minimal") };
-    }
     let dev = wgpu_device::wgpu_device().autodiff();
     let host = Device::flex();
 
