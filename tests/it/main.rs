@@ -1,4 +1,4 @@
-//! The integration tests of this crate, one binary (each file below links burn once).
+//! The cross-crate integration tests as one binary, so burn is linked once, not once per file.
 
 mod fuzz_parsers;
 mod synth_photometric;

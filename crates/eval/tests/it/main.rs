@@ -1,4 +1,5 @@
-//! The integration tests of this crate, one binary (each file below links burn once).
+//! The integration tests of this crate as one binary, so burn (and wgpu) is linked once,
+//! not once per file.
 
 mod ground_truth;
 mod parity;
