@@ -2,7 +2,7 @@
 """Groups a `perf` profile of a training step by kind of work (self time per symbol).
 
     perf record -e cpu-clock -F 499 -o step.data -- \\
-        target/release/cli bench train --only "MD2 mono step, 1x3x192x640" --reps 5 --warmup 2
+        target/release/baseboost bench train --only "MD2 mono step, 1x3x192x640" --reps 5 --warmup 2
     BASEBOOST_KERNELS=burn perf record ... -o step_burn.data -- (the same command)
     python3 benches/profile_summary.py step_burn.data step.data
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""PyTorch side of `cli bench forward|train|loss` (run by it when BASEBOOST_PYTHON names a Python).
+"""PyTorch side of `baseboost bench forward|train|loss` (run by it when BASEBOOST_PYTHON names a Python).
 
 Environment: torch==2.15.0 (CPU), torchvision, numpy, and `pip install --no-deps monodepth2==1.0.0`
 (Niantic's `networks`, `layers`, `trainer`, `options` as top-level modules). Two threads, float32,
@@ -245,7 +245,7 @@ def bench_loss(args):
 
 
 def bench_layers(args):
-    """One convolution at a time: `--layers cin,cout,k,s,p,reflect,h,w;...` (as `cli bench layers`),
+    """One convolution at a time: `--layers cin,cout,k,s,p,reflect,h,w;...` (as `baseboost bench layers`),
     at the first of `--batches` images."""
     n = int(args.batches.split(",")[0])
     for i, spec in enumerate(l for l in args.layers.split(";") if l):

@@ -8,3 +8,4 @@ pub use data;
 pub use eval;
 pub use losses;
 pub use model;
+pub use train;

@@ -1,9 +1,10 @@
 //! Mutation fuzzing of every text and binary reader the project has (calibration, split, poses,
-//! npy, safetensors ground truth, velodyne, improved-GT PNG, SYNS split, training config): each
-//! reader gets valid files from a tiny synthetic world, mutated (bit flips, cuts, repeats,
-//! random bytes, numbers swapped for NaN / inf / 0 / -1 / huge values, length fields set to
-//! extremes), written to disk and read back through the real entry point. None may panic, and
-//! every error must name the file it is about.
+//! npy, npz with pickled object arrays, safetensors ground truth, velodyne, improved-GT PNG, SYNS
+//! split, training config): each reader gets valid files from a tiny synthetic world (the npz
+//! from a numpy-made fixture), mutated (bit flips, cuts, repeats, random bytes, numbers swapped
+//! for NaN / inf / 0 / -1 / huge values, length fields set to extremes), written to disk and
+//! read back through the real entry point. None may panic, and every error must name the file it
+//! is about.
 //!
 //! `cargo test` runs `DEFAULT_INPUTS` inputs per reader; `BASEBOOST_FUZZ_INPUTS=N` sets N per
 //! reader (`cargo xtask fuzz` runs the benchmark-sized run in release). A failing input is kept
@@ -225,6 +226,16 @@ fn targets(world: &Path) -> Vec<Target> {
             read: |p| data::npy::read(p).map(drop).map_err(|e| e.to_string()),
         },
         Target {
+            // Stored (not deflated) object arrays of every pickle protocol, made by numpy: the
+            // mutations reach the pickle reader (the zip CRC is checked after it has read).
+            name: "npz_pickle",
+            seed_file: PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/tests/fixtures/npz/pickle_protocols.npz"
+            )),
+            read: |p| data::npy::read_npz(p).map(drop).map_err(|e| e.to_string()),
+        },
+        Target {
             name: "gt_safetensors",
             seed_file: gt_file,
             read: |p| {
@@ -264,7 +275,7 @@ fn targets(world: &Path) -> Vec<Target> {
             name: "train_config",
             seed_file: config,
             read: |p| {
-                curriculum::TrainConfig::load(p)
+                train::TrainConfig::load(p)
                     .and_then(|c| c.validate().map(|()| c))
                     .map(drop)
                     .map_err(|e| e.to_string())

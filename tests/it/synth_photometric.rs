@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 
 use burn::prelude::*;
-use data::geometry::{Mat4, mul, rigid_inverse};
+use data::geometry::{Mat4, rigid_inverse, to_f32};
 use data::kitti_raw::{ImageExt, KittiRaw};
 use data::poses::read_poses;
 use data::synth::{Drive, SynthConfig, ensure_dataset, rig};
@@ -33,7 +33,7 @@ fn tensor(img: &data::Image, dev: &Device) -> Tensor<4> {
 }
 
 fn mat(m: &Mat4, dev: &Device) -> Tensor<3> {
-    let v: Vec<f32> = m.iter().flatten().map(|&x| x as f32).collect();
+    let v: Vec<f32> = to_f32(m).iter().flatten().copied().collect();
     Tensor::<3>::from_data(TensorData::new(v, [1, 4, 4]), dev)
 }
 
@@ -68,7 +68,7 @@ fn valid_mask(
             }
             let p = [(x as f64 - cx) / fx * d, (y as f64 - cy) / fy * d, d];
             let q: Vec<f64> = (0..3)
-                .map(|i| t[i][0] * p[0] + t[i][1] * p[1] + t[i][2] * p[2] + t[i][3])
+                .map(|i| t[(i, 0)] * p[0] + t[(i, 1)] * p[1] + t[(i, 2)] * p[2] + t[(i, 3)])
                 .collect();
             if q[2] <= 0.1 {
                 continue;
@@ -124,7 +124,7 @@ fn gt_depth_and_pose_warp_photometrically_consistent() {
     let kitti = KittiRaw::new(&kitti_root, ImageExt::Png);
     let folder = &manifest.drives[drive_idx].folder;
     let poses = read_poses(&kitti_root.join(folder).join("poses.txt")).unwrap();
-    let cam_pose = |frame: usize, cam: usize| mul(&poses[frame], &rig::camera_to_rig(cam));
+    let cam_pose = |frame: usize, cam: usize| poses[frame] * rig::camera_to_rig(cam);
 
     // A left-camera sample in the middle of the drive, with a moving camera.
     let index = ds
@@ -152,11 +152,8 @@ fn gt_depth_and_pose_warp_photometrically_consistent() {
     let target = tensor(&sample.frame(FrameId::Offset(0)).unwrap().color[0], &dev);
     let dyn_t = drive.render(t, 2).dynamic;
     // MD2's stereo T (0.1 units) is the metric rig baseline scaled by 0.1 / 0.54.
-    let stereo_metric = mul(
-        &rigid_inverse(&rig::camera_to_rig(3)),
-        &rig::camera_to_rig(2),
-    );
-    assert!((f64::from(sample.stereo_t[0][3]) - stereo_metric[0][3] * 0.1 / 0.54).abs() < 1e-6);
+    let stereo_metric = rigid_inverse(&rig::camera_to_rig(3)) * rig::camera_to_rig(2);
+    assert!((f64::from(sample.stereo_t[0][3]) - stereo_metric[(0, 3)] * 0.1 / 0.54).abs() < 1e-6);
 
     for (id, frame, cam) in [
         (FrameId::Offset(-1), t - 1, 2),
@@ -165,7 +162,7 @@ fn gt_depth_and_pose_warp_photometrically_consistent() {
     ] {
         let source = tensor(&sample.frame(id).unwrap().color[0], &dev);
         // Target camera -> source camera.
-        let t_true = mul(&rigid_inverse(&cam_pose(frame, cam)), &cam_pose(t, 2));
+        let t_true = rigid_inverse(&cam_pose(frame, cam)) * cam_pose(t, 2);
         let side = if cam == 3 { Side::Right } else { Side::Left };
         let src_depth =
             read_depth_png(&kitti.improved_gt_path(folder, frame as u32, side)).unwrap();
@@ -185,10 +182,10 @@ fn gt_depth_and_pose_warp_photometrically_consistent() {
         let good = warp(&t_true);
         // Wrong poses: 0.5 m too far forward; 2 degrees of extra yaw.
         let mut fwd = t_true;
-        fwd[2][3] -= 0.5;
+        fwd[(2, 3)] -= 0.5;
         let yaw = data::geometry::from_rt(&data::geometry::rot_y(2f64.to_radians()), [0.0; 3]);
         let bad_fwd = warp(&fwd);
-        let bad_yaw = warp(&mul(&yaw, &t_true));
+        let bad_yaw = warp(&(yaw * t_true));
         println!("{id:?}: true pose {good:.4}, +0.5 m {bad_fwd:.4}, +2 deg yaw {bad_yaw:.4}");
         assert!(
             good < GOOD_POSE_MAX_ERROR,

@@ -1,8 +1,10 @@
 //! `cargo xtask`: project automation that drives `cargo` itself (matklad's xtask convention).
 //!
-//! - `cargo xtask bench <forward|loss|train|eval> [--backends flex,ndarray,wgpu] [-- ARGS]`:
-//!   builds the CLI in release with the named backends compiled in and runs `cli bench`.
-//! - `cargo xtask eval-syns --weights W --data D [-- ARGS]`: `cli eval syns` in release.
+//! - `cargo xtask bench <forward|loss|train|eval|layers> [--backends flex,ndarray,wgpu] [-- ARGS]`:
+//!   builds the CLI in release with the named backends compiled in and runs `baseboost bench`.
+//! - `cargo xtask eval-syns --weights W --data D [-- ARGS]`: `baseboost eval syns` in release.
+//!
+//! Every enumerated argument is a clap `ValueEnum`, so a typo is refused before cargo builds.
 //! - `cargo xtask fuzz [--inputs N]`: the parser fuzzing with N inputs per reader, in release.
 //! - `cargo xtask fixtures`: reruns the PyTorch/numpy fixture scripts with the Python in
 //!   `$BASEBOOST_PYTHON` (default `python3`).
@@ -11,7 +13,7 @@ use std::path::PathBuf;
 use std::process::{Command, ExitCode};
 
 use anyhow::{Context, bail};
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 
 #[derive(Parser, Debug)]
 #[command(name = "xtask", about = "BaseBoost project automation")]
@@ -24,19 +26,20 @@ struct Xtask {
 enum Task {
     /// Benchmarks in release on each compiled backend.
     Bench {
-        /// forward | loss | train | eval
-        what: String,
+        /// What to measure (`baseboost bench <what>`).
+        #[arg(value_enum)]
+        what: What,
         /// Backends to compile in and measure (comma separated). wgpu adds a long first build.
-        #[arg(long, default_value = "flex")]
-        backends: String,
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "flex")]
+        backends: Vec<Backend>,
         /// Depth backbone of `forward`: resnet18 or monovit.
-        #[arg(long)]
-        backbone: Option<String>,
-        /// Extra arguments for `cli bench <what>`, e.g. `--reps 3`.
+        #[arg(long, value_enum)]
+        backbone: Option<Backbone>,
+        /// Extra arguments for `baseboost bench <what>`, e.g. `--reps 3`.
         #[arg(last = true)]
         rest: Vec<String>,
     },
-    /// SYNS evaluation of a trained model (`cli eval syns`), in release.
+    /// SYNS evaluation of a trained model (`baseboost eval syns`), in release.
     EvalSyns {
         /// Weights: a Monodepth2/BaseBoostDepth folder or a BaseBoost run/checkpoint.
         #[arg(long)]
@@ -45,9 +48,9 @@ enum Task {
         #[arg(long)]
         data: PathBuf,
         /// Backends to compile in (the same list as a bench build reuses its binary).
-        #[arg(long, default_value = "flex")]
-        backends: String,
-        /// Extra arguments for `cli eval syns`.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "flex")]
+        backends: Vec<Backend>,
+        /// Extra arguments for `baseboost eval syns`.
         #[arg(last = true)]
         rest: Vec<String>,
     },
@@ -59,6 +62,48 @@ enum Task {
         #[arg(long, default_value_t = 100_000)]
         inputs: usize,
     },
+}
+
+/// `baseboost bench <what>`: the same names as the CLI's own `What`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum What {
+    /// Depth network forward and forward + backward.
+    Forward,
+    /// The full loss of one target.
+    Loss,
+    /// One training step.
+    Train,
+    /// SYNS metrics of one image.
+    Eval,
+    /// Each convolution of the depth network alone.
+    Layers,
+}
+
+/// A backend to compile into the CLI (a cargo feature of the same name) and measure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Backend {
+    /// burn-flex on the CPU.
+    Flex,
+    /// burn-ndarray on the CPU.
+    Ndarray,
+    /// burn-wgpu.
+    Wgpu,
+}
+
+/// The depth backbone of `bench forward`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Backbone {
+    /// Monodepth2's ResNet-18.
+    Resnet18,
+    /// MonoViT.
+    Monovit,
+}
+
+/// The name clap parsed, passed on unchanged to cargo and the CLI.
+fn name(v: impl ValueEnum) -> String {
+    v.to_possible_value()
+        .map(|p| p.get_name().to_string())
+        .unwrap_or_default()
 }
 
 fn main() -> ExitCode {
@@ -87,28 +132,18 @@ fn cargo_cli(features: &str, args: &[String]) -> anyhow::Result<()> {
     .args(args);
     let status = cmd.status().context("running cargo")?;
     if !status.success() {
-        bail!("`cli {}` failed with {status}", args.join(" "));
+        bail!("`baseboost {}` failed with {status}", args.join(" "));
     }
     Ok(())
 }
 
-/// The comma-separated backend list, checked.
-fn backend_list(s: &str) -> anyhow::Result<Vec<String>> {
-    let list: Vec<String> = s
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(String::from)
-        .collect();
-    for b in &list {
-        if !["flex", "ndarray", "wgpu"].contains(&b.as_str()) {
-            bail!("unknown backend `{b}` (expected flex, ndarray or wgpu)");
-        }
-    }
-    if list.is_empty() {
-        bail!("no backend named");
-    }
-    Ok(list)
+/// The cargo features of `backends` (comma separated); clap has refused an empty list.
+fn features(backends: &[Backend]) -> String {
+    backends
+        .iter()
+        .map(|&b| name(b))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 fn run(x: Xtask) -> anyhow::Result<()> {
@@ -119,18 +154,17 @@ fn run(x: Xtask) -> anyhow::Result<()> {
             backbone,
             rest,
         } => {
-            let list = backend_list(&backends)?;
-            let mut args = vec!["bench".to_string(), what];
-            for b in &list {
+            let mut args = vec!["bench".to_string(), name(what)];
+            for &b in &backends {
                 args.push("--backend".into());
-                args.push(b.clone());
+                args.push(name(b));
             }
             if let Some(bb) = backbone {
                 args.push("--backbone".into());
-                args.push(bb);
+                args.push(name(bb));
             }
             args.extend(rest);
-            cargo_cli(&list.join(","), &args)
+            cargo_cli(&features(&backends), &args)
         }
         Task::EvalSyns {
             weights,
@@ -147,7 +181,7 @@ fn run(x: Xtask) -> anyhow::Result<()> {
                 data.display().to_string(),
             ];
             args.extend(rest);
-            cargo_cli(&backend_list(&backends)?.join(","), &args)
+            cargo_cli(&features(&backends), &args)
         }
         Task::Fuzz { inputs } => {
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());

@@ -1,10 +1,18 @@
-//! `cli`: the BaseBoost command line.
+//! `baseboost`: the BaseBoost command line (package `cli`).
 //!
 //! Every subcommand lives in its own module under `cmd/`; this file only parses and dispatches.
+//! The modules beside `cmd/` hold what several commands share.
 
 mod backend;
 mod cmd;
+mod colormap;
+mod depth_eval;
 mod output;
+mod predictor;
+mod progress;
+mod report;
+mod run_setup;
+mod weights_layout;
 
 use std::process::ExitCode;
 
@@ -12,8 +20,14 @@ use clap::{Parser, Subcommand};
 
 /// BaseBoost: self-supervised monocular depth with wider baselines (BaseBoostDepth), on burn.
 #[derive(Parser, Debug)]
-#[command(name = "cli", version, about)]
+#[command(name = "baseboost", version, about)]
 struct Cli {
+    /// More log output: `-v` debug, `-vv` trace (`RUST_LOG`, when set, decides instead).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count, conflicts_with = "quiet")]
+    verbose: u8,
+    /// Only warnings and errors, and no progress bars.
+    #[arg(short, long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -28,6 +42,8 @@ enum Command {
     Synth(cmd::synth::Args),
     /// Export the ground-truth depth of a test split to one safetensors file.
     ExportGt(cmd::export_gt::Args),
+    /// Write a run's networks as a Monodepth2 weights folder (.pth and/or safetensors).
+    Export(cmd::export::Args),
     /// Evaluate depth or pose networks: KITTI Eigen, SYNS, odometry ATE.
     Eval(cmd::eval::Args),
     /// Depth of your own images: colour disparity PNG, depth .npy, optional PLY.
@@ -38,17 +54,27 @@ enum Command {
     Train(cmd::train::Args),
     /// Paired Table 1 ablation on the synthetic world: shared warm-ups, rows resumed from them.
     Ablation(cmd::ablation::Args),
+    /// An HTML page of a training run: scores, curves, curriculum, predictions per epoch.
+    Report(cmd::report::Args),
 }
 
 fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let level = match (cli.quiet, cli.verbose) {
+        (true, _) => "warn",
+        (false, 0) => "info",
+        (false, 1) => "debug",
+        (false, _) => "trace",
+    };
+    progress::set_quiet(cli.quiet);
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level)),
         )
-        .with_writer(std::io::stderr)
+        .with_writer(progress::log_writer)
         .init();
-    match run(Cli::parse()) {
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("error: {}", describe(&err));
@@ -83,7 +109,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Ablation(args) => cmd::ablation::run(args),
         Command::Synth(args) => cmd::synth::run(args),
         Command::ExportGt(args) => cmd::export_gt::run(args),
+        Command::Export(args) => cmd::export::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Infer(args) => cmd::infer::run(args),
+        Command::Report(args) => cmd::report::run(args),
     }
 }

@@ -1,10 +1,11 @@
-//! End-to-end check of `cli eval kitti|syns|pose` and `cli infer` on a tiny synthetic world with
-//! the width-8 Monodepth2 fixture weights (random weights: the numbers only need to be finite).
+//! End-to-end check of `baseboost eval kitti|syns|pose` and `baseboost infer` on a tiny synthetic
+//! world with the width-8 Monodepth2 fixture weights (random weights: the numbers only need to be
+//! finite).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const CLI: &str = env!("CARGO_BIN_EXE_cli");
+const CLI: &str = env!("CARGO_BIN_EXE_baseboost");
 const WEIGHTS: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../../tests/fixtures/model/md2_w8"
@@ -19,7 +20,7 @@ fn cli(args: &[&str]) -> (bool, String, String) {
     )
 }
 
-/// `cli train --config CONFIG --out RUN --quiet` into a fresh `RUN`.
+/// `baseboost train --config CONFIG --out RUN --quiet` into a fresh `RUN`.
 fn train_fresh(config: &Path, run: &Path) -> (bool, String, String) {
     let _ = std::fs::remove_dir_all(run);
     cli(&[
@@ -91,7 +92,7 @@ fn eval_and_infer_run_on_the_synthetic_world() {
     let split = s(dir.join("splits/synth/test_files.txt"));
     let json = s(dir.join("kitti_report.json"));
     let _ = std::fs::remove_file(&json);
-    // `cli eval kitti` on the world's test split, with `extra` flags.
+    // `baseboost eval kitti` on the world's test split, with `extra` flags.
     let eval_kitti = |extra: &[&str]| {
         let mut a = vec![
             "eval",
@@ -174,7 +175,7 @@ fn eval_and_infer_run_on_the_synthetic_world() {
         .filter(|p| p.extension().is_some_and(|e| e == "npy"))
     {
         let mut bytes = std::fs::read(&f).expect("npy");
-        let (from, to) = (b"(376, 1242)", b"(1242, 376)");
+        let (from, to) = (b"(376, 1242", b"(1242, 376");
         let at = bytes[..128]
             .windows(from.len())
             .position(|w| w == from)
@@ -291,6 +292,81 @@ fn eval_and_infer_run_on_the_synthetic_world() {
     assert!(!ok && err.contains("/no/such/image.png"), "{err}");
 }
 
+/// `eval kitti --gt` reads a NumPy `gt_depths.npz` (here the plain N x H x W layout numpy
+/// writes for maps of one size, made from `export-gt`'s file; Monodepth2's object-array layout
+/// is checked against numpy-made files in the data crate) and scores exactly as the computed
+/// ground truth and the safetensors file do; a map count other than the split's is refused.
+#[test]
+fn eval_kitti_reads_numpy_ground_truth() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let kitti = s(dir.join("kitti"));
+    let split = dir.join("splits/synth/test_files.txt");
+    let eval = |extra: &[&str]| {
+        let mut a = vec![
+            "eval",
+            "kitti",
+            "--weights",
+            WEIGHTS,
+            "--data",
+            &kitti,
+            "--split-file",
+            split.to_str().expect("utf-8"),
+            "--split",
+            "eigen",
+        ];
+        a.extend_from_slice(extra);
+        cli(&a)
+    };
+    let st = dir.join("npz_test_gt.safetensors");
+    let (ok, _, err) = cli(&[
+        "export-gt",
+        "--data",
+        &kitti,
+        "--split",
+        &s(split.clone()),
+        "--gt",
+        "velodyne",
+        "--out",
+        &s(st.clone()),
+        "--overwrite",
+    ]);
+    assert!(ok, "export-gt: {err}");
+    let gt = data::gt_export::read_gt(&st).expect("exported ground truth");
+    let (h, w) = (gt.depths[0].height, gt.depths[0].width);
+    assert!(gt.depths.iter().all(|d| (d.height, d.width) == (h, w)));
+    let stacked: Vec<f32> = gt.depths.iter().flat_map(|d| d.data.clone()).collect();
+    let n = gt.depths.len();
+    let npz = dir.join("npz_test_gt_depths.npz");
+    data::npy::write_npz_f32(&npz, &[("data", &[n, h, w], &stacked)]).expect("npz");
+
+    let (ok, computed, err) = eval(&[]);
+    assert!(ok, "computed ground truth: {err}");
+    let want = first_row_numbers(&computed);
+    for file in [&st, &npz] {
+        let (ok, out, err) = eval(&["--gt", &s(file.clone())]);
+        assert!(ok, "--gt {}: {err}", file.display());
+        assert_eq!(
+            first_row_numbers(&out),
+            want,
+            "--gt {}:\n{out}",
+            file.display()
+        );
+    }
+
+    let short = dir.join("npz_test_short.npz");
+    let m = n - 1;
+    data::npy::write_npz_f32(&short, &[("data", &[m, h, w], &stacked[..m * h * w])]).expect("npz");
+    let (ok, _, err) = eval(&["--gt", &s(short)]);
+    assert!(
+        !ok && err.contains("npz_test_short.npz")
+            && err.contains("test_files.txt")
+            && err.contains(&format!("{m} depth maps"))
+            && err.contains(&format!("lists {n} images")),
+        "{err}"
+    );
+}
+
 /// A two-step training config on the test world (ResNet width 8, or MonoViT's reduced preset).
 fn tiny_run_config(dir: &Path, name: &str, backbone: &str) -> PathBuf {
     let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
@@ -332,7 +408,7 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
     let kitti = s(dir.join("kitti"));
     let test_split = s(dir.join("splits/synth/test_files.txt"));
 
-    // `cli baselines`: one non-negative b per split line, in a new five-column file.
+    // `baseboost baselines`: one non-negative b per split line, in a new five-column file.
     let train_split = dir.join("splits/synth/train_files.txt");
     let out = dir.join("generated_baselines.txt");
     let _ = std::fs::remove_file(&out);
@@ -388,13 +464,17 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
     assert!(ok, "eval kitti --report failed: {err}");
     let html = std::fs::read_to_string(report.join("index.html")).expect("index.html");
     assert!(
-        html.contains("<table>") && html.contains("Abs Rel"),
+        html.contains("<caption>KITTI eigen") && html.contains("<th>Abs Rel</th>"),
         "{html}"
     );
-    assert!(
-        report.join("img_003.png").is_file(),
-        "input | prediction | GT row"
-    );
+    // Each example row: input, prediction, GT and error at the input's size (320x96), and the
+    // colour bar once.
+    let input = image::open(report.join("img_001.png")).expect("input PNG");
+    let pred = image::open(report.join("img_002.png")).expect("prediction PNG");
+    assert_eq!((input.width(), input.height()), (320, 96));
+    assert_eq!((pred.width(), pred.height()), (320, 96));
+    assert!(html.contains("AbsRel |pred − gt| / gt") && html.contains("class=\"bar\""));
+    assert!(html.contains(" m</span>"), "depth labels on the colour bar");
     let plot = dir.join("pose_plot.png");
     let pose_report = dir.join("report_pose");
     let _ = std::fs::remove_file(&plot);
@@ -415,7 +495,8 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
     ]);
     assert!(ok, "eval pose --plot failed: {err}");
     let png = image::open(&plot).expect("plot is a PNG");
-    assert_eq!((png.width(), png.height()), (640, 360));
+    // Three panels: ATE against separation, the trajectory, ATE along the sequence.
+    assert_eq!((png.width(), png.height()), (1560, 520));
     assert!(pose_report.join("index.html").is_file());
 
     // Our own run folders (burnpack + config.toml), ResNet-18 and MonoViT, through the same
@@ -440,9 +521,32 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
         let (ok, stdout, err) = train_fresh(&config, &run);
         assert!(ok, "{backbone}: train failed: {err}");
         assert!(stdout.contains("AbsRel"), "{stdout}");
-        for f in ["depth.bpk", "pose.bpk", "results.json", "loss_curve.png"] {
+        for f in [
+            "depth.bpk",
+            "pose.bpk",
+            "results.json",
+            "loss_curve.png",
+            "curriculum.png",
+        ] {
             assert!(run.join(f).is_file(), "{backbone}: {f} missing");
         }
+        // `baseboost report RUN`: tables, figures and the epoch checkpoint's predictions.
+        let (ok, _, err) = cli(&["report", &s(run.clone())]);
+        assert!(ok, "{backbone}: report failed: {err}");
+        let html = std::fs::read_to_string(run.join("report").join("index.html")).expect("page");
+        for needle in [
+            "Validation after each epoch",
+            "Training curves",
+            "Curriculum",
+            "epoch 0: ",
+        ] {
+            assert!(
+                html.contains(needle),
+                "{backbone}: {needle} missing in the run report"
+            );
+        }
+        let (ok, _, err) = cli(&["report", &s(run.clone())]);
+        assert!(!ok && err.contains("not overwriting"), "{err}");
         let (ok, out, err) = cli(&[
             "eval",
             "kitti",
@@ -477,7 +581,7 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
     }
 }
 
-/// `cli ablation` on the tiny world: two seeds, rows 1 and 7, one warm-up and one boosting
+/// `baseboost ablation` on the tiny world: two seeds, rows 1 and 7, one warm-up and one boosting
 /// epoch of two steps; every row starts from its seed's warm-up checkpoint, and `--resume`
 /// reuses the finished rows instead of training them again.
 #[test]

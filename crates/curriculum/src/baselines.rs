@@ -7,7 +7,7 @@
 //! BaseBoostDepth ships `b` as a fifth column of the training split:
 //! `<date>/<drive> <frame> <l|r> kt <b>` (39,810 lines for eigen_zhou). The official code never released
 //! the step that makes it; [`baseline_pairs`] + [`Baselines::from_translations`] are that step as pure
-//! logic (the `cli baselines` command runs the pose net on the planned pairs).
+//! logic (the `baseboost baselines` command runs the pose net on the planned pairs).
 
 use std::collections::HashMap;
 use std::fmt;

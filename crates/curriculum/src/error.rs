@@ -93,34 +93,10 @@ pub enum CurriculumError {
         /// Consecutive frames that exist after the target.
         forward: usize,
     },
-    /// A config file is not valid TOML or does not match the schema.
-    #[error("{path}: {source}")]
-    ConfigParse {
-        /// The config file.
-        path: PathBuf,
-        /// The TOML error (it carries line and column).
-        #[source]
-        source: Box<toml::de::Error>,
-    },
-    /// A config could not be serialised to TOML.
-    #[error("config `{name}` cannot be written as TOML: {source}")]
-    ConfigWrite {
-        /// The config's name.
-        name: String,
-        /// The TOML error.
-        #[source]
-        source: toml::ser::Error,
-    },
-    /// A config value violates a rule.
-    #[error("{origin}: `{field}` {problem}")]
-    ConfigInvalid {
-        /// The config file, or `<in-memory config>`.
-        origin: String,
-        /// The offending field, as `section.key`.
-        field: &'static str,
-        /// What is wrong.
-        problem: String,
-    },
+    /// The method's settings contradict each other (the trainer's config validation names the
+    /// field; this is the method's own check).
+    #[error("curriculum settings: {0}")]
+    Settings(String),
 }
 
 /// The crate's result type.

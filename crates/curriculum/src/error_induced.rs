@@ -1,4 +1,4 @@
-//! Error-induced reconstructions (paper §3.5, Eq. "optim"; docs/reference.md §1.5; §7 decision 3): when they are
+//! Error-induced reconstructions (paper §3.5, Eq. "optim"; docs/reference.md §1.5; docs/decisions.md D3): when they are
 //! used and for which sources. The warp itself is `losses`' job; the pose is planned in
 //! [`crate::incremental_pose`] (`P̄ = (R | t/α)`, detached, from the full incremental chain).
 //!

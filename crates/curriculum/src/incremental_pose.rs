@@ -1,4 +1,4 @@
-//! Incremental and partial incremental pose (paper §3.4, Eq. "coirrect"; docs/reference.md §1.5; §7 decision 1),
+//! Incremental and partial incremental pose (paper §3.4, Eq. "coirrect"; docs/reference.md §1.5; docs/decisions.md D1),
 //! as a *plan*: which pose-net pairs to evaluate for a target and how to compose them.
 //!
 //! Conventions (Monodepth2): `T(a→b)` is a 4×4 matrix taking points from camera `a` to camera `b`
@@ -8,7 +8,7 @@
 //! which is the exact inverse).
 //!
 //! - **Direct**: `T(0→j)` from the pair `(0, j)` (or `(j, 0)` inverted for `j < 0`).
-//! - **Incremental** (both directions, decision 1): `T(0→j) = P(j−1→j)·…·P(0→1)` and
+//! - **Incremental** (both directions, D1): `T(0→j) = P(j−1→j)·…·P(0→1)` and
 //!   `T(0→−j) = P(−(j−1)→−j)·…·P(0→−1)`; `±1` is direct.
 //! - **Partial incremental**: rotation of the incremental chain with the translation column of the
 //!   direct pose (`[R_inc | t_direct]`; for `j < 0` the direct pose is the inverted one, so its column
@@ -19,7 +19,7 @@
 //! - **Error-induced** pose (§3.5): the full chain (the direct pose in direct mode) *before* the
 //!   partial replacement, detached, translation divided by α.
 //!
-//! Plans are per target, so every choice is indexed per sample (decision 1 fixes the code's
+//! Plans are per target, so every choice is indexed per sample (D1 fixes the code's
 //! sub-batch mask misalignment, docs/reference.md §1.5 b). A plan is a [`PoseProgram`]: a list of [`PoseStep`]s on
 //! one accumulator that the trainer runs with `[B, 4, 4]` tensors through [`PoseAlgebra`];
 //! [`ReferencePoses`] runs it on f64 `nalgebra` matrices.

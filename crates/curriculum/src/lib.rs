@@ -8,15 +8,16 @@
 //! - [`incremental_pose`]: which pose-net pairs to run and how to compose them (direct,
 //!   incremental both ways, partial), with an f64 reference executor.
 //! - [`error_induced`]: when and for which sources error-induced reconstructions are added.
-//! - [`config`]: the serde [`TrainConfig`] of `configs/*.toml`.
+//! - [`Curriculum`] (`plan.rs`): built from a [`CurriculumConfig`] (what the method needs of a
+//!   run; the trainer's TOML configuration reduces to it), it plans epochs and samples.
 //!
 //! The trainer's loop, in this crate's terms:
 //!
 //! ```
-//! use curriculum::{Curriculum, SampleContext, SequenceRoom, TrainConfig};
+//! use curriculum::{Curriculum, CurriculumConfig, SampleContext, SequenceRoom};
 //! use rand::SeedableRng;
 //!
-//! let curriculum = Curriculum::new(&TrainConfig::default())?;
+//! let curriculum = Curriculum::new(CurriculumConfig::default())?;
 //! let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(42);
 //! for epoch in curriculum.epochs().take(1) {
 //!     let plan = curriculum.epoch_plan(epoch, 0.0); // stage, τ, scales, LR, pose mode
@@ -32,7 +33,6 @@
 //! ```
 
 pub mod baselines;
-pub mod config;
 mod error;
 pub mod error_induced;
 pub mod incremental_pose;
@@ -42,12 +42,13 @@ pub mod stages;
 pub mod tri_min;
 
 pub use baselines::{Baselines, FrameKey, Side};
-pub use config::TrainConfig;
 pub use error::{BaselineProblem, CurriculumError, Result};
 pub use incremental_pose::{
     PoseAlgebra, PoseFactor, PoseMode, PoseProgram, PoseStep, SamplePosePlan, execute,
 };
-pub use plan::{Curriculum, EpochPlan, SampleContext, SamplePlan};
+pub use plan::{Curriculum, CurriculumConfig, EpochPlan, SampleContext, SamplePlan};
 pub use source_selection::{Selection, SequenceRoom};
 pub use stages::Stage;
-pub use tri_min::{Candidate, CandidateKind, Source, SourceSet};
+pub use tri_min::{
+    Candidate, CandidateKind, IdentityNoise, Source, SourceMode, SourceSet, SourcesName,
+};

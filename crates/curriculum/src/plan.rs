@@ -1,4 +1,4 @@
-//! The trainer's entry point: a [`Curriculum`] built from a [`TrainConfig`] answers, per epoch (or
+//! The trainer's entry point: a [`Curriculum`] built from a [`CurriculumConfig`] answers, per epoch (or
 //! step), "which stage, τ, scales, LR, pose mode" ([`EpochPlan`]) and, per sample, "which sources,
 //! which candidates in the minimum, which pose-net pairs and how to compose them" ([`SamplePlan`]).
 
@@ -6,31 +6,80 @@ use std::ops::Range;
 
 use rand::Rng;
 
-use crate::config::TrainConfig;
 use crate::error::{CurriculumError, Result};
-use crate::error_induced::ErrorInducedRule;
+use crate::error_induced::{ErrorInducedRule, PAPER_ALPHA};
 use crate::incremental_pose::{PoseMode, SamplePosePlan, plan_pose};
-use crate::source_selection::{Selection, SelectionRule, SequenceRoom, select_sources};
+use crate::source_selection::{
+    RANDOM_CAP_PROBABILITY, Selection, SelectionRule, SequenceRoom, select_sources,
+};
 use crate::stages::{EpochMap, LrSchedule, Stage, tau};
 use crate::tri_min::{IdentityNoise, Source, SourceMode, SourceSet, sources_for};
+
+/// What the method needs to know of a run: the trainer's configuration reduces to this
+/// (`train::config::TrainConfig::curriculum`). `Default` is the paper's full method (Table 1
+/// row 8: 10 warm-up + 10 boosting epochs, all four contributions).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurriculumConfig {
+    /// How sources are chosen: the curriculum (with or without tri-minimization) or a fixed
+    /// Monodepth2 set.
+    pub mode: SourceMode,
+    /// Run epochs onto the paper's warm-up and boosting epochs.
+    pub map: EpochMap,
+    /// Learning rate per run epoch.
+    pub lr: LrSchedule,
+    /// When error-induced reconstructions are added, and their α.
+    pub error_induced: ErrorInducedRule,
+    /// Incremental pose in boosting.
+    pub incremental: bool,
+    /// Partial incremental pose (with `incremental`).
+    pub partial: bool,
+    /// Probability of the released code's random cap on `k`, if on.
+    pub random_cap: Option<f64>,
+    /// Use the stereo partner where the mode uses one.
+    pub stereo: bool,
+    /// How identity terms share their noise maps.
+    pub identity_noise: IdentityNoise,
+    /// Auto-masking: identity terms join the per-pixel minimum.
+    pub automask: bool,
+    /// Decoder scales of warm-up (and of the Monodepth2 modes).
+    pub scales: Vec<usize>,
+    /// Decoder scales of boosting.
+    pub boosting_scales: Vec<usize>,
+    /// Run epochs to train (`start_epoch..epochs`).
+    pub epochs: Range<usize>,
+    /// Evaluate τ at each step's fractional paper epoch, not once per epoch.
+    pub tau_per_step: bool,
+}
+
+impl Default for CurriculumConfig {
+    fn default() -> Self {
+        Self {
+            mode: SourceMode::Curriculum { trimin: true },
+            map: EpochMap::paper(),
+            lr: LrSchedule::paper(),
+            error_induced: ErrorInducedRule {
+                enabled: true,
+                alpha: PAPER_ALPHA,
+                in_warmup: false,
+            },
+            incremental: true,
+            partial: true,
+            random_cap: Some(RANDOM_CAP_PROBABILITY),
+            stereo: true,
+            identity_noise: IdentityNoise::PerTerm,
+            automask: true,
+            scales: vec![0, 1, 2, 3],
+            boosting_scales: vec![0],
+            epochs: 0..20,
+            tau_per_step: false,
+        }
+    }
+}
 
 /// The method of one run, ready to plan epochs and samples.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Curriculum {
-    mode: SourceMode,
-    map: EpochMap,
-    lr: LrSchedule,
-    error_induced: ErrorInducedRule,
-    incremental: bool,
-    partial: bool,
-    random_cap: Option<f64>,
-    stereo: bool,
-    identity_noise: IdentityNoise,
-    automask: bool,
-    scales: Vec<usize>,
-    boosting_scales: Vec<usize>,
-    epochs: Range<usize>,
-    tau_per_step: bool,
+    c: CurriculumConfig,
 }
 
 /// What holds for one epoch (or one step, with `tau_per_step`).
@@ -91,47 +140,46 @@ pub struct SamplePlan {
 }
 
 impl Curriculum {
-    /// Validates `config` and builds the curriculum.
-    pub fn new(config: &TrainConfig) -> Result<Self> {
-        config.validate()?;
-        let s = &config.schedule;
-        Ok(Self {
-            mode: config.source_mode(),
-            map: config.epoch_map(),
-            lr: config.lr_schedule(),
-            error_induced: config.error_induced_rule(),
-            incremental: config.method.incremental,
-            partial: config.method.partial_incremental,
-            random_cap: config.random_cap(),
-            stereo: config.method.stereo,
-            identity_noise: config.method.identity_noise,
-            automask: config.loss.automask,
-            scales: s.scales.clone(),
-            boosting_scales: s.boosting_scales.clone(),
-            epochs: s.start_epoch..s.epochs,
-            tau_per_step: s.tau_per_step,
-        })
+    /// Builds the curriculum; refuses settings the method cannot plan.
+    pub fn new(config: CurriculumConfig) -> Result<Self> {
+        if config.partial && !config.incremental {
+            return Err(CurriculumError::Settings(
+                "partial incremental pose needs incremental pose".into(),
+            ));
+        }
+        if config.scales.is_empty() || config.boosting_scales.is_empty() {
+            return Err(CurriculumError::Settings(
+                "every stage needs at least one decoder scale".into(),
+            ));
+        }
+        if config.epochs.is_empty() {
+            return Err(CurriculumError::Settings(format!(
+                "no epoch to train in {:?}",
+                config.epochs
+            )));
+        }
+        Ok(Self { c: config })
     }
 
     /// The run epochs to train (`start_epoch..epochs`).
     pub fn epochs(&self) -> Range<usize> {
-        self.epochs.clone()
+        self.c.epochs.clone()
     }
 
     /// The source mode.
     pub fn mode(&self) -> &SourceMode {
-        &self.mode
+        &self.c.mode
     }
 
     /// The plan of run epoch `epoch` with `progress ∈ [0, 1)` of it done (used only with
     /// `tau_per_step`; pass `step / steps_per_epoch`).
     pub fn epoch_plan(&self, epoch: usize, progress: f64) -> EpochPlan {
-        let progress = if self.tau_per_step { progress } else { 0.0 };
-        let paper_epoch = self.map.paper_epoch(epoch, progress);
-        let stage = self.map.stage(epoch);
-        let (max_offset, pose_mode) = match &self.mode {
+        let progress = if self.c.tau_per_step { progress } else { 0.0 };
+        let paper_epoch = self.c.map.paper_epoch(epoch, progress);
+        let stage = self.c.map.stage(epoch);
+        let (max_offset, pose_mode) = match &self.c.mode {
             SourceMode::Curriculum { trimin } => {
-                let pose_mode = match (stage, self.incremental, self.partial) {
+                let pose_mode = match (stage, self.c.incremental, self.c.partial) {
                     (Stage::Boosting, true, true) => PoseMode::Partial,
                     (Stage::Boosting, true, false) => PoseMode::Incremental,
                     _ => PoseMode::Direct,
@@ -147,13 +195,13 @@ impl Curriculum {
             tau: tau(paper_epoch),
             max_offset,
             scales: match stage {
-                Stage::WarmUp => self.scales.clone(),
-                Stage::Boosting => self.boosting_scales.clone(),
+                Stage::WarmUp => self.c.scales.clone(),
+                Stage::Boosting => self.c.boosting_scales.clone(),
             },
-            lr: self.lr.lr(epoch),
+            lr: self.c.lr.lr(epoch),
             pose_mode,
-            error_induced_alpha: self.error_induced.alpha_in(stage),
-            random_cap: self.random_cap,
+            error_induced_alpha: self.c.error_induced.alpha_in(stage),
+            random_cap: self.c.random_cap,
         }
     }
 
@@ -165,8 +213,8 @@ impl Curriculum {
         sample: &SampleContext,
         rng: &mut R,
     ) -> Result<SamplePlan> {
-        let stereo_available = self.stereo && sample.stereo_available;
-        let (selection, sources) = match &self.mode {
+        let stereo_available = self.c.stereo && sample.stereo_available;
+        let (selection, sources) = match &self.c.mode {
             SourceMode::Curriculum { .. } => {
                 let b = sample.baseline.ok_or(CurriculumError::MissingBaseline)?;
                 let sel = select_sources(
@@ -178,7 +226,7 @@ impl Curriculum {
                 )?;
                 (
                     sel,
-                    sources_for(&self.mode, &sel, sample.room, stereo_available),
+                    sources_for(&self.c.mode, &sel, sample.room, stereo_available),
                 )
             }
             SourceMode::Fixed { .. } => {
@@ -186,7 +234,8 @@ impl Curriculum {
                     k: 0,
                     stereo: false,
                 };
-                let sources = sources_for(&self.mode, &placeholder, sample.room, stereo_available);
+                let sources =
+                    sources_for(&self.c.mode, &placeholder, sample.room, stereo_available);
                 if sources.is_empty() {
                     return Err(CurriculumError::NoSourceFrames {
                         backward: sample.room.backward,
@@ -206,7 +255,7 @@ impl Curriculum {
             }
         };
         let alpha = epoch.error_induced_alpha;
-        let noise = self.automask.then_some(self.identity_noise);
+        let noise = self.c.automask.then_some(self.c.identity_noise);
         let set = SourceSet::new(sources, alpha.is_some(), noise);
         let pose = plan_pose(&set.mono_offsets(), selection.k, epoch.pose_mode, alpha);
         Ok(SamplePlan {
@@ -220,7 +269,6 @@ impl Curriculum {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::SourcesName;
     use crate::incremental_pose::PoseKind;
     use crate::tri_min::CandidateKind;
     use rand::SeedableRng;
@@ -236,7 +284,7 @@ mod tests {
 
     #[test]
     fn full_method_epoch_plans() {
-        let c = Curriculum::new(&TrainConfig::default()).unwrap();
+        let c = Curriculum::new(CurriculumConfig::default()).unwrap();
         assert_eq!(c.epochs(), 0..20);
         let e0 = c.epoch_plan(0, 0.7);
         assert_eq!(
@@ -258,7 +306,7 @@ mod tests {
 
     #[test]
     fn boosting_sample_k7_has_18_candidates_and_chains() {
-        let c = Curriculum::new(&TrainConfig::default()).unwrap();
+        let c = Curriculum::new(CurriculumConfig::default()).unwrap();
         let e = c.epoch_plan(19, 0.0);
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         // Keep drawing until the random cap leaves k = 7 (b = 0.1: 7·0.1 ≤ 1.95).
@@ -276,9 +324,11 @@ mod tests {
 
     #[test]
     fn a_mono_run_has_no_stereo_source_frame_or_candidate() {
-        let mut cfg = TrainConfig::default();
-        cfg.method.stereo = false;
-        let c = Curriculum::new(&cfg).unwrap();
+        let c = Curriculum::new(CurriculumConfig {
+            stereo: false,
+            ..CurriculumConfig::default()
+        })
+        .unwrap();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
         for (epoch, stereo_in_data) in [(0, true), (9, true), (0, false), (9, false)] {
             let e = c.epoch_plan(epoch, 0.0);
@@ -302,7 +352,7 @@ mod tests {
             }
         }
         // Stereo data with stereo on: the partner joins k = 1 and 2.
-        let c = Curriculum::new(&TrainConfig::default()).unwrap();
+        let c = Curriculum::new(CurriculumConfig::default()).unwrap();
         let plan = c
             .plan_sample(&c.epoch_plan(0, 0.0), &ctx(0.2), &mut rng)
             .unwrap();
@@ -311,7 +361,7 @@ mod tests {
 
     #[test]
     fn warmup_sample_has_no_error_induced_terms() {
-        let c = Curriculum::new(&TrainConfig::default()).unwrap();
+        let c = Curriculum::new(CurriculumConfig::default()).unwrap();
         let e = c.epoch_plan(9, 0.0);
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         let plan = c.plan_sample(&e, &ctx(0.2), &mut rng).unwrap();
@@ -341,13 +391,18 @@ mod tests {
 
     #[test]
     fn md2_skip1_ignores_baselines_and_rng() {
-        let mut cfg = TrainConfig::default();
-        cfg.method.sources = SourcesName::Md2Skip1;
-        cfg.method.trimin = false;
-        cfg.method.incremental = false;
-        cfg.method.partial_incremental = false;
-        cfg.method.error_induced = false;
-        let c = Curriculum::new(&cfg).unwrap();
+        let c = Curriculum::new(CurriculumConfig {
+            mode: SourceMode::md2_skip1(),
+            map: EpochMap::new(20, 0),
+            incremental: false,
+            partial: false,
+            error_induced: ErrorInducedRule {
+                enabled: false,
+                ..CurriculumConfig::default().error_induced
+            },
+            ..CurriculumConfig::default()
+        })
+        .unwrap();
         let e = c.epoch_plan(15, 0.0);
         assert_eq!(
             (e.stage, e.scales.clone(), e.pose_mode),
@@ -376,12 +431,14 @@ mod tests {
 
     #[test]
     fn compressed_run_with_per_step_tau() {
-        let mut cfg = TrainConfig::default();
-        cfg.schedule.epochs = 4;
-        cfg.schedule.warmup_epochs = 2;
-        cfg.schedule.tau_per_step = true;
-        cfg.schedule.lr_milestones = vec![3, 4];
-        let c = Curriculum::new(&cfg).unwrap();
+        let c = Curriculum::new(CurriculumConfig {
+            map: EpochMap::new(2, 2),
+            lr: LrSchedule::new(1e-4, vec![3, 4], 0.4),
+            epochs: 0..4,
+            tau_per_step: true,
+            ..CurriculumConfig::default()
+        })
+        .unwrap();
         let taus: Vec<f64> = [(0, 0.0), (1, 0.5), (2, 0.0), (3, 0.5)]
             .iter()
             .map(|&(e, p)| c.epoch_plan(e, p).tau)

@@ -1,5 +1,5 @@
 //! Per-sample source-frame selection (paper Eq. "warmupeq"; the released code's rule, docs/reference.md §1.3 and
-//! §7 decision 2).
+//! docs/decisions.md D2).
 //!
 //! For a target with per-frame baseline `b`, at threshold τ and stage maximum offset `K`:
 //! 1. `k` = the largest monocular offset `1 ≤ k ≤ K` with `k·b ≤ τ` (0 when none fits);
@@ -9,7 +9,7 @@
 //! 4. stereo is the fallback when `k = 0` and is added to the sources whenever `k ≤ 2`.
 //!
 //! The code never compares `k·b` with the stereo baseline 0.1 (unlike the paper's argmax with
-//! `G(t, s) = 0.1`); decision 2 follows the code. Random draws come from the generator passed in:
+//! `G(t, s) = 0.1`); D2 follows the code. Random draws come from the generator passed in:
 //! per sample, one `random_bool(p)` and, when it hits, one `random_range(1..=6)`, only while the random
 //! cap is enabled; nothing else is drawn, so a seeded generator gives the same selection every time.
 //!

@@ -1,5 +1,5 @@
 //! The two training stages, the threshold τ(epoch), the stage's largest frame offset, and the
-//! learning-rate schedule (paper §3.2–3.3 and "Experimental set-up"; docs/reference.md §1.3, §1.7, §7 decision 2).
+//! learning-rate schedule (paper §3.2–3.3 and "Experimental set-up"; docs/reference.md §1.3, §1.7; docs/decisions.md D2).
 //!
 //! - Warm-up: paper epochs 0–9, scales [0, 1, 2, 3], τ = 0.1 + 0.04·epoch, offsets up to 2
 //!   (tri-minimization) or 1 (without).

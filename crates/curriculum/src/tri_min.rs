@@ -163,6 +163,46 @@ pub fn sources_for(
     }
 }
 
+/// How each target's source frames are chosen: the configuration's name of a [`SourceMode`].
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum SourcesName {
+    /// BaseBoostDepth's curriculum (per-sample `k` from the baselines; `--rand`).
+    #[default]
+    Curriculum,
+    /// Monodepth2 `{−1, +1, s}` (ablation row 1).
+    Md2Skip1,
+    /// Monodepth2 minimum over `{±1, ±2, ±3, ±4, s}` (row 2).
+    Md2Skip4,
+    /// Monodepth2 `{−4, +4}` (row 3, `"[4]"`).
+    Md2Wide4,
+}
+
+impl SourcesName {
+    /// The source mode: `trimin` applies to the curriculum, `stereo` (whether the run uses the
+    /// stereo partner) to the Monodepth2 sets that include one.
+    pub fn mode(self, trimin: bool, stereo: bool) -> SourceMode {
+        let fixed = |mode: SourceMode| match mode {
+            SourceMode::Fixed {
+                offsets,
+                stereo: with,
+            } => SourceMode::Fixed {
+                offsets,
+                stereo: with && stereo,
+            },
+            other => other,
+        };
+        match self {
+            Self::Curriculum => SourceMode::Curriculum { trimin },
+            Self::Md2Skip1 => fixed(SourceMode::md2_skip1()),
+            Self::Md2Skip4 => fixed(SourceMode::md2_skip4()),
+            Self::Md2Wide4 => fixed(SourceMode::md2_wide4()),
+        }
+    }
+}
+
 /// What a candidate of the per-pixel minimum is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum CandidateKind {
@@ -174,7 +214,7 @@ pub enum CandidateKind {
     ErrorInduced,
 }
 
-/// How identity-term noise (1e-5·N(0, 1)) is drawn (docs/reference.md §1.4, §7 decision 4).
+/// How identity-term noise (1e-5·N(0, 1)) is drawn (docs/reference.md §1.4; docs/decisions.md D4).
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
 )]
@@ -185,6 +225,17 @@ pub enum IdentityNoise {
     PerTerm,
     /// One noise map per target shared by all its identity terms (BaseBoostDepth's per-group noise).
     PerGroup,
+}
+
+impl IdentityNoise {
+    /// The noise map (0-based, per target) of the identity term of source slot `slot`: terms
+    /// with the same map share their noise.
+    pub fn map_of(self, slot: usize) -> usize {
+        match self {
+            Self::PerTerm => slot,
+            Self::PerGroup => 0,
+        }
+    }
 }
 
 /// One candidate of a target's per-pixel minimum.
@@ -219,10 +270,7 @@ impl SourceSet {
         let mut candidates = Vec::with_capacity(3 * sources.len());
         if let Some(noise) = identity_noise {
             for slot in 0..sources.len() {
-                let noise = Some(match noise {
-                    IdentityNoise::PerTerm => slot,
-                    IdentityNoise::PerGroup => 0,
-                });
+                let noise = Some(noise.map_of(slot));
                 candidates.push(Candidate {
                     kind: CandidateKind::Identity,
                     slot,

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::error::{DataError, Result, read_text, write_file};
-use crate::geometry::{IDENTITY, Mat3, Mat4, from_rt};
+use crate::geometry::{Mat3, Mat4, from_row_major_3x4, from_rt, to_row_major_3x4};
 
 /// Largest image side a calibration may give (KITTI's is 1242): a typo such as `100000` would
 /// otherwise size buffers of tens of gigabytes.
@@ -95,7 +95,7 @@ impl CalibFile {
 
     fn mat3(&self, key: &str) -> Result<Mat3> {
         let v = self.floats(key, 9)?;
-        Ok([[v[0], v[1], v[2]], [v[3], v[4], v[5]], [v[6], v[7], v[8]]])
+        Ok(Mat3::from_row_slice(&v))
     }
 
     fn mat34(&self, key: &str) -> Result<[[f64; 4]; 3]> {
@@ -249,8 +249,7 @@ impl OdometryCalib {
             *pc = f.mat34(&format!("P{cam}"))?;
         }
         let t = f.mat34("Tr")?;
-        let mut tr = IDENTITY;
-        tr[..3].copy_from_slice(&t);
+        let tr = from_row_major_3x4(&std::array::from_fn(|i| t[i / 4][i % 4]));
         Ok(Self { p, tr })
     }
 
@@ -260,19 +259,18 @@ impl OdometryCalib {
         for cam in 0..NUM_CAMERAS {
             let _ = writeln!(s, "P{cam}: {}", sci(&self.p[cam].concat()));
         }
-        let _ = writeln!(s, "Tr: {}", sci(&self.tr[..3].concat()));
+        let _ = writeln!(s, "Tr: {}", sci(&to_row_major_3x4(&self.tr)));
         write_file(path, s.as_bytes())
     }
 }
 
 fn identity3() -> Mat3 {
-    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    Mat3::identity()
 }
 
+/// Row-major, as KITTI writes a 3x3.
 fn flat3(m: &Mat3) -> [f64; 9] {
-    [
-        m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
-    ]
+    std::array::from_fn(|i| m[(i / 3, i % 3)])
 }
 
 /// KITTI writes `%e`-style numbers; we keep 12 significant digits so round trips are exact to 1e-12.
@@ -297,11 +295,7 @@ mod tests {
         };
         CamToCam {
             s_rect: [(1242.0, 375.0); 4],
-            r_rect_00: [
-                [0.99, 0.01, -0.01],
-                [-0.01, 0.99, 0.002],
-                [0.01, -0.002, 0.99],
-            ],
+            r_rect_00: Mat3::new(0.99, 0.01, -0.01, -0.01, 0.99, 0.002, 0.01, -0.002, 0.99),
             p_rect: [k(0.0), k(-387.6), k(44.9), k(-339.5)],
         }
     }
@@ -321,14 +315,14 @@ mod tests {
             }
         }
         assert_eq!(back.image_size(2), (1242, 375));
-        assert!((back.r_rect_00[0][1] - 0.01).abs() < 1e-12);
+        assert!((back.r_rect_00[(0, 1)] - 0.01).abs() < 1e-12);
     }
 
     #[test]
     fn velo_and_odometry_round_trip() {
         let dir = tempfile::tempdir().unwrap();
         let v = VeloToCam {
-            r: [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]],
+            r: Mat3::new(0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0),
             t: [0.01, -0.08, -0.27],
         };
         let p = dir.path().join("calib_velo_to_cam.txt");

@@ -22,12 +22,16 @@ use crate::split::{Side, SplitLine, read_split};
 /// Largest temporal offset a sample may request (BaseBoostDepth boosting stage).
 pub const MAX_OFFSET: i32 = 7;
 
-/// Whether one jitter is drawn per sample or per frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-pub enum JitterMode {
-    /// One jitter shared by all frames of a sample (MD2 intent; docs/reference.md §7.6 default).
+/// Colour-jitter sharing: one jitter per sample or one per frame (`method.color_jitter` of a
+/// training config).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorJitter {
+    /// One jitter shared by all frames of a sample (MD2 intent; the default, docs/decisions.md D6).
     #[default]
-    Shared,
+    PerSample,
     /// An independent jitter per frame (torchvision ≥ 0.8 behaviour of MD2/BBD code).
     PerFrame,
 }
@@ -48,7 +52,7 @@ pub struct DatasetConfig {
     /// Probability of colour jitter.
     pub jitter_prob: f32,
     /// Shared or per-frame jitter.
-    pub jitter_mode: JitterMode,
+    pub jitter_mode: ColorJitter,
     /// Number of scales that get a jittered copy (MD2's networks only read scale 0).
     pub aug_scales: usize,
     /// Normalised intrinsics `(fx/W, fy/H, cx/W, cy/H)`.
@@ -70,7 +74,7 @@ impl DatasetConfig {
             augment: true,
             flip_prob: 0.5,
             jitter_prob: 0.5,
-            jitter_mode: JitterMode::Shared,
+            jitter_mode: ColorJitter::PerSample,
             aug_scales: 1,
             normalised_k: MD2_KITTI_NORMALISED,
             ext: None,
@@ -425,10 +429,10 @@ impl Dataset {
             let scales = resize_chain(&full, c.width, c.height, c.num_scales);
             let color: Vec<Image> = scales.iter().map(Rgb8::to_image).collect();
             let params = match c.jitter_mode {
-                JitterMode::Shared => shared,
+                ColorJitter::PerSample => shared,
                 // Frame 0 keeps the shared draw so PerFrame differs only in the other frames.
-                JitterMode::PerFrame if fi == 0 => shared,
-                JitterMode::PerFrame => JitterParams::sample(&mut rng),
+                ColorJitter::PerFrame if fi == 0 => shared,
+                ColorJitter::PerFrame => JitterParams::sample(&mut rng),
             };
             let color_aug = color
                 .iter()

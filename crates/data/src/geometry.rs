@@ -1,98 +1,74 @@
-//! Small fixed-size matrix helpers (row-major `[[f64; 4]; 4]`): enough for calibration chains,
-//! rigid poses and intrinsics without pulling a linear-algebra crate into the data path.
+//! Rigid transforms and rotations on nalgebra's fixed-size matrices, for calibration chains,
+//! poses and the synthetic rig. `eval`'s pose metrics use the same nalgebra types, so the
+//! workspace has one matrix implementation; only the few operations nalgebra spells differently
+//! from the reference code are here.
 
-/// Row-major 4x4 matrix.
-pub type Mat4 = [[f64; 4]; 4];
-/// Row-major 3x3 matrix.
-pub type Mat3 = [[f64; 3]; 3];
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 
-/// The 4x4 identity.
-pub const IDENTITY: Mat4 = [
-    [1.0, 0.0, 0.0, 0.0],
-    [0.0, 1.0, 0.0, 0.0],
-    [0.0, 0.0, 1.0, 0.0],
-    [0.0, 0.0, 0.0, 1.0],
-];
-
-/// `a · b`.
-pub fn mul(a: &Mat4, b: &Mat4) -> Mat4 {
-    let mut out = [[0.0; 4]; 4];
-    for (i, row) in out.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = (0..4).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    out
-}
+/// A 4x4 homogeneous transform (`m[(row, col)]`).
+pub type Mat4 = Matrix4<f64>;
+/// A 3x3 matrix (rotations).
+pub type Mat3 = Matrix3<f64>;
 
 /// `m · [p, 1]`, returning the first three components.
 pub fn transform_point(m: &Mat4, p: [f64; 3]) -> [f64; 3] {
-    let mut out = [0.0; 3];
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = m[i][0] * p[0] + m[i][1] * p[1] + m[i][2] * p[2] + m[i][3];
-    }
-    out
+    let v = m * Vector4::new(p[0], p[1], p[2], 1.0);
+    [v.x, v.y, v.z]
 }
 
 /// `m · d` for a direction (rotation part only).
 pub fn transform_dir(m: &Mat4, d: [f64; 3]) -> [f64; 3] {
-    let mut out = [0.0; 3];
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = m[i][0] * d[0] + m[i][1] * d[1] + m[i][2] * d[2];
-    }
-    out
+    let v = m.fixed_view::<3, 3>(0, 0) * Vector3::from(d);
+    [v.x, v.y, v.z]
 }
 
-/// Inverse of a rigid transform `[R | t]` (`[Rᵀ | −Rᵀt]`).
+/// Inverse of a rigid transform `[R | t]`: `[Rᵀ | −Rᵀt]`, exact where a general inverse rounds.
 pub fn rigid_inverse(m: &Mat4) -> Mat4 {
-    let mut out = IDENTITY;
-    for i in 0..3 {
-        for j in 0..3 {
-            out[i][j] = m[j][i];
-        }
-    }
-    for i in 0..3 {
-        out[i][3] = -(0..3).map(|k| m[k][i] * m[k][3]).sum::<f64>();
-    }
-    out
+    let rt = m.fixed_view::<3, 3>(0, 0).transpose();
+    let t = -(rt * m.fixed_view::<3, 1>(0, 3));
+    from_rt(&rt, [t.x, t.y, t.z])
 }
 
 /// Embeds a 3x3 rotation and a translation into a 4x4 transform.
 pub fn from_rt(r: &Mat3, t: [f64; 3]) -> Mat4 {
-    let mut out = IDENTITY;
-    for i in 0..3 {
-        out[i][..3].copy_from_slice(&r[i]);
-        out[i][3] = t[i];
+    let mut out = Mat4::identity();
+    out.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
+    out.fixed_view_mut::<3, 1>(0, 3)
+        .copy_from(&Vector3::from(t));
+    out
+}
+
+/// A transform from the 12 numbers of a KITTI pose or calibration line (row-major 3x4).
+pub fn from_row_major_3x4(v: &[f64; 12]) -> Mat4 {
+    let mut out = Mat4::identity();
+    for r in 0..3 {
+        for c in 0..4 {
+            out[(r, c)] = v[4 * r + c];
+        }
     }
     out
+}
+
+/// The top 3x4 of `m`, row-major (what KITTI's pose and calibration lines hold).
+pub fn to_row_major_3x4(m: &Mat4) -> [f64; 12] {
+    std::array::from_fn(|i| m[(i / 4, i % 4)])
 }
 
 /// Rotation about the camera y axis (yaw; x right, y down, z forward).
 pub fn rot_y(angle: f64) -> Mat3 {
     let (s, c) = angle.sin_cos();
-    [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    Mat3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
 }
 
 /// Rotation about the x axis (pitch).
 pub fn rot_x(angle: f64) -> Mat3 {
     let (s, c) = angle.sin_cos();
-    [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
+    Mat3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 }
 
-/// `a · b` for 3x3.
-pub fn mul3(a: &Mat3, b: &Mat3) -> Mat3 {
-    let mut out = [[0.0; 3]; 3];
-    for (i, row) in out.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = (0..3).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    out
-}
-
-/// Converts to f32.
+/// Converts to f32, row-major.
 pub fn to_f32(m: &Mat4) -> [[f32; 4]; 4] {
-    m.map(|r| r.map(|v| v as f32))
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)] as f32))
 }
 
 #[cfg(test)]
@@ -101,12 +77,17 @@ mod tests {
 
     #[test]
     fn rigid_inverse_is_inverse() {
-        let m = from_rt(&mul3(&rot_y(0.3), &rot_x(-0.1)), [1.0, -2.0, 0.5]);
-        let p = mul(&m, &rigid_inverse(&m));
-        for (i, row) in p.iter().enumerate() {
-            for (j, v) in row.iter().enumerate() {
-                assert!((v - IDENTITY[i][j]).abs() < 1e-12);
-            }
-        }
+        let m = from_rt(&(rot_y(0.3) * rot_x(-0.1)), [1.0, -2.0, 0.5]);
+        let p = m * rigid_inverse(&m);
+        assert!((p - Mat4::identity()).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn row_major_lines_round_trip() {
+        let v: [f64; 12] = std::array::from_fn(|i| i as f64 * 0.5 - 2.0);
+        let m = from_row_major_3x4(&v);
+        assert_eq!(m[(1, 3)], v[7]);
+        assert_eq!(m.row(3), Mat4::identity().row(3));
+        assert_eq!(to_row_major_3x4(&m), v);
     }
 }

@@ -1,4 +1,4 @@
-//! Ground-truth depth of a test split in one file (`cli export-gt`), the replacement for MD2's
+//! Ground-truth depth of a test split in one file (`baseboost export-gt`), the replacement for MD2's
 //! `gt_depths.npz`.
 //!
 //! # File format (safetensors)
@@ -6,6 +6,13 @@
 //!   ground truth (sizes may differ between drives, as in KITTI);
 //! - metadata: `format` = `baseboost-gt-depth-v1`, `source` = `velodyne` | `improved`,
 //!   `split` = the split file, `count`, and `lines` = JSON array of the split lines.
+//!
+//! # NumPy ground truth
+//! [`read_gt_for_split`] also reads the `gt_depths.npz` that Monodepth2's and BaseBoostDepth's
+//! `export_gt_depth.py` write (`np.savez_compressed(path, data=np.array(gt_depths))`): key
+//! `data`, an object array of 2-D float32 maps when their sizes differ (as in KITTI), a 3-D
+//! float32 array when they do not. It names no images, so its maps are matched to the split
+//! file's lines in order, and the counts must agree.
 //!
 //! `velodyne` is MD2's Eigen export: `generate_depth_map(calib, velo, cam, vel_depth = true)`;
 //! `improved` reads `proj_depth/groundtruth/image_0X/<%010d>.png / 256` (eigen_benchmark).
@@ -19,6 +26,7 @@ use safetensors::{Dtype, SafeTensors, serialize_to_file, tensor::TensorView};
 
 use crate::error::{DataError, Result};
 use crate::kitti_raw::{ImageExt, KittiRaw};
+use crate::npy::{self, NpyData};
 use crate::split::{SplitLine, parse_line, read_split};
 use crate::velodyne::{DepthMap, generate_depth_map, read_depth_png, read_velodyne};
 
@@ -112,17 +120,17 @@ pub fn write_gt(path: &Path, split_file: &Path, gt: &GtDepths) -> Result<()> {
 /// Reads a file written by [`write_gt`].
 pub fn read_gt(path: &Path) -> Result<GtDepths> {
     let buf = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    if buf.starts_with(b"PK\x03\x04") {
+    if is_zip(&buf) {
         return Err(DataError::format(
             path,
-            "a zip archive (numpy .npz?); the ground truth is read from the safetensors file \
-             that `cli export-gt` writes",
+            "a zip archive (numpy .npz?): it names no images, so it is read with \
+             `read_gt_for_split`, which matches its maps to a split file",
         ));
     }
     let not_ours = |e: safetensors::SafeTensorError| {
         DataError::format(
             path,
-            format!("not a safetensors ground-truth file from `cli export-gt` ({e})"),
+            format!("not a safetensors ground-truth file from `baseboost export-gt` ({e})"),
         )
     };
     let (_, meta) = SafeTensors::read_metadata(&buf).map_err(not_ours)?;
@@ -177,4 +185,109 @@ pub fn read_gt(path: &Path) -> Result<GtDepths> {
         lines,
         depths,
     })
+}
+
+/// Reads the ground truth of `split_file` from `path`: the safetensors file of [`write_gt`]
+/// (its own lines, which the caller compares with the split), or a NumPy `.npz` as the module
+/// doc describes, whose maps take the split's lines in order (`source` says which ground truth
+/// it is; the file does not). float64 maps are rounded to f32.
+pub fn read_gt_for_split(path: &Path, split_file: &Path, source: GtSource) -> Result<GtDepths> {
+    let mut head = [0u8; 4];
+    let n = {
+        use std::io::Read as _;
+        let mut f = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+        f.read(&mut head).map_err(|e| DataError::io(path, e))?
+    };
+    if !is_zip(&head[..n]) {
+        return read_gt(path);
+    }
+    let depths = npz_depths(path)?;
+    let lines = read_split(split_file)?;
+    if lines.len() != depths.len() {
+        return Err(DataError::format(
+            path,
+            format!(
+                "{} depth maps, but {} lists {} images (the maps are matched to its lines \
+                 in order, so the counts must agree)",
+                depths.len(),
+                split_file.display(),
+                lines.len()
+            ),
+        ));
+    }
+    Ok(GtDepths {
+        source,
+        lines,
+        depths,
+    })
+}
+
+/// A zip archive's first bytes (a local file header, or the end record of an empty archive).
+fn is_zip(head: &[u8]) -> bool {
+    head.starts_with(b"PK\x03\x04") || head.starts_with(b"PK\x05\x06")
+}
+
+/// The maps of `data` in a `gt_depths.npz`, in order.
+fn npz_depths(path: &Path) -> Result<Vec<DepthMap>> {
+    let mut arrays = npy::read_npz(path)?;
+    let Some(at) = arrays.iter().position(|(k, _)| k == "data") else {
+        let names: Vec<&str> = arrays.iter().map(|(k, _)| k.as_str()).collect();
+        return Err(DataError::format(
+            path,
+            format!("no array `data` (export_gt_depth.py's key); the archive holds {names:?}"),
+        ));
+    };
+    let data = arrays.swap_remove(at).1;
+    match (data.data, &data.shape[..]) {
+        (NpyData::Objects(items), [_]) => items
+            .into_iter()
+            .enumerate()
+            .map(|(i, a)| match a.shape[..] {
+                [h, w] => Ok(DepthMap {
+                    width: w,
+                    height: h,
+                    data: f32_values(path, i, a.data)?,
+                }),
+                _ => Err(DataError::format(
+                    path,
+                    format!("`data` map {i} has shape {:?}, not H x W", a.shape),
+                )),
+            })
+            .collect(),
+        (d @ (NpyData::F32(_) | NpyData::F64(_)), &[n, h, w]) => {
+            // The reader checked that the values fill the shape.
+            let all = f32_values(path, 0, d)?;
+            let size = h * w;
+            Ok((0..n)
+                .map(|i| DepthMap {
+                    width: w,
+                    height: h,
+                    data: all[i * size..(i + 1) * size].to_vec(),
+                })
+                .collect())
+        }
+        (d, shape) => Err(DataError::format(
+            path,
+            format!(
+                "`data` is a {} array of shape {shape:?}; ground truth is an object array of \
+                 H x W maps or an N x H x W float array",
+                d.dtype_name()
+            ),
+        )),
+    }
+}
+
+/// Depth values as f32: float32 as stored, float64 rounded.
+fn f32_values(path: &Path, i: usize, d: NpyData) -> Result<Vec<f32>> {
+    match d {
+        NpyData::F32(v) => Ok(v),
+        NpyData::F64(v) => Ok(v.into_iter().map(|x| x as f32).collect()),
+        other => Err(DataError::format(
+            path,
+            format!(
+                "`data` map {i} is {}; depth maps are float32 or float64",
+                other.dtype_name()
+            ),
+        )),
+    }
 }

@@ -8,7 +8,8 @@
 //!   with PIL-exact Lanczos ([`lanczos`]) to every scale, flip and torchvision-style colour jitter
 //!   ([`color_jitter`]), per-scale intrinsics ([`intrinsics`]), and a prefetching parallel
 //!   [`loader`].
-//! - Ground-truth export to one safetensors file ([`gt_export`]).
+//! - Ground-truth export to one safetensors file ([`gt_export`]), and Monodepth2's
+//!   `gt_depths.npz` read as it is ([`gt_export::read_gt_for_split`], [`npy`]).
 //! - The synthetic driving world ([`synth`]), rendered by ray casting and written in the same
 //!   layouts; [`synth::ensure_dataset`] is what training calls.
 //!
@@ -37,11 +38,13 @@ pub mod synth;
 pub mod velodyne;
 
 pub use dataset::{
-    AvailableOffsets, Dataset, DatasetConfig, FrameId, FrameRequest, JitterMode, Sample,
+    AvailableOffsets, ColorJitter, Dataset, DatasetConfig, FrameId, FrameRequest, Sample,
     SampleFrame, ScaleIntrinsics,
 };
 pub use error::{DataError, Result};
 pub use loader::{Loader, LoaderConfig, Plan, shuffled_indices};
 pub use rgb::{Image, Rgb8};
 pub use split::{Side, SplitLine};
-pub use synth::{Manifest, SynthConfig, ensure_dataset, read_manifest};
+pub use synth::{
+    Manifest, SynthConfig, ensure_dataset, ensure_dataset_with_progress, read_manifest,
+};

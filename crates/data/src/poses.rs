@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::error::{DataError, Result, read_text, write_file};
-use crate::geometry::{IDENTITY, Mat4};
+use crate::geometry::{Mat4, from_row_major_3x4, to_row_major_3x4};
 
 /// Reads a pose file; every line must hold 12 finite numbers.
 pub fn read_poses(path: &Path) -> Result<Vec<Mat4>> {
@@ -27,11 +27,7 @@ pub fn read_poses(path: &Path) -> Result<Vec<Mat4>> {
                 format!("pose line needs 12 finite numbers, found {}", v.len()),
             ));
         }
-        let mut m = IDENTITY;
-        for r in 0..3 {
-            m[r].copy_from_slice(&v[r * 4..r * 4 + 4]);
-        }
-        out.push(m);
+        out.push(from_row_major_3x4(&std::array::from_fn(|k| v[k])));
     }
     Ok(out)
 }
@@ -40,9 +36,8 @@ pub fn read_poses(path: &Path) -> Result<Vec<Mat4>> {
 pub fn write_poses(path: &Path, poses: &[Mat4]) -> Result<()> {
     let mut s = String::new();
     for m in poses {
-        let line: Vec<String> = m[..3]
+        let line: Vec<String> = to_row_major_3x4(m)
             .iter()
-            .flatten()
             .map(|v| format!("{v:.12e}"))
             .collect();
         let _ = writeln!(s, "{}", line.join(" "));
@@ -59,15 +54,11 @@ mod tests {
     fn round_trip_and_errors() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("09.txt");
-        let poses = vec![IDENTITY, from_rt(&rot_y(0.01), [0.1, 0.0, 1.3])];
+        let poses = vec![Mat4::identity(), from_rt(&rot_y(0.01), [0.1, 0.0, 1.3])];
         write_poses(&p, &poses).unwrap();
         let back = read_poses(&p).unwrap();
         for (a, b) in poses.iter().zip(&back) {
-            for r in 0..4 {
-                for c in 0..4 {
-                    assert!((a[r][c] - b[r][c]).abs() < 1e-12);
-                }
-            }
+            assert!((a - b).abs().max() < 1e-12);
         }
         std::fs::write(&p, "1 0 0 0 0 1 0 0 0 0 1 0\n1 2 3\n").unwrap();
         let e = read_poses(&p).unwrap_err().to_string();

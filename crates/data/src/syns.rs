@@ -126,10 +126,16 @@ impl SynsLayout {
                 ));
             }
         };
+        let dtype = a.data.dtype_name();
+        // The metrics run in f32; a float64 depth map (metres) is rounded, which is far below
+        // the ground truth's precision.
+        let data = a.into_f32().ok_or_else(|| {
+            DataError::format(&p, format!("depth must be a numeric array, found {dtype}"))
+        })?;
         Ok(DepthMap {
             width: w,
             height: h,
-            data: a.data,
+            data,
         })
     }
 

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use crate::calib::{CamToCam, VeloToCam};
 use crate::error::{DataError, Result, write_file};
-use crate::geometry::mul;
+use crate::geometry::Mat4;
 
 /// Bytes per point (4 x f32).
 const POINT_BYTES: usize = 16;
@@ -103,19 +103,24 @@ pub fn generate_depth_map(
     cam: usize,
     vel_depth: bool,
 ) -> DepthMap {
-    let p_rect = {
-        let mut m = [[0.0; 4]; 4];
-        m[..3].copy_from_slice(&cam2cam.p_rect[cam]);
-        m
-    };
-    let p = mul(&mul(&p_rect, &cam2cam.r_rect_4x4()), &velo2cam.to_4x4());
+    // P_rect padded with a zero row, as Monodepth2's `np.vstack((P_rect, [0, 0, 0, 1]))[:3]`
+    // uses only the top three rows.
+    let p_rect = Mat4::from_fn(|r, c| {
+        if r < 3 {
+            cam2cam.p_rect[cam][r][c]
+        } else {
+            0.0
+        }
+    });
+    let p = p_rect * cam2cam.r_rect_4x4() * velo2cam.to_4x4();
     // MD2 always takes the image shape from S_rect_02, whatever `cam` is.
     let (w, h) = cam2cam.image_size(2);
     let mut depth = DepthMap::zeros(w, h);
     let mut seen = vec![false; w * h];
     for pt in points.iter().filter(|pt| pt.x >= 0.0) {
         let v = [f64::from(pt.x), f64::from(pt.y), f64::from(pt.z), 1.0];
-        let row = |i: usize| p[i][0] * v[0] + p[i][1] * v[1] + p[i][2] * v[2] + p[i][3] * v[3];
+        let row =
+            |i: usize| p[(i, 0)] * v[0] + p[(i, 1)] * v[1] + p[(i, 2)] * v[2] + p[(i, 3)] * v[3];
         let z = row(2);
         let u = (row(0) / z).round_ties_even() - 1.0;
         let vv = (row(1) / z).round_ties_even() - 1.0;
@@ -258,11 +263,11 @@ mod tests {
         ];
         let c2c = CamToCam {
             s_rect: [(8.0, 6.0); 4],
-            r_rect_00: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            r_rect_00: crate::geometry::Mat3::identity(),
             p_rect: [k; 4],
         };
         let v2c = VeloToCam {
-            r: [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]],
+            r: crate::geometry::Mat3::new(0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0),
             t: [0.0; 3],
         };
         let pt = |x: f32, y: f32, z: f32| VeloPoint {

@@ -1,31 +1,10 @@
 //! Figures with axes, ticks and text (plotters, drawn into an RGB buffer with an embedded
 //! DejaVu Sans, so no system font is needed): bar charts with error whiskers for result tables.
 
-use std::sync::Once;
-
 use plotters::prelude::*;
 
-use crate::error::{EvalError, Result};
-use crate::plot::Raster;
-
-/// DejaVu Sans (Bitstream Vera licence, `assets/DejaVuSans-LICENSE.txt`).
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-const FAMILY: &str = "sans-serif";
-
-fn register_font() -> Result<()> {
-    static ONCE: Once = Once::new();
-    let mut failed = false;
-    ONCE.call_once(|| {
-        failed = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_err();
-    });
-    if failed {
-        return Err(EvalError::Invalid {
-            what: "chart font".into(),
-            detail: "the embedded font could not be read".into(),
-        });
-    }
-    Ok(())
-}
+use crate::error::Result;
+use crate::plot::{FAMILY, Raster, plot_error, register_font};
 
 /// One bar: a labelled value with a symmetric error (NaN: no whisker).
 #[derive(Debug, Clone, PartialEq)]
@@ -50,13 +29,6 @@ pub struct BarChart<'a> {
     pub bars: &'a [Bar],
     /// Size in pixels.
     pub size: (u32, u32),
-}
-
-fn plot_error(e: impl std::fmt::Display) -> EvalError {
-    EvalError::Invalid {
-        what: "chart".into(),
-        detail: e.to_string(),
-    }
 }
 
 impl BarChart<'_> {

@@ -1,4 +1,4 @@
-//! Depth-edge extraction recipes (docs/reference.md §1.8, §4, §7.9).
+//! Depth-edge extraction recipes (docs/reference.md §1.8, §4; docs/decisions.md D9).
 //!
 //! * `bbd-sobel` (default): BaseBoostDepth's `evaluate_depth.py` / `export_gt_depth.py` recipe,
 //!   `to_log` -> `cv2.GaussianBlur((3, 3), σ=1)` -> `cv2.Sobel(CV_64F, ksize=5)` in x and y ->

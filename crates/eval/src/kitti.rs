@@ -1,4 +1,4 @@
-//! KITTI Eigen evaluation: the `md2` and `bbd` protocol presets (docs/reference.md §1.8, §2, §7.8).
+//! KITTI Eigen evaluation: the `md2` and `bbd` protocol presets (docs/reference.md §1.8, §2; docs/decisions.md D8).
 //!
 //! Per image: resize the predicted disparity to the GT size (OpenCV bilinear), invert to depth,
 //! mask the GT (range `(1e-3, 80)` plus the Garg crop, or MD2's `gt > 0` for the improved GT),
@@ -11,7 +11,8 @@ use crate::depth_map::DepthMap;
 use crate::error::{EvalError, Result};
 use crate::image_metrics::{EigenMetrics, eigen_metrics, median_f32};
 use crate::resize::resize_linear;
-use crate::scaling::{Scaling, apply_scaling, clamp_depth};
+use crate::scaling::{STEREO_SCALE_FACTOR, Scaling, apply_scaling, clamp_depth};
+use crate::table::{Cell, MetricsTable};
 
 /// Minimum evaluated depth (m).
 pub const KITTI_MIN_DEPTH: f32 = 1e-3;
@@ -129,7 +130,7 @@ impl KittiProtocol {
         }
     }
 
-    /// Overrides the crop switch (the improved-GT crop switch of docs/reference.md §7.8).
+    /// Overrides the crop switch (the improved-GT crop switch of docs/decisions.md D8).
     pub fn with_garg_crop(mut self, on: bool) -> Self {
         self.garg_crop = on;
         self
@@ -309,28 +310,96 @@ pub fn summarize_kitti(protocol: &KittiProtocol, images: Vec<KittiImageResult>) 
 }
 
 impl KittiReport {
-    /// Markdown table in the paper's column order (Table 2), 3 decimals.
-    pub fn markdown(&self, method: &str) -> String {
+    /// The result table in the paper's column order (Table 2), 3 decimals, with the scaling
+    /// ratios as a note (median scaling).
+    pub fn table(&self, method: &str) -> MetricsTable {
         let m = &self.mean;
-        let mut s = format!(
-            "KITTI {} ({} images), protocol: {}\n\n",
-            self.protocol.split.name(),
-            self.images.len(),
-            self.protocol_description
+        let mut t = MetricsTable::new(
+            format!(
+                "KITTI {} ({} images), protocol: {}",
+                self.protocol.split.name(),
+                self.images.len(),
+                self.protocol_description
+            ),
+            &[
+                "Method",
+                "Abs Rel",
+                "Sq Rel",
+                "RMSE",
+                "RMSE log",
+                "δ < 1.25",
+                "δ < 1.25²",
+                "δ < 1.25³",
+            ],
         );
-        s.push_str(
-            "| Method | Abs Rel | Sq Rel | RMSE | RMSE log | δ < 1.25 | δ < 1.25² | δ < 1.25³ |\n",
+        let mut row = vec![Cell::Text(method.to_string())];
+        row.extend(
+            [m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3].map(|v| Cell::num(v, 3)),
         );
-        s.push_str("|---|---|---|---|---|---|---|---|\n");
-        s.push_str(&format!(
-            "| {method} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
-            m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3
-        ));
+        t.rows.push(row);
         if let (Some(med), Some(std)) = (self.ratio_median, self.ratio_std) {
-            s.push_str(&format!(
-                "\nScaling ratios | med: {med:.3} | std: {std:.3}\n"
-            ));
+            t.notes
+                .push(format!("Scaling ratios | med: {med:.3} | std: {std:.3}"));
         }
-        s
+        t
     }
+
+    /// [`KittiReport::table`] as Markdown.
+    pub fn markdown(&self, method: &str) -> String {
+        self.table(method).markdown()
+    }
+}
+
+impl KittiImageResult {
+    /// The factor `scaling` (this image's protocol) multiplied its predicted depth by.
+    pub fn scale_factor(&self, scaling: Scaling) -> f32 {
+        match scaling {
+            Scaling::Median => self.ratio.unwrap_or(1.0),
+            Scaling::Stereo => STEREO_SCALE_FACTOR,
+            Scaling::None => 1.0,
+        }
+    }
+}
+
+/// A prediction as the metrics see it, over the whole ground-truth frame: the disparity resized
+/// to `width x height`, its reciprocal times `factor` ([`KittiImageResult::scale_factor`]), clamped
+/// to `min_depth .. max_depth` (m).
+///
+/// # Shapes
+/// `pred_disp`: `[h_pred, w_pred]` -> `[height, width]` depth.
+pub fn scaled_depth(
+    pred_disp: &DepthMap,
+    width: usize,
+    height: usize,
+    factor: f32,
+    (min_depth, max_depth): (f32, f32),
+) -> DepthMap {
+    let mut d = resize_linear(pred_disp, width, height).reciprocal();
+    d.data
+        .iter_mut()
+        .for_each(|v| *v = (*v * factor).clamp(min_depth, max_depth));
+    d
+}
+
+/// Per-pixel AbsRel `|pred − gt| / gt` where `gt > 0`, NaN elsewhere.
+///
+/// # Shapes
+/// `pred`, `gt`: `[h, w]` depth (same size) -> `[h, w]`.
+pub fn abs_rel_map(pred: &DepthMap, gt: &DepthMap) -> Result<DepthMap> {
+    if (pred.width, pred.height) != (gt.width, gt.height) {
+        return Err(EvalError::SizeMismatch {
+            what: "AbsRel map: prediction vs ground truth".into(),
+            a_width: pred.width,
+            a_height: pred.height,
+            b_width: gt.width,
+            b_height: gt.height,
+        });
+    }
+    let data = pred
+        .data
+        .iter()
+        .zip(&gt.data)
+        .map(|(&p, &g)| if g > 0.0 { (p - g).abs() / g } else { f32::NAN })
+        .collect();
+    DepthMap::new("AbsRel map", gt.width, gt.height, data)
 }

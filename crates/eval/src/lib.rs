@@ -1,7 +1,7 @@
 //! BaseBoost evaluation metrics: plain arrays in, numbers out.
 //!
 //! Everything the BaseBoostDepth paper reports, computed as the public reference code does
-//! (docs/reference.md §1.8, §2, §4, §7.8–7.9), with no dependency on burn or the training crates:
+//! (docs/reference.md §1.8, §2, §4; docs/decisions.md D8–D9), with no dependency on burn or the training crates:
 //! - [`kitti`]: KITTI Eigen image metrics with the `md2` and `bbd` protocol presets;
 //! - [`syns`]: SYNS image, edge ([`edges`], [`edge_metrics`]) and point-cloud ([`point_cloud`]) metrics;
 //! - [`pose`]: ATE on short snippets, direct vs incremental pose, error against frame separation.
@@ -11,8 +11,8 @@
 //! Euclidean distance transform ([`distance_transform`]).
 //!
 //! Maps are row-major [`DepthMap`]s (`data[y * width + x]`, the layout of a NumPy `(H, W)`
-//! array). Results are `serde` structs (JSON with per-image values) with Markdown renderers in
-//! the paper's column order.
+//! array). Results are `serde` structs (JSON with per-image values) whose [`MetricsTable`]s, in
+//! the paper's column order, render to Markdown, JSON and HTML. [`plot`] draws figures.
 //!
 //! ```
 //! use eval::{DepthMap, KittiProtocol, KittiSplit, Scaling, evaluate_kitti_image};
@@ -41,6 +41,7 @@ pub mod pose;
 pub mod resize;
 pub mod scaling;
 pub mod syns;
+pub mod table;
 
 pub use depth_map::{DepthMap, EdgeMap};
 pub use edges::EdgeRecipe;
@@ -53,3 +54,4 @@ pub use point_cloud::{Intrinsics, PointCloudMetrics};
 pub use pose::{Pose, PoseReport, separation_table};
 pub use scaling::Scaling;
 pub use syns::{SynsProtocol, SynsReport, evaluate_syns_image, summarize_syns};
+pub use table::{Cell, MetricsTable};

@@ -6,7 +6,7 @@
 //! below 1e-3 the reference returns (P, P) for (F, IoU) (docs/reference.md §1.8, §4).
 //!
 //! The pixel grid is x-y (column `u`, row `v`): BaseBoostDepth's `meshgrid` ray scramble is not
-//! reproduced (docs/reference.md §1.8 BUG, §7.9).
+//! reproduced (docs/reference.md §1.8, the release's bug; docs/decisions.md D9).
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

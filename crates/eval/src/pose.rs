@@ -14,83 +14,48 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result};
+use crate::table::{Cell, MetricsTable};
 
-/// A 4x4 homogeneous transform, row-major (`m[row][col]`).
-pub type Pose = [[f64; 4]; 4];
+/// A 4x4 homogeneous transform (nalgebra, `m[(row, col)]`; the same type as the data crate's
+/// calibration and poses).
+pub type Pose = nalgebra::Matrix4<f64>;
 
 /// Monodepth2's snippet length (frames): 4 relative poses.
 pub const SNIPPET_FRAMES: usize = 5;
 
-/// The identity transform.
-pub const IDENTITY: Pose = [
-    [1.0, 0.0, 0.0, 0.0],
-    [0.0, 1.0, 0.0, 0.0],
-    [0.0, 0.0, 1.0, 0.0],
-    [0.0, 0.0, 0.0, 1.0],
-];
-
-/// `a · b`.
-pub fn matmul(a: &Pose, b: &Pose) -> Pose {
-    let mut c = [[0.0; 4]; 4];
-    for (i, row) in c.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = (0..4).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    c
-}
-
-/// General 4x4 inverse (Gauss–Jordan with partial pivoting), like `np.linalg.inv`.
+/// General 4x4 inverse, like `np.linalg.inv`: refuses a singular or non-finite matrix.
 pub fn invert(m: &Pose) -> Result<Pose> {
-    let mut a = *m;
-    let mut inv = IDENTITY;
-    for col in 0..4 {
-        let piv = (col..4)
-            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
-            .unwrap_or(col);
-        if a[piv][col].abs() < 1e-300 || !a[piv][col].is_finite() {
-            return Err(EvalError::Invalid {
-                what: "pose".into(),
-                detail: format!("singular or non-finite 4x4 matrix {m:?}"),
-            });
-        }
-        a.swap(col, piv);
-        inv.swap(col, piv);
-        let d = a[col][col];
-        for j in 0..4 {
-            a[col][j] /= d;
-            inv[col][j] /= d;
-        }
-        for r in 0..4 {
-            if r != col {
-                let f = a[r][col];
-                for j in 0..4 {
-                    a[r][j] -= f * a[col][j];
-                    inv[r][j] -= f * inv[col][j];
-                }
-            }
-        }
-    }
-    Ok(inv)
+    m.try_inverse()
+        .filter(|i| i.iter().all(|v| v.is_finite()))
+        .ok_or_else(|| EvalError::Invalid {
+            what: "pose".into(),
+            detail: format!("singular or non-finite 4x4 matrix {m:?}"),
+        })
 }
 
 /// Reads a KITTI odometry pose line (12 numbers, row-major 3x4) into a [`Pose`].
 pub fn pose_from_kitti_row(v: &[f64; 12]) -> Pose {
-    [
-        [v[0], v[1], v[2], v[3]],
-        [v[4], v[5], v[6], v[7]],
-        [v[8], v[9], v[10], v[11]],
-        [0.0, 0.0, 0.0, 1.0],
-    ]
+    let mut m = Pose::identity();
+    for r in 0..3 {
+        for c in 0..4 {
+            m[(r, c)] = v[4 * r + c];
+        }
+    }
+    m
+}
+
+/// A pose from 16 row-major numbers (how tensors and fixtures store 4x4 matrices).
+pub fn pose_from_row_major(v: &[f64]) -> Pose {
+    Pose::from_row_slice(v)
 }
 
 /// SfMLearner `dump_xyz`: camera positions of the chain `I · P_0 · P_1 …` (first is the origin).
 pub fn dump_xyz(relative: &[Pose]) -> Vec<[f64; 3]> {
-    let mut cam = IDENTITY;
+    let mut cam = Pose::identity();
     let mut xyz = vec![[0.0; 3]];
     for p in relative {
-        cam = matmul(&cam, p);
-        xyz.push([cam[0][3], cam[1][3], cam[2][3]]);
+        cam *= p;
+        xyz.push([cam[(0, 3)], cam[(1, 3)], cam[(2, 3)]]);
     }
     xyz
 }
@@ -123,7 +88,7 @@ pub fn compute_ate(gt: &[[f64; 3]], pred: &[[f64; 3]]) -> f64 {
 /// GT relative poses at separation `k`: element `i` is `inv(inv(G_i) · G_{i+k})`.
 pub fn gt_relative_poses(global: &[Pose], k: usize) -> Result<Vec<Pose>> {
     (k..global.len())
-        .map(|j| invert(&matmul(&invert(&global[j - k])?, &global[j])))
+        .map(|j| invert(&(invert(&global[j - k])? * global[j])))
         .collect()
 }
 
@@ -138,7 +103,7 @@ pub fn incremental_poses(steps: &[Pose], k: usize) -> Vec<Pose> {
             steps[i..i + k]
                 .iter()
                 .rev()
-                .fold(IDENTITY, |t, s| matmul(&t, s))
+                .fold(Pose::identity(), |t, s| t * s)
         })
         .collect()
 }
@@ -175,6 +140,56 @@ pub fn snippet_ates(pred: &[Pose], gt: &[Pose], k: usize, frames: usize) -> Resu
             compute_ate(&dump_xyz(&g), &dump_xyz(&p))
         })
         .collect())
+}
+
+/// A whole sequence's camera positions, for drawing: ground truth and the chained single-step
+/// prediction in the first camera's frame, the prediction scaled to the ground truth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectories {
+    /// Ground-truth positions (m), `inv(G_0) · G_i`.
+    pub gt: Vec<[f64; 3]>,
+    /// Predicted positions, `inv(P_0) · … · inv(P_{i−1})` times [`Trajectories::scale`].
+    pub pred: Vec<[f64; 3]>,
+    /// The least-squares scale `Σ gt·pred / Σ pred²` applied to the prediction (monocular pose
+    /// has no metric scale; the snippet ATE fits one per snippet).
+    pub scale: f64,
+}
+
+/// The trajectories of a sequence from its single steps `steps[i] = P(i→i+1)` and global poses.
+///
+/// `P(i→i+1)` maps frame `i`'s camera coordinates into frame `i+1`'s (`≈ inv(G_{i+1}) · G_i`, the
+/// convention above), so frame `i`'s camera in the first frame is the chain of the inverses. The
+/// ground truth is cut to the predicted length.
+pub fn sequence_trajectories(steps: &[Pose], gt_global: &[Pose]) -> Result<Trajectories> {
+    let n = (steps.len() + 1).min(gt_global.len());
+    if n == 0 {
+        return Err(EvalError::Invalid {
+            what: "pose trajectory".into(),
+            detail: "no global poses".into(),
+        });
+    }
+    let origin = invert(&gt_global[0])?;
+    let gt: Vec<[f64; 3]> = gt_global[..n]
+        .iter()
+        .map(|g| {
+            let m = origin * g;
+            [m[(0, 3)], m[(1, 3)], m[(2, 3)]]
+        })
+        .collect();
+    let mut cam = Pose::identity();
+    let mut pred = vec![[0.0; 3]];
+    for p in &steps[..n - 1] {
+        cam *= invert(p)?;
+        pred.push([cam[(0, 3)], cam[(1, 3)], cam[(2, 3)]]);
+    }
+    let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let num: f64 = gt.iter().zip(&pred).map(|(g, p)| dot(g, p)).sum();
+    let den: f64 = pred.iter().map(|p| dot(p, p)).sum();
+    let scale = if den > 0.0 { num / den } else { 1.0 };
+    for p in &mut pred {
+        *p = p.map(|v| v * scale);
+    }
+    Ok(Trajectories { gt, pred, scale })
 }
 
 /// Mean and (population) standard deviation, as `np.mean` / `np.std`.
@@ -269,26 +284,46 @@ pub fn separation_table(
 }
 
 impl PoseReport {
-    /// Markdown table: separation | direct ATE | incremental ATE (mean ± std, m).
-    pub fn markdown(&self) -> String {
-        let mut s = format!(
-            "Pose, sequence {}: ATE on {}-frame snippets (SfMLearner scale alignment), mean ± std\n\n",
-            self.sequence, self.snippet_frames
-        );
-        s.push_str(
-            "| Frame separation | Snippets | Direct ATE | Incremental ATE |\n|---|---|---|---|\n",
+    /// Table: separation | snippets | direct ATE | incremental ATE (mean ± std, m, 4 decimals).
+    pub fn table(&self) -> MetricsTable {
+        let mut t = MetricsTable::new(
+            format!(
+                "Pose, sequence {}: ATE on {}-frame snippets (SfMLearner scale alignment), mean ± std",
+                self.sequence, self.snippet_frames
+            ),
+            &[
+                "Frame separation",
+                "Snippets",
+                "Direct ATE",
+                "Incremental ATE",
+            ],
         );
         for r in &self.rows {
             let direct = match (r.direct_mean, r.direct_std) {
-                (Some(m), Some(sd)) => format!("{m:.4} ± {sd:.4}"),
-                _ => "-".to_string(),
+                (Some(mean), Some(std)) => Cell::MeanStd {
+                    mean,
+                    std,
+                    decimals: 4,
+                },
+                _ => Cell::Missing,
             };
-            s.push_str(&format!(
-                "| {} | {} | {} | {:.4} ± {:.4} |\n",
-                r.separation, r.snippets, direct, r.incremental_mean, r.incremental_std
-            ));
+            t.rows.push(vec![
+                Cell::Count(r.separation),
+                Cell::Count(r.snippets),
+                direct,
+                Cell::MeanStd {
+                    mean: r.incremental_mean,
+                    std: r.incremental_std,
+                    decimals: 4,
+                },
+            ]);
         }
-        s
+        t
+    }
+
+    /// [`PoseReport::table`] as Markdown.
+    pub fn markdown(&self) -> String {
+        self.table().markdown()
     }
 }
 
@@ -297,29 +332,20 @@ mod tests {
     use super::*;
 
     fn translation(x: f64, y: f64, z: f64) -> Pose {
-        let mut p = IDENTITY;
-        p[0][3] = x;
-        p[1][3] = y;
-        p[2][3] = z;
-        p
+        Pose::new_translation(&nalgebra::Vector3::new(x, y, z))
     }
 
     #[test]
     fn inverse_roundtrip() {
         let c = 0.3f64.cos();
         let s = 0.3f64.sin();
-        let p: Pose = [
-            [c, -s, 0.0, 1.0],
-            [s, c, 0.0, -2.0],
-            [0.0, 0.0, 1.0, 0.5],
-            [0.0, 0.0, 0.0, 1.0],
-        ];
-        let i = matmul(&p, &invert(&p).unwrap());
-        for (r, row) in i.iter().enumerate() {
-            for (cc, v) in row.iter().enumerate() {
-                assert!((v - IDENTITY[r][cc]).abs() < 1e-12);
-            }
-        }
+        let p = pose_from_row_major(&[
+            c, -s, 0.0, 1.0, s, c, 0.0, -2.0, 0.0, 0.0, 1.0, 0.5, 0.0, 0.0, 0.0, 1.0,
+        ]);
+        assert_eq!(p[(0, 3)], 1.0, "row-major");
+        let i = p * invert(&p).unwrap();
+        assert!((i - Pose::identity()).abs().max() < 1e-12);
+        assert!(invert(&Pose::zeros()).is_err());
     }
 
     #[test]
@@ -329,12 +355,45 @@ mod tests {
         let gt = gt_relative_poses(&global, 1).unwrap();
         let steps: Vec<Pose> = gt
             .iter()
-            .map(|p| translation(0.3 * p[0][3], 0.3 * p[1][3], 0.3 * p[2][3]))
+            .map(|p| translation(0.3 * p[(0, 3)], 0.3 * p[(1, 3)], 0.3 * p[(2, 3)]))
             .collect();
         let rep = separation_table("t", &steps, &[], &global, 3, SNIPPET_FRAMES).unwrap();
         assert_eq!(rep.rows.len(), 3);
         for r in &rep.rows {
             assert!(r.incremental_mean.abs() < 1e-12, "{r:?}");
         }
+    }
+
+    #[test]
+    fn trajectories_chain_the_inverted_steps_and_fit_the_scale() {
+        // A turn: 1 m forward per frame while yawing; the prediction is the GT step at 0.5x.
+        let yaw = |a: f64, z: f64, x: f64| -> Pose {
+            let (c, s) = (a.cos(), a.sin());
+            pose_from_row_major(&[
+                c, 0.0, s, x, 0.0, 1.0, 0.0, 0.0, -s, 0.0, c, z, 0.0, 0.0, 0.0, 1.0,
+            ])
+        };
+        let mut global = vec![yaw(0.2, 3.0, -1.0)];
+        for i in 1..8 {
+            let step = yaw(0.1, 1.0, 0.0);
+            global.push(global[i - 1] * step);
+        }
+        let gt_steps = gt_relative_poses(&global, 1).unwrap();
+        let steps: Vec<Pose> = gt_steps
+            .iter()
+            .map(|p| {
+                let mut q = *p;
+                (0..3).for_each(|r| q[(r, 3)] *= 0.5);
+                q
+            })
+            .collect();
+        let t = sequence_trajectories(&steps, &global).unwrap();
+        assert_eq!((t.gt.len(), t.pred.len()), (8, 8));
+        assert!((t.scale - 2.0).abs() < 1e-9, "scale {}", t.scale);
+        for (g, p) in t.gt.iter().zip(&t.pred) {
+            assert!((0..3).all(|c| (g[c] - p[c]).abs() < 1e-9), "{g:?} vs {p:?}");
+        }
+        // The first camera is the origin and looks down +z: the first step is 1 m ahead.
+        assert!((t.gt[1][2] - 1.0).abs() < 1e-9 && t.gt[1][0].abs() < 1e-9);
     }
 }

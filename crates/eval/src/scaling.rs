@@ -1,5 +1,5 @@
 //! Scale alignment of a prediction before the metrics: per-image median ratio, the stereo factor
-//! ×5.4, or none (Monodepth2 `evaluate_depth.py`, docs/reference.md §7.8).
+//! ×5.4, or none (Monodepth2 `evaluate_depth.py`, docs/decisions.md D8).
 
 use serde::{Deserialize, Serialize};
 

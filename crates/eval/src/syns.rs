@@ -1,4 +1,4 @@
-//! SYNS evaluation: image, edge and point-cloud metrics per image (docs/reference.md §1.8, §4, §7.9).
+//! SYNS evaluation: image, edge and point-cloud metrics per image (docs/reference.md §1.8, §4; docs/decisions.md D9).
 //!
 //! Per image (BaseBoostDepth `evaluate_depth.py`): resize the disparity to the GT size (OpenCV
 //! bilinear) and invert it; extract the predicted edges from this *unscaled* depth (log-space
@@ -11,6 +11,8 @@
 //! it, which would put the point clouds 5.4x off).
 
 use serde::{Deserialize, Serialize};
+
+use crate::table::{Cell, MetricsTable};
 
 use crate::depth_map::{DepthMap, EdgeMap, check_dims, check_same_size};
 use crate::edge_metrics::{EdgeMetrics, edge_accuracy_completeness};
@@ -274,31 +276,40 @@ pub fn summarize_syns(protocol: &SynsProtocol, images: Vec<SynsImageResult>) -> 
 }
 
 impl SynsReport {
-    /// Markdown table in the paper's column order, 3 decimals (F-score / IoU as fractions).
-    pub fn markdown(&self, method: &str) -> String {
+    /// The result table in the paper's column order, 3 decimals (F-score / IoU as fractions).
+    pub fn table(&self, method: &str) -> MetricsTable {
         let m = &self.mean;
-        let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
-        let mut s = format!(
-            "SYNS ({} images), protocol: {}\n\n",
-            self.images.len(),
-            self.protocol_description
+        let mut t = MetricsTable::new(
+            format!(
+                "SYNS ({} images), protocol: {}",
+                self.images.len(),
+                self.protocol_description
+            ),
+            &[
+                "Method", "Abs Rel", "MAE", "Sq Rel", "RMSE", "RMSE log", "Acc", "Comp", "F-Score",
+                "IoU",
+            ],
         );
-        s.push_str(
-            "| Method | Abs Rel | MAE | Sq Rel | RMSE | RMSE log | Acc | Comp | F-Score | IoU |\n",
+        let mut row = vec![Cell::Text(method.to_string())];
+        row.extend(
+            [
+                m.abs_rel,
+                m.mae,
+                m.sq_rel,
+                m.rmse,
+                m.rmse_log,
+                m.edge_acc,
+                m.edge_comp,
+            ]
+            .map(|v| Cell::num(v, 3)),
         );
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
-        s.push_str(&format!(
-            "| {method} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} |\n",
-            m.abs_rel,
-            m.mae,
-            m.sq_rel,
-            m.rmse,
-            m.rmse_log,
-            m.edge_acc,
-            m.edge_comp,
-            opt(m.f_score),
-            opt(m.iou)
-        ));
-        s
+        row.extend([Cell::opt(m.f_score, 3), Cell::opt(m.iou, 3)]);
+        t.rows.push(row);
+        t
+    }
+
+    /// [`SynsReport::table`] as Markdown.
+    pub fn markdown(&self, method: &str) -> String {
+        self.table(method).markdown()
     }
 }

@@ -527,7 +527,7 @@ pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) ->
 /// decoder and the disparity heads. Stride-1 convolutions with `c_out ≤ 32` therefore take the
 /// gradient as a forward convolution of `dy` with the flipped, transposed kernel
 /// ([`input_grad_by_conv`]): inner dimension `c_out·kh·kw`, no scatter. Measured per layer
-/// with `cli bench layers` (192x640): 1.5–2x faster on those layers, 10–20% slower on the wide
+/// with `baseboost bench layers` (192x640): 1.5–2x faster on those layers, 10–20% slower on the wide
 /// ones, hence the threshold.
 ///
 /// # Shapes

@@ -1,4 +1,4 @@
-//! Times the full per-target loss on flex with the same code as `cli bench loss`
+//! Times the full per-target loss on flex with the same code as `baseboost bench loss`
 //! (`crates/cli/src/cmd/bench_loss.rs`, included here so it is compiled and measured with this
 //! crate alone): `cargo run --release -p losses --example bench_loss [reps]`.
 

@@ -1,4 +1,4 @@
-//! Error-induced reconstructions (paper §3.4, BaseBoostDepth `--decomp`): a copy of the predicted
+//! Error-induced reconstructions (paper §3.5, Eq. 8, BaseBoostDepth `--decomp`): a copy of the predicted
 //! pose with its translation shrunk by `α`, so the reconstruction looks like that of a
 //! smaller-baseline frame. The copy is detached: the extra reconstruction trains the depth network
 //! only (docs/reference.md §1.5).

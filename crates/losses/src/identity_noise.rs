@@ -13,29 +13,16 @@ use crate::error::{LossError, Result, check_shape};
 /// Standard deviation of the identity-loss noise (Monodepth2's `torch.randn(...) * 0.00001`).
 pub const IDENTITY_NOISE_STD: f64 = 1e-5;
 
-/// Which identity terms share one noise map.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum NoiseSharing {
-    /// An independent map per identity term (Monodepth2; the BaseBoost default, docs/reference.md §7 item 4).
-    #[default]
-    PerTerm,
-    /// One map per identity group, shared by its terms (BaseBoostDepth's tri-minimization code
-    /// draws one per k-group).
-    PerGroup,
-}
-
 /// Where the identity noise comes from.
 #[derive(Clone, Debug)]
-pub enum IdentityNoise {
+pub enum NoiseSource {
     /// No noise (ties go to the lowest candidate index).
     Off,
-    /// `N(0, 1)` maps drawn on the host from `seed`, one per term or per group, in the order the
-    /// terms (groups) were first pushed; reproducible across backends.
+    /// `N(0, 1)` maps drawn on the host from `seed`, one per distinct noise map of the identity
+    /// terms, in the order the maps were first pushed; reproducible across backends.
     Seeded {
         /// Seed of the generator; use a different one per step.
         seed: u64,
-        /// Per-term or per-group maps.
-        sharing: NoiseSharing,
     },
     /// Explicit `N(0, 1)` draws `[B, M, H, W]`, channel `m` for the `m`-th identity term in push
     /// order (any sharing is already in the tensor); scaled by [`IDENTITY_NOISE_STD`] here.
@@ -76,10 +63,10 @@ pub fn standard_normal(seed: u64, len: usize) -> Vec<f32> {
 }
 
 /// The noise to add to each identity term: one `[B, 1, H, W]` map (already scaled by
-/// [`IDENTITY_NOISE_STD`]) per entry of `groups` (the group id of each identity term in push
+/// [`IDENTITY_NOISE_STD`]) per entry of `groups` (the noise map of each identity term in push
 /// order), or `None` when the noise is off.
 pub(crate) fn identity_noise_maps(
-    noise: &IdentityNoise,
+    noise: &NoiseSource,
     groups: &[usize],
     shape: [usize; 4],
     device: &Device,
@@ -87,11 +74,11 @@ pub(crate) fn identity_noise_maps(
     let [b, _, h, w] = shape;
     let m = groups.len();
     match noise {
-        IdentityNoise::Off => Ok(None),
-        IdentityNoise::Explicit(t) => {
+        NoiseSource::Off => Ok(None),
+        NoiseSource::Explicit(t) => {
             let notation = format!("[{b}, {m}, {h}, {w}] (one channel per identity term)");
             check_shape(
-                "IdentityNoise::Explicit",
+                "NoiseSource::Explicit",
                 "noise",
                 &t.dims(),
                 &[Some(b), Some(m), Some(h), Some(w)],
@@ -100,27 +87,25 @@ pub(crate) fn identity_noise_maps(
             let t = (**t).clone() * IDENTITY_NOISE_STD;
             Ok(Some((0..m).map(|i| t.clone().narrow(1, i, 1)).collect()))
         }
-        IdentityNoise::Seeded { seed, sharing } => {
+        NoiseSource::Seeded { seed } => {
             let n = b * h * w;
-            // Map index of every term: its own, or the first-seen order of its group.
+            // Draw index of every term: the first-seen order of its noise map, so independent
+            // terms draw in push order and shared ones reuse one draw.
             let mut order: Vec<usize> = Vec::new();
-            let slots: Vec<usize> = match sharing {
-                NoiseSharing::PerTerm => (0..m).collect(),
-                NoiseSharing::PerGroup => groups
-                    .iter()
-                    .map(|g| match order.iter().position(|o| o == g) {
-                        Some(p) => p,
-                        None => {
-                            order.push(*g);
-                            order.len() - 1
-                        }
-                    })
-                    .collect(),
-            };
+            let slots: Vec<usize> = groups
+                .iter()
+                .map(|g| match order.iter().position(|o| o == g) {
+                    Some(p) => p,
+                    None => {
+                        order.push(*g);
+                        order.len() - 1
+                    }
+                })
+                .collect();
             let maps = slots.iter().copied().max().map_or(0, |s| s + 1);
             if n == 0 {
                 return Err(LossError::Empty {
-                    op: "IdentityNoise::Seeded",
+                    op: "NoiseSource::Seeded",
                     what: "the candidate map",
                 });
             }

@@ -8,16 +8,16 @@
 //! | Rodrigues, `transformation_from_parameters`, 4x4 helpers | [`rot_from_axisangle`], [`transformation_from_parameters`], [`translation_matrix`], [`compose`], [`invert_rigid`], [`pinhole_intrinsics`], [`intrinsics_inverse`] | `geometry.rs` |
 //! | `BackprojectDepth` | [`BackprojectDepth`] | `backproject.rs` |
 //! | `Project3D` | [`Project3D`] | `project.rs` |
-//! | inverse warping (Eq. 1-2) | [`inverse_warp`], [`InverseWarp`], [`sample_bilinear_border`] | `warp.rs` |
+//! | inverse warping (Eq. 1) | [`inverse_warp`], [`InverseWarp`], [`sample_bilinear_border`] | `warp.rs` |
 //! | disparity upsampling (bilinear, `align_corners = false`) | [`upsample_bilinear`] | `upsample.rs` |
 //! | SSIM | [`ssim()`], [`SsimTarget`] | `ssim.rs` |
-//! | photometric error `pe` (Eq. 3) | [`photometric_error`], [`PhotometricTarget`] | `photometric.rs` |
-//! | per-pixel minimum, auto-masking, tri-minimization stack (Eq. 5) | [`CandidateStack`], [`min_over_candidates`], [`CandidateMask`] | `min_reprojection.rs` |
-//! | identity-loss noise `1e-5·N(0,1)` | [`IdentityNoise`], [`NoiseSharing`] | `identity_noise.rs` |
-//! | edge-aware smoothness (Eq. 4) | [`smooth_loss`], [`edge_aware_smoothness`] | `smoothness.rs` |
-//! | error-induced pose (§3.4) | [`error_induced()`] | `error_induced.rs` |
+//! | photometric error `pe` (Eq. 2) | [`photometric_error`], [`PhotometricTarget`] | `photometric.rs` |
+//! | per-pixel minimum, auto-masking, tri-minimization stack (Eqs. 3, 6, 9) | [`CandidateStack`], [`min_over_candidates`], [`CandidateMask`] | `min_reprojection.rs` |
+//! | identity-loss noise `1e-5·N(0,1)` | [`NoiseSource`] | `identity_noise.rs` |
+//! | edge-aware smoothness (`L_s` of the final loss, §3.5) | [`smooth_loss`], [`edge_aware_smoothness`] | `smoothness.rs` |
+//! | error-induced pose (§3.5) | [`error_induced()`] | `error_induced.rs` |
 //!
-//! Conventions (docs/reference.md §7 item 7): all transforms and intrinsics are `[B, 4, 4]`; `K` uses
+//! Conventions (docs/decisions.md D7): all transforms and intrinsics are `[B, 4, 4]`; `K` uses
 //! `cx = 0.5·W` as Monodepth2's normalised KITTI intrinsics; grid sampling is bilinear with border
 //! padding and `align_corners = true`; disparity upsampling is bilinear with `align_corners = false`.
 //!
@@ -46,9 +46,9 @@
 //!
 //! let mut stack = CandidateStack::new();
 //! let warped = inverse_warp(source.clone(), depth, t, k, inv_k)?;
-//! stack.push(CandidateKind::Reprojection, photometric_error(warped, target.clone())?, &[true])?;
-//! stack.push(CandidateKind::Identity { group: 0 }, photometric_error(source, target.clone())?, &[true])?;
-//! let min = stack.minimum(&IdentityNoise::Seeded { seed: 0, sharing: NoiseSharing::PerTerm })?;
+//! stack.push(photometric_error(warped, target.clone())?, &[true])?;
+//! stack.push_identity(0, photometric_error(source, target.clone())?, &[true])?;
+//! let min = stack.minimum(&NoiseSource::Seeded { seed: 0 })?;
 //! // Smoothness at the disparity's own scale, against the target at that scale.
 //! let target_half = Tensor::<4>::ones([1, 3, h / 2, w / 2], &device) * 0.5;
 //! let loss = min.min.mean() + smooth_loss(disp.clone(), target_half)? * DISPARITY_SMOOTHNESS;
@@ -78,10 +78,9 @@ pub use geometry::{
     compose, intrinsics_inverse, invert_rigid, pinhole_intrinsics, rot_from_axisangle,
     transformation_from_parameters, translation_matrix,
 };
-pub use identity_noise::{IDENTITY_NOISE_STD, IdentityNoise, NoiseSharing};
+pub use identity_noise::{IDENTITY_NOISE_STD, NoiseSource};
 pub use min_reprojection::{
-    CandidateKind, CandidateMask, CandidateMin, CandidateStack, MinReprojection,
-    min_over_candidates,
+    CandidateMask, CandidateMin, CandidateStack, MinReprojection, min_over_candidates,
 };
 pub use photometric::{PhotometricTarget, SSIM_WEIGHT, photometric_error};
 pub use project::Project3D;

@@ -1,5 +1,5 @@
-//! Per-pixel minimum over a stack of candidate losses with auto-masking (paper Eq. 5 and the
-//! tri-minimization of §3.3; Monodepth2 `compute_losses`).
+//! Per-pixel minimum over a stack of candidate losses with auto-masking (paper Eq. 3, the
+//! tri-minimization of §3.3 (Eq. 6) and Eq. 9; Monodepth2 `compute_losses`).
 //!
 //! BaseBoost's tri-minimization takes the minimum over up to 18 candidates per pixel: reprojection
 //! losses, error-induced reprojection losses and identity (unwarped source) losses, and each sample
@@ -11,7 +11,7 @@
 use burn::prelude::*;
 
 use crate::error::{LossError, Result, check_shape};
-use crate::identity_noise::{IdentityNoise, identity_noise_maps};
+use crate::identity_noise::{NoiseSource, identity_noise_maps};
 
 /// Value written over invalid candidates before the minimum, so they can only win where every
 /// candidate is invalid (which [`CandidateMask`] rules out).
@@ -118,28 +118,17 @@ pub fn min_over_candidates(candidates: Tensor<4>, mask: &CandidateMask) -> Resul
     Ok(CandidateMin { min, argmin })
 }
 
-/// What a candidate loss compares the target with.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CandidateKind {
-    /// `pe(I_t, I_{s→t})`: a source warped with the predicted depth and pose.
-    Reprojection,
-    /// `pe(I_t, I_{s→t})` warped with an [`error_induced`](crate::error_induced::error_induced)
-    /// pose (depth gradient only).
-    ErrorInduced,
-    /// `pe(I_t, I_s)`: the unwarped source (auto-masking). Terms of one `group` share their noise
-    /// under [`NoiseSharing::PerGroup`](crate::identity_noise::NoiseSharing::PerGroup).
-    Identity {
-        /// Noise group id (e.g. the tri-minimization group `k`).
-        group: usize,
-    },
-}
-
-/// Builder of the candidate stack: push each candidate loss with its kind and the samples that
-/// have it, then take the per-pixel minimum with [`CandidateStack::minimum`].
+/// Builder of the candidate stack: push each candidate loss (a warped source with
+/// [`CandidateStack::push`], an unwarped one, the auto-mask term, with
+/// [`CandidateStack::push_identity`]) and the samples that have it, then take the per-pixel
+/// minimum with [`CandidateStack::minimum`]. What a candidate means to the method (a
+/// reprojection, an error-induced one) is the caller's: the minimum only needs to know which
+/// terms get identity noise.
 #[derive(Clone, Debug, Default)]
 pub struct CandidateStack {
     maps: Vec<Tensor<4>>,
-    kinds: Vec<CandidateKind>,
+    /// The noise map of each identity term; `None` for warped candidates.
+    noise_maps: Vec<Option<usize>>,
     valid: Vec<Vec<bool>>,
 }
 
@@ -150,8 +139,8 @@ pub struct MinReprojection {
     pub min: Tensor<4>,
     /// `[B, 1, H, W]`: index of the winning candidate in push order.
     pub argmin: Tensor<4, Int>,
-    /// Kind of every candidate, in push order.
-    pub kinds: Vec<CandidateKind>,
+    /// For every candidate in push order, its noise map if it is an identity term.
+    pub noise_maps: Vec<Option<usize>>,
 }
 
 impl MinReprojection {
@@ -161,8 +150,8 @@ impl MinReprojection {
     /// -> `[B, 1, H, W]`.
     pub fn identity_won(&self) -> Tensor<4, Bool> {
         let mut out = self.argmin.clone().equal_elem(-1); // all false
-        for (i, kind) in self.kinds.iter().enumerate() {
-            if matches!(kind, CandidateKind::Identity { .. }) {
+        for (i, noise) in self.noise_maps.iter().enumerate() {
+            if noise.is_some() {
                 out = out.bool_or(self.argmin.clone().equal_elem(i as i64));
             }
         }
@@ -186,18 +175,41 @@ impl CandidateStack {
         self.maps.is_empty()
     }
 
-    /// Kinds in push order.
-    pub fn kinds(&self) -> &[CandidateKind] {
-        &self.kinds
+    /// For every candidate in push order, its noise map if it is an identity term.
+    pub fn noise_maps(&self) -> &[Option<usize>] {
+        &self.noise_maps
     }
 
-    /// Adds one candidate loss map and returns its index. `valid[b]` says whether sample `b` has
-    /// this candidate (its values are ignored where it does not).
+    /// Adds a warped candidate loss map, `pe(I_t, I_{s→t})`, and returns its index. `valid[b]`
+    /// says whether sample `b` has this candidate (its values are ignored where it does not).
     ///
     /// # Shapes
     /// `map`: `[B, 1, H, W]`, `valid`: `B` entries.
-    pub fn push(&mut self, kind: CandidateKind, map: Tensor<4>, valid: &[bool]) -> Result<usize> {
-        let op = "CandidateStack::push";
+    pub fn push(&mut self, map: Tensor<4>, valid: &[bool]) -> Result<usize> {
+        self.add(None, map, valid)
+    }
+
+    /// Adds an identity term, `pe(I_t, I_s)` of the unwarped source (auto-masking), that gets
+    /// noise map `noise_map` of the target: identity terms with the same map share their noise
+    /// (BaseBoostDepth's per-group noise), distinct maps are independent (Monodepth2).
+    ///
+    /// # Shapes
+    /// `map`: `[B, 1, H, W]`, `valid`: `B` entries.
+    pub fn push_identity(
+        &mut self,
+        noise_map: usize,
+        map: Tensor<4>,
+        valid: &[bool],
+    ) -> Result<usize> {
+        self.add(Some(noise_map), map, valid)
+    }
+
+    fn add(&mut self, noise_map: Option<usize>, map: Tensor<4>, valid: &[bool]) -> Result<usize> {
+        let op = if noise_map.is_some() {
+            "CandidateStack::push_identity"
+        } else {
+            "CandidateStack::push"
+        };
         let dims = map.dims();
         let expected: [Option<usize>; 4] = match self.maps.first() {
             Some(first) => first.dims().map(Some),
@@ -212,7 +224,7 @@ impl CandidateStack {
         )?;
         check_shape(op, "valid", &[valid.len()], &[Some(dims[0])], "B entries")?;
         self.maps.push(map);
-        self.kinds.push(kind);
+        self.noise_maps.push(noise_map);
         self.valid.push(valid.to_vec());
         Ok(self.maps.len() - 1)
     }
@@ -222,7 +234,7 @@ impl CandidateStack {
     ///
     /// # Shapes
     /// -> min `[B, 1, H, W]`, argmin `[B, 1, H, W]`.
-    pub fn minimum(self, noise: &IdentityNoise) -> Result<MinReprojection> {
+    pub fn minimum(self, noise: &NoiseSource) -> Result<MinReprojection> {
         let op = "CandidateStack::minimum";
         let Some(first) = self.maps.first() else {
             return Err(LossError::Empty {
@@ -232,22 +244,15 @@ impl CandidateStack {
         };
         let shape = first.dims();
         let device = first.device();
-        let groups: Vec<usize> = self
-            .kinds
-            .iter()
-            .filter_map(|k| match k {
-                CandidateKind::Identity { group } => Some(*group),
-                _ => None,
-            })
-            .collect();
+        let groups: Vec<usize> = self.noise_maps.iter().filter_map(|g| *g).collect();
         let mut noise_maps =
             identity_noise_maps(noise, &groups, shape, &device)?.map(Vec::into_iter);
         let maps: Vec<Tensor<4>> = self
             .maps
             .into_iter()
-            .zip(&self.kinds)
-            .map(|(map, kind)| match (kind, noise_maps.as_mut()) {
-                (CandidateKind::Identity { .. }, Some(it)) => match it.next() {
+            .zip(&self.noise_maps)
+            .map(|(map, group)| match (group, noise_maps.as_mut()) {
+                (Some(_), Some(it)) => match it.next() {
                     Some(n) => map + n,
                     None => map,
                 },
@@ -263,7 +268,7 @@ impl CandidateStack {
         Ok(MinReprojection {
             min,
             argmin,
-            kinds: self.kinds,
+            noise_maps: self.noise_maps,
         })
     }
 }

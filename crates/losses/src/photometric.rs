@@ -1,4 +1,4 @@
-//! Photometric reconstruction error (paper Eq. 3, Monodepth2 `compute_reprojection_loss`):
+//! Photometric reconstruction error (paper Eq. 2, Monodepth2 `compute_reprojection_loss`):
 //! `pe(I_a, I_b) = α/2·(1 − SSIM) + (1 − α)·|I_a − I_b|₁` with `α = 0.85`, averaged over channels.
 
 use burn::prelude::*;

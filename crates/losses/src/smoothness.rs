@@ -1,4 +1,4 @@
-//! Edge-aware smoothness of the disparity (paper Eq. 4, Monodepth2 `get_smooth_loss`), applied to
+//! Edge-aware smoothness of the disparity (`L_s` of the paper's final loss, §3.5; Monodepth2 `get_smooth_loss`), applied to
 //! mean-normalised disparity `d / mean(d)` as the Monodepth2 trainer does, so the term cannot be
 //! lowered by shrinking the depth scale.
 

@@ -1,6 +1,6 @@
 //! Bilinear resizing with `align_corners = false` (`F.interpolate(x, size, mode="bilinear",
 //! align_corners=False)`), used to bring every decoder scale's disparity to full resolution before
-//! warping (docs/reference.md §1.6, §7 item 7).
+//! warping (docs/reference.md §1.6; docs/decisions.md D7).
 //!
 //! burn's bilinear `interpolate` has a backward pass only on flex (ndarray and the CubeCL backends
 //! panic), so this is written as two small matrix products, `Y = A_h · X · A_wᵀ`, with constant

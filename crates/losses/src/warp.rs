@@ -1,8 +1,8 @@
 //! Inverse warping (view synthesis): sample a source image at the projections of the target
-//! pixels, `I_{s→t}(p) = I_s⟨π(K T D(p) K⁻¹ p)⟩` (paper Eq. 1-2, Monodepth2 `generate_images_pred`).
+//! pixels, `I_{s→t}(p) = I_s⟨π(K T D(p) K⁻¹ p)⟩` (paper Eq. 1, Monodepth2 `generate_images_pred`).
 //!
 //! Sampling is bilinear with border padding and `align_corners = true`, the convention that
-//! matches [`Project3D`]'s corner-aligned normalisation (docs/reference.md §7 item 7; BaseBoostDepth passes
+//! matches [`Project3D`]'s corner-aligned normalisation (docs/decisions.md D7; BaseBoostDepth passes
 //! `align_corners=True` where Monodepth2 left torch's default).
 
 use burn::prelude::*;

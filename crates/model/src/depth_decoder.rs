@@ -14,6 +14,8 @@ use crate::conv_block::{Conv3x3, ConvBlock};
 pub const NUM_CH_DEC: [usize; 5] = [16, 32, 64, 128, 256];
 /// Number of disparity scales (0 = full resolution).
 pub const NUM_SCALES: usize = 4;
+/// The coarsest decoder scale (disparities at 1, 1/2, 1/4, 1/8 of the input).
+pub const MAX_SCALE: usize = NUM_SCALES - 1;
 
 /// Configuration of a [`DepthDecoder`].
 #[derive(Config, Debug)]

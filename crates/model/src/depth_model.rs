@@ -12,10 +12,29 @@ use crate::depth_net::{DepthNet, DepthNetConfig};
 use crate::monovit::{HrDecoderConfig, HrDepthDecoder, MonovitEncoder, MpvitConfig};
 use crate::weights::{self, WeightsError};
 
-/// The two depth backbones.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// Network inputs must be divisible by 2⁵ (five stride-2 stages in the encoders).
+pub const SIZE_MULTIPLE: usize = 32;
+/// Smallest input side: the decoder reflection-pads its deepest features (side / 32) by one,
+/// which needs at least two pixels there.
+pub const MIN_INPUT_SIDE: usize = 2 * SIZE_MULTIPLE;
+
+/// `None` if `side` is a valid input side of both depth networks, else what is wrong with it.
+pub fn input_side_problem(side: usize) -> Option<String> {
+    (side < MIN_INPUT_SIDE || !side.is_multiple_of(SIZE_MULTIPLE)).then(|| {
+        format!("must be a multiple of {SIZE_MULTIPLE} and at least {MIN_INPUT_SIDE}, got {side}")
+    })
+}
+
+/// The two depth backbones (`model.backbone` of a training config; `clap` feature: a command-line
+/// value).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
 pub enum Backbone {
     /// Monodepth2 ResNet-18 encoder + multi-scale decoder.
+    #[default]
     Resnet18,
     /// MonoViT: MPViT-small encoder + HR-Depth-style decoder.
     Monovit,

@@ -551,7 +551,7 @@ pub fn md2_keys<M: ModuleSnapshot>(module: &M, file: Md2File) -> Vec<(String, Ve
         .collect()
 }
 
-fn to_md2_key(path: &str, file: Md2File) -> String {
+pub(crate) fn to_md2_key(path: &str, file: Md2File) -> String {
     match file {
         Md2File::Encoder => path
             .replace(".downsample.conv.", ".downsample.0.")

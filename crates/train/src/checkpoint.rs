@@ -44,6 +44,16 @@ impl Checkpoints {
         }
     }
 
+    /// The name of the checkpoint written when epoch `epoch` ends.
+    pub fn end_of_epoch_name(epoch: usize) -> String {
+        format!("epoch-{epoch:03}")
+    }
+
+    /// The checkpoint written when epoch `epoch` ends (e.g. a finished warm-up's).
+    pub fn end_of_epoch(&self, epoch: usize) -> PathBuf {
+        self.dir.join(Self::end_of_epoch_name(epoch))
+    }
+
     /// Writes a checkpoint named `name` and points `LATEST` at it.
     pub fn save(
         &self,
@@ -149,6 +159,19 @@ impl Checkpoints {
         others.sort_by(|a, b| b.0.cmp(&a.0).then_with(|| b.1.cmp(&a.1)));
         out.extend(others.into_iter().map(|(_, p)| p));
         Ok(out)
+    }
+
+    /// Whether the checkpoint folder `dir` holds its networks (a pruned or unfinished one does
+    /// not).
+    pub fn has_networks(dir: &Path) -> bool {
+        dir.join(NETWORKS).is_file() && dir.join(STATE).is_file()
+    }
+
+    /// Loads the networks of the checkpoint folder `dir` into `nets` (no optimiser state; for
+    /// reports and evaluation of a checkpoint).
+    pub fn load_networks(dir: &Path, nets: &mut Networks) -> Result<()> {
+        model::weights::load_burnpack(nets, &dir.join(NETWORKS), "networks")?;
+        Ok(())
     }
 
     /// Loads a checkpoint folder into `nets` and `optim`.

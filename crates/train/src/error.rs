@@ -8,6 +8,9 @@ pub enum TrainError {
     /// The configuration cannot be trained as given.
     #[error("configuration: {0}")]
     Config(String),
+    /// A configuration file could not be read or breaks a rule.
+    #[error(transparent)]
+    ConfigFile(#[from] crate::config::ConfigError),
     /// Data could not be read.
     #[error(transparent)]
     Data(#[from] data::DataError),

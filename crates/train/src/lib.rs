@@ -4,26 +4,32 @@
 //!
 //! | piece | file |
 //! |---|---|
+//! | the training configuration (`configs/*.toml`): serde, defaults, validation | `config.rs` |
 //! | batches with a different source set per sample (slots + validity mask) | `batch.rs` |
 //! | pose network on all needed pairs, per-sample pose programs (incremental, partial, error-induced) | `pose.rs` |
 //! | the loss: per-pixel minimum over all candidates, smoothness, scale average | `loss.rs` |
 //! | checkpoints (atomic), resume | `checkpoint.rs` |
+//! | the run folder's layout, for writing and reading | `run_folder.rs` |
 //! | metrics file and loss curve | `metrics.rs` |
 //! | validation / test scoring and the constant-prediction floor | `validate.rs` |
-//! | the loop | `trainer.rs` |
+//! | the steppable [`Trainer`] and the loop [`train`] | `trainer.rs` |
 
 pub mod adam;
 pub mod batch;
 pub mod checkpoint;
+pub mod config;
 mod error;
 pub mod loss;
 pub mod metrics;
 pub mod networks;
 pub mod pose;
+pub mod run_folder;
 pub mod trainer;
 pub mod validate;
 
+pub use config::TrainConfig;
 pub use error::{Result, TrainError};
 pub use networks::Networks;
-pub use trainer::{TrainOptions, TrainSummary, train};
+pub use run_folder::{Net, RunFolder, WeightsFormat};
+pub use trainer::{Progress, TrainOptions, TrainSummary, Trainer, train};
 pub use validate::{ScoreRules, SplitScore, score_split};

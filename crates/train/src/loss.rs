@@ -1,13 +1,12 @@
-//! The training loss of one batch (paper Eq. 5 and the final loss): per active scale, depth from
+//! The training loss of one batch (paper Eq. 9 and the final loss of §3.5): per active scale, depth from
 //! the disparity upsampled to full size, every candidate of every sample (reprojections,
 //! error-induced reprojections, identity terms) into one per-pixel minimum with a validity mask,
-//! plus edge-aware smoothness `λ / 2^s`; averaged over the active scales (docs/reference.md §7 item 5).
+//! plus edge-aware smoothness `λ / 2^s`; averaged over the active scales (docs/decisions.md D5).
 
 use burn::prelude::*;
-use curriculum::CandidateKind as Planned;
+use curriculum::{CandidateKind, IdentityNoise};
 use losses::{
-    CandidateKind, CandidateStack, IdentityNoise, InverseWarp, NoiseSharing, PhotometricTarget,
-    smooth_loss, upsample_bilinear,
+    CandidateStack, InverseWarp, NoiseSource, PhotometricTarget, smooth_loss, upsample_bilinear,
 };
 
 use crate::batch::Batch;
@@ -26,7 +25,7 @@ pub struct LossSettings {
     /// See `min_depth`.
     pub max_depth: f32,
     /// Identity-noise sharing.
-    pub sharing: NoiseSharing,
+    pub identity_noise: IdentityNoise,
     /// Seed of this step's identity noise.
     pub noise_seed: u64,
 }
@@ -42,7 +41,7 @@ pub struct LossOutput {
     pub automask_share: Tensor<1>,
 }
 
-fn planned(batch: &Batch, kind: Planned, slot: usize) -> Vec<bool> {
+fn planned(batch: &Batch, kind: CandidateKind, slot: usize) -> Vec<bool> {
     batch
         .plans
         .iter()
@@ -75,7 +74,7 @@ pub fn batch_loss(
     let identity: Vec<(Tensor<4>, Vec<bool>)> = (0..batch.slots.len())
         .map(|slot| {
             let pe = target.error(batch.slots[slot].clone())?;
-            Ok((pe, planned(batch, Planned::Identity, slot)))
+            Ok((pe, planned(batch, CandidateKind::Identity, slot)))
         })
         .collect::<Result<_>>()?;
 
@@ -93,13 +92,14 @@ pub fn batch_loss(
 
         let mut stack = CandidateStack::new();
         // Identity terms first, as Monodepth2 concatenates them (ties go to the identity).
-        for (pe, valid) in &identity {
+        for (slot, (pe, valid)) in identity.iter().enumerate() {
             if valid.iter().any(|&v| v) {
-                stack.push(CandidateKind::Identity { group: 0 }, pe.clone(), valid)?;
+                let noise_map = settings.identity_noise.map_of(slot);
+                stack.push_identity(noise_map, pe.clone(), valid)?;
             }
         }
         for slot in 0..batch.slots.len() {
-            let valid = planned(batch, Planned::Reprojection, slot);
+            let valid = planned(batch, CandidateKind::Reprojection, slot);
             if valid.iter().any(|&v| v) {
                 let warped = warper.warp_points(
                     batch.slots[slot].clone(),
@@ -107,9 +107,9 @@ pub fn batch_loss(
                     poses.reprojection[slot].clone(),
                     batch.k.clone(),
                 )?;
-                stack.push(CandidateKind::Reprojection, target.error(warped)?, &valid)?;
+                stack.push(target.error(warped)?, &valid)?;
             }
-            let valid = planned(batch, Planned::ErrorInduced, slot);
+            let valid = planned(batch, CandidateKind::ErrorInduced, slot);
             if valid.iter().any(|&v| v) {
                 let warped = warper.warp_points(
                     batch.slots[slot].clone(),
@@ -117,12 +117,11 @@ pub fn batch_loss(
                     poses.error_induced[slot].clone(),
                     batch.k.clone(),
                 )?;
-                stack.push(CandidateKind::ErrorInduced, target.error(warped)?, &valid)?;
+                stack.push(target.error(warped)?, &valid)?;
             }
         }
-        let noise = IdentityNoise::Seeded {
+        let noise = NoiseSource::Seeded {
             seed: settings.noise_seed.wrapping_mul(31).wrapping_add(s as u64),
-            sharing: settings.sharing,
         };
         let min = stack.minimum(&noise)?;
         if s == settings.scales[0] {

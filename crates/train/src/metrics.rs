@@ -1,10 +1,13 @@
-//! The run's metrics file (JSON lines, one per step and one per validation) and a PNG of the
-//! loss curve.
+//! The run's metrics file (JSON lines, one per step and one per validation), read back as a
+//! [`RunLog`], and its figures: the training curves ([`RunLog::training_figure`], the run's
+//! `loss_curve.png`) and the curriculum ([`RunLog::curriculum_figure`], `curriculum.png`).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use eval::EigenMetrics;
+use eval::plot::{Figure, Legend, Mark, PALETTE, Panel, Series};
+use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::Position;
 use crate::error::{Result, TrainError};
@@ -65,9 +68,11 @@ pub struct MetricsLog {
 }
 
 impl MetricsLog {
-    /// Opens (appending) `run/metrics.jsonl`.
-    pub fn open(run: &Path) -> Result<Self> {
-        let path = run.join("metrics.jsonl");
+    /// Opens (appending) the log at `path` (a run's [`RunFolder::metrics_path`]).
+    ///
+    /// [`RunFolder::metrics_path`]: crate::RunFolder::metrics_path
+    pub fn open(path: &Path) -> Result<Self> {
+        let path = path.to_path_buf();
         let file = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -76,15 +81,14 @@ impl MetricsLog {
         Ok(Self { path, file })
     }
 
-    /// Opens `run/metrics.jsonl` for a run resumed at `pos`, first cutting it back to what that
+    /// Opens the log at `path` for a run resumed at `pos`, first cutting it back to what that
     /// position had logged: step records up to `pos.global_step`, validation records of the
     /// epochs before `pos.epoch`. The steps after the checkpoint are trained again and logged
     /// again, so without the cut they would appear twice; a line cut short by a kill is dropped.
     /// The file is rewritten beside itself and renamed into place.
-    pub fn open_resumed(run: &Path, pos: Position) -> Result<Self> {
-        let path = run.join("metrics.jsonl");
+    pub fn open_resumed(path: &Path, pos: Position) -> Result<Self> {
         if path.exists() {
-            let text = std::fs::read_to_string(&path).map_err(|e| TrainError::io(&path, e))?;
+            let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
             let kept: String = text
                 .lines()
                 .filter(|line| {
@@ -100,11 +104,15 @@ impl MetricsLog {
                 })
                 .map(|l| format!("{l}\n"))
                 .collect();
-            let tmp = run.join(".metrics.jsonl.tmp");
+            let name = path.file_name().map_or_else(
+                || "metrics.jsonl".into(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            let tmp = path.with_file_name(format!(".{name}.tmp"));
             std::fs::write(&tmp, kept).map_err(|e| TrainError::io(&tmp, e))?;
-            std::fs::rename(&tmp, &path).map_err(|e| TrainError::io(&path, e))?;
+            std::fs::rename(&tmp, path).map_err(|e| TrainError::io(path, e))?;
         }
-        Self::open(run)
+        Self::open(path)
     }
 
     /// Writes one record as a JSON line.
@@ -119,40 +127,374 @@ impl MetricsLog {
     }
 }
 
-/// Draws the step losses of `metrics.jsonl` as an 800x400 PNG line plot (min-max scaled; grey
-/// vertical lines mark epoch boundaries).
-pub fn plot_loss_curve(metrics: &Path, out: &Path) -> Result<()> {
-    let text = std::fs::read_to_string(metrics).map_err(|e| TrainError::io(metrics, e))?;
-    let mut points = Vec::new();
-    let mut vlines = Vec::new();
-    let mut last_epoch = None;
-    for line in text.lines() {
-        let v: serde_json::Value =
-            serde_json::from_str(line).map_err(|e| TrainError::io(metrics, e))?;
-        if v["kind"] == "step" {
-            let step = v["step"].as_u64().unwrap_or(0) as f64;
-            let loss = v["loss"].as_f64().unwrap_or(f64::NAN);
-            let epoch = v["epoch"].as_u64();
-            if last_epoch.is_some() && epoch != last_epoch {
-                vlines.push(step);
-            }
-            last_epoch = epoch;
-            points.push((step, loss));
+/// One step record of `metrics.jsonl`, as the figures read it back (fields missing from older
+/// logs read as empty / NaN).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+pub struct LoggedStep {
+    /// Run epoch.
+    pub epoch: usize,
+    /// Global step (1-based).
+    pub step: usize,
+    /// Total loss.
+    pub loss: f64,
+    /// Loss per active scale.
+    pub loss_per_scale: Vec<f64>,
+    /// Curriculum threshold τ (metres of camera travel `k·b`).
+    pub tau: f64,
+    /// Samples of the batch per selected offset k.
+    pub k_histogram: Vec<usize>,
+    /// Share of scale-0 pixels won by an identity term.
+    pub automask_share: f64,
+}
+
+impl Default for LoggedStep {
+    fn default() -> Self {
+        Self {
+            epoch: 0,
+            step: 0,
+            loss: f64::NAN,
+            loss_per_scale: Vec::new(),
+            tau: f64::NAN,
+            k_histogram: Vec::new(),
+            automask_share: f64::NAN,
         }
     }
-    let plot = eval::plot::Plot {
-        width: 800,
-        height: 400,
-        series: vec![eval::plot::Series {
-            points,
-            color: [30, 90, 200],
-            marker: 0,
-        }],
-        vlines,
-        y_from_zero: false,
-    };
-    let r = plot.render();
+}
+
+/// One validation record of `metrics.jsonl` (the mean metrics of the network and of the best
+/// constant prediction).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoggedValidation {
+    /// Epoch validated (after its steps).
+    pub epoch: usize,
+    /// The network's scores.
+    pub model: EigenMetrics,
+    /// The constant prediction's scores.
+    pub constant_floor: EigenMetrics,
+}
+
+/// The step and validation records of a run's `metrics.jsonl`, in file order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunLog {
+    /// Step records.
+    pub steps: Vec<LoggedStep>,
+    /// Validation records.
+    pub validations: Vec<LoggedValidation>,
+}
+
+/// Size of the training-curve and curriculum figures (pixels per panel).
+const PANEL: (u32, u32) = (620, 400);
+
+impl RunLog {
+    /// Reads `metrics.jsonl` (other record kinds are skipped; a last line cut short by a kill is
+    /// dropped, as a resume drops it).
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        let mut log = Self::default();
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            let v: serde_json::Value = match serde_json::from_str(line) {
+                Ok(v) => v,
+                Err(_) if i + 1 == lines.len() => break,
+                Err(e) => return Err(TrainError::io(path, format!("line {}: {e}", i + 1))),
+            };
+            let bad = |e: serde_json::Error| TrainError::io(path, format!("line {}: {e}", i + 1));
+            match v["kind"].as_str() {
+                Some("step") => log.steps.push(serde_json::from_value(v).map_err(bad)?),
+                Some("validation") => {
+                    let metrics = |k: &str| {
+                        serde_json::from_value::<EigenMetrics>(v["score"][k].clone()).map_err(bad)
+                    };
+                    log.validations.push(LoggedValidation {
+                        epoch: v["epoch"].as_u64().unwrap_or(0) as usize,
+                        model: metrics("model")?,
+                        constant_floor: metrics("constant_floor")?,
+                    });
+                }
+                _ => {}
+            }
+        }
+        Ok(log)
+    }
+
+    /// Global steps at which a new epoch starts (the grey lines of the per-step panels).
+    fn epoch_starts(&self) -> Vec<f64> {
+        self.steps
+            .windows(2)
+            .filter(|w| w[0].epoch != w[1].epoch)
+            .map(|w| w[1].step as f64)
+            .collect()
+    }
+
+    fn per_step(&self, title: &str, y_label: &str) -> Panel {
+        let mut p = Panel::new(title, "step (grey lines: epoch starts)", y_label);
+        p.vlines = self.epoch_starts();
+        p.x_integer = true;
+        p
+    }
+
+    /// The training curves, 2x2 panels: total and per-scale loss per step; the automask share
+    /// per step; validation AbsRel and δ < 1.25 per epoch (network and constant floor).
+    pub fn training_figure(&self) -> Figure {
+        let mut loss = self.per_step("Training loss", "loss");
+        loss.series.push(Series::line(
+            "total",
+            self.steps.iter().map(|s| (s.step as f64, s.loss)).collect(),
+            [0, 0, 0],
+        ));
+        let scales = self
+            .steps
+            .iter()
+            .map(|s| s.loss_per_scale.len())
+            .max()
+            .unwrap_or(0);
+        for k in 0..scales {
+            let pts = self.steps.iter().map(|s| {
+                (
+                    s.step as f64,
+                    s.loss_per_scale.get(k).copied().unwrap_or(f64::NAN),
+                )
+            });
+            loss.series.push(Series::line(
+                format!("scale {k}"),
+                pts.collect(),
+                PALETTE[k % PALETTE.len()],
+            ));
+        }
+        let mut automask = self.per_step("Automask", "identity-won pixels, scale 0 (%)");
+        automask.legend = Legend::Hidden;
+        automask.series.push(Series::line(
+            "",
+            self.steps
+                .iter()
+                .map(|s| (s.step as f64, 100.0 * s.automask_share))
+                .collect(),
+            PALETTE[2],
+        ));
+        let val = |title: &str, y: &str, f: fn(&EigenMetrics) -> f64, legend| {
+            let mut p = Panel::new(title, "epoch", y);
+            p.x_integer = true;
+            p.legend = legend;
+            let pts = |g: fn(&LoggedValidation) -> &EigenMetrics| {
+                self.validations
+                    .iter()
+                    .map(|v| (v.epoch as f64, f(g(v))))
+                    .collect()
+            };
+            p.series.push(
+                Series::line("network", pts(|v| &v.model), PALETTE[0]).with_mark(Mark::LinePoints),
+            );
+            p.series.push(
+                Series::line("constant floor", pts(|v| &v.constant_floor), PALETTE[7])
+                    .with_mark(Mark::LinePoints),
+            );
+            p
+        };
+        let abs_rel = val(
+            "Validation AbsRel",
+            "AbsRel (lower is better)",
+            |m| m.abs_rel,
+            Legend::UpperRight,
+        );
+        let a1 = val(
+            "Validation δ < 1.25",
+            "δ < 1.25 (%, higher is better)",
+            |m| 100.0 * m.a1,
+            Legend::LowerRight,
+        );
+        Figure {
+            title: "Training curves".into(),
+            ..Figure::new(
+                2 * PANEL.0,
+                2 * PANEL.1 + 40,
+                2,
+                vec![loss, automask, abs_rel, a1],
+            )
+        }
+    }
+
+    /// The curriculum over the run, side by side: τ per step, and the share of samples per
+    /// selected offset k in each epoch (grouped bars).
+    pub fn curriculum_figure(&self) -> Figure {
+        let mut tau = self.per_step("Curriculum threshold τ", "τ on k·baseline (m)");
+        tau.legend = Legend::Hidden;
+        tau.series.push(Series::line(
+            "",
+            self.steps.iter().map(|s| (s.step as f64, s.tau)).collect(),
+            PALETTE[3],
+        ));
+        // Samples per (epoch, k), over the epoch's steps.
+        let mut per_epoch: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+        for s in &self.steps {
+            let h = per_epoch.entry(s.epoch).or_default();
+            if h.len() < s.k_histogram.len() {
+                h.resize(s.k_histogram.len(), 0);
+            }
+            for (a, b) in h.iter_mut().zip(&s.k_histogram) {
+                *a += b;
+            }
+        }
+        // Offsets never selected in the run get no bar.
+        let ks: Vec<usize> = (0..per_epoch.values().map(Vec::len).max().unwrap_or(0))
+            .filter(|&k| {
+                per_epoch
+                    .values()
+                    .any(|h| h[..].get(k).is_some_and(|&c| c > 0))
+            })
+            .collect();
+        let mut hist = Panel::new(
+            "Selected offset k per epoch",
+            "epoch",
+            "share of samples (%)",
+        );
+        hist.x_integer = true;
+        hist.y_from_zero = true;
+        let width = 0.8 / ks.len().max(1) as f64;
+        for (j, &k) in ks.iter().enumerate() {
+            let shift = (j as f64 + 0.5) * width - 0.4;
+            let pts = per_epoch
+                .iter()
+                .map(|(&e, h)| {
+                    let n: usize = h.iter().sum();
+                    let c = h.get(k).copied().unwrap_or(0);
+                    (e as f64 + shift, 100.0 * c as f64 / n.max(1) as f64)
+                })
+                .collect();
+            let label = if k == 0 {
+                "k=0 (stereo)".into()
+            } else {
+                format!("k={k}")
+            };
+            hist.series.push(
+                Series::line(label, pts, PALETTE[k % PALETTE.len()])
+                    .with_mark(Mark::Bars { width }),
+            );
+        }
+        Figure {
+            title: "Curriculum".into(),
+            ..Figure::new(2 * PANEL.0, PANEL.1 + 40, 2, vec![tau, hist])
+        }
+    }
+}
+
+/// Writes `fig` as a PNG at `out`.
+pub fn save_png(fig: &Figure, out: &Path) -> Result<()> {
+    let r = fig.render()?;
     let img = image::RgbImage::from_raw(r.width, r.height, r.rgb)
         .ok_or_else(|| TrainError::io(out, "plot buffer has the wrong size"))?;
-    img.save(out).map_err(|e| TrainError::io(out, e))
+    img.save_with_format(out, image::ImageFormat::Png)
+        .map_err(|e| TrainError::io(out, e))
+}
+
+/// Writes `fig` as a PNG at `out` and as an SVG beside it (same name, `.svg`), which scales for
+/// papers and slides.
+pub fn save_png_and_svg(fig: &Figure, out: &Path) -> Result<()> {
+    save_png(fig, out)?;
+    let svg_path = out.with_extension("svg");
+    std::fs::write(&svg_path, fig.to_svg()?).map_err(|e| TrainError::io(&svg_path, e))
+}
+
+/// Draws the training curves of `metrics.jsonl` ([`RunLog::training_figure`]) as a PNG at `out`
+/// (a run's [`RunFolder::loss_curve_path`]) and an SVG beside it.
+///
+/// [`RunFolder::loss_curve_path`]: crate::RunFolder::loss_curve_path
+pub fn plot_loss_curve(metrics: &Path, out: &Path) -> Result<()> {
+    save_png_and_svg(&RunLog::read(metrics)?.training_figure(), out)
+}
+
+/// Draws the curriculum of `metrics.jsonl` ([`RunLog::curriculum_figure`]) as a PNG at `out`
+/// (a run's [`RunFolder::curriculum_path`]) and an SVG beside it.
+///
+/// [`RunFolder::curriculum_path`]: crate::RunFolder::curriculum_path
+pub fn plot_curriculum(metrics: &Path, out: &Path) -> Result<()> {
+    save_png_and_svg(&RunLog::read(metrics)?.curriculum_figure(), out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Three epochs of two steps, validation after each, and a last line cut short.
+    fn fake_log(dir: &Path) -> PathBuf {
+        let mut text = String::new();
+        for step in 1..=6usize {
+            let epoch = (step - 1) / 2;
+            text += &serde_json::json!({
+                "kind": "step", "epoch": epoch, "step": step, "loss": 1.0 / step as f64,
+                "loss_per_scale": [0.9 / step as f64, 1.1 / step as f64], "lr": 1e-4,
+                "tau": 0.5 + 0.1 * epoch as f64, "k_histogram": [1, 2 - epoch.min(2), epoch.min(2), 0],
+                "automask_share": 0.2, "step_ms": 10.0, "phase_ms": {}
+            })
+            .to_string();
+            text.push('\n');
+            if step % 2 == 0 {
+                let m = serde_json::json!({"abs_rel": 0.3 - 0.05 * epoch as f64, "sq_rel": 1.0,
+                    "rmse": 5.0, "rmse_log": 0.3, "a1": 0.5 + 0.1 * epoch as f64, "a2": 0.8, "a3": 0.9});
+                text += &serde_json::json!({"kind": "validation", "epoch": epoch,
+                    "score": {"images": 4, "model": m, "constant_floor": m, "protocol": "md2"}})
+                .to_string();
+                text.push('\n');
+            }
+        }
+        text += "{\"kind\": \"st";
+        std::fs::create_dir_all(dir).unwrap();
+        let path = dir.join("metrics.jsonl");
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn the_log_reads_back_and_the_figures_name_every_term() {
+        let dir = std::env::temp_dir().join(format!("baseboost-metrics-{}", std::process::id()));
+        let path = fake_log(&dir);
+        let log = RunLog::read(&path).unwrap();
+        assert_eq!((log.steps.len(), log.validations.len()), (6, 3));
+        assert_eq!(log.steps[5].loss_per_scale.len(), 2);
+        assert!((log.validations[2].model.abs_rel - 0.2).abs() < 1e-12);
+        assert_eq!(log.epoch_starts(), vec![3.0, 5.0]);
+
+        let svg = log.training_figure().to_svg().unwrap();
+        for s in [
+            "Training loss",
+            "total",
+            "scale 0",
+            "scale 1",
+            "Automask",
+            "Validation AbsRel",
+            "network",
+            "constant floor",
+            "epoch",
+            "AbsRel (lower is better)",
+        ] {
+            assert!(svg.contains(&format!(">\n{s}\n</text>")), "{s} missing");
+        }
+        let svg = log.curriculum_figure().to_svg().unwrap();
+        // k = 3 was never selected: no bar and no legend entry for it.
+        for s in [
+            "Curriculum threshold τ",
+            "τ on k·baseline (m)",
+            "k=0 (stereo)",
+            "k=1",
+            "k=2",
+        ] {
+            assert!(svg.contains(&format!(">\n{s}\n</text>")), "{s} missing");
+        }
+        assert!(!svg.contains(">\nk=3\n</text>"));
+
+        let png = dir.join("loss_curve.png");
+        plot_loss_curve(&path, &png).unwrap();
+        plot_curriculum(&path, &dir.join("curriculum.png")).unwrap();
+        let img = image::open(&png).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (2 * PANEL.0, 2 * PANEL.1 + 40));
+        // The total loss (black) is drawn in the top-left panel.
+        let black = img
+            .enumerate_pixels()
+            .filter(|(x, y, p)| {
+                *x > 100 && *x < PANEL.0 && *y > 80 && *y < PANEL.1 && p.0 == [0, 0, 0]
+            })
+            .count();
+        assert!(black > 100, "{black} black pixels in the loss panel");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

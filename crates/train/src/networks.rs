@@ -1,8 +1,9 @@
 //! The trained modules as one burn module, so one optimiser and one checkpoint cover both.
 
 use burn::prelude::*;
-use curriculum::config::{Backbone as BackboneName, ModelConfig};
-use model::{Backbone, DepthModel, PoseNet, PoseNetConfig};
+use model::{DepthModel, PoseNet, PoseNetConfig};
+
+use crate::config::ModelConfig;
 
 /// Depth and pose networks trained together.
 #[derive(Module, Debug)]
@@ -13,19 +14,11 @@ pub struct Networks {
     pub pose: PoseNet,
 }
 
-/// The model crate's name of a config's backbone.
-pub fn backbone(name: BackboneName) -> Backbone {
-    match name {
-        BackboneName::Resnet18 => Backbone::Resnet18,
-        BackboneName::Monovit => Backbone::Monovit,
-    }
-}
-
 impl Networks {
     /// Fresh networks as `model` describes them (`base_width` 64 = the real networks).
     pub fn init(model: &ModelConfig, device: &Device) -> Self {
         Self {
-            depth: DepthModel::init(backbone(model.backbone), model.base_width, device),
+            depth: DepthModel::init(model.backbone, model.base_width, device),
             pose: PoseNetConfig::new()
                 .with_base_width(model.base_width)
                 .init(device),

@@ -1,6 +1,11 @@
 //! The training loop: epochs of the curriculum, per-step plans, the loss, Adam, checkpoints,
 //! validation and logs. The method itself lives in `curriculum` (what to do) and `losses` (the
 //! differentiable ops); this file only sequences them.
+//!
+//! [`Trainer`] holds a run between steps: [`Trainer::step`] trains one batch,
+//! [`Trainer::end_epoch`] checkpoints and validates, [`Trainer::finish`] writes the final
+//! weights. [`train`] is the loop over them; progress goes out through a callback, so the
+//! library draws nothing.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -10,13 +15,9 @@ use burn::module::ParamGroup;
 use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
-use curriculum::config::Optimizer;
-use curriculum::tri_min::IdentityNoise as NoiseName;
-use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom, TrainConfig};
-use data::{
-    Dataset, DatasetConfig, FrameRequest, JitterMode, Loader, LoaderConfig, shuffled_indices,
-};
-use losses::{InverseWarp, NoiseSharing};
+use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom};
+use data::{Dataset, DatasetConfig, FrameRequest, Loader, LoaderConfig, shuffled_indices};
+use losses::InverseWarp;
 use model::DepthModel;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
@@ -24,11 +25,13 @@ use rand::rngs::Xoshiro256PlusPlus;
 use crate::adam::Adam;
 use crate::batch::collate;
 use crate::checkpoint::{Checkpoints, Position};
+use crate::config::{Optimizer, TrainConfig};
 use crate::error::{Result, TrainError};
 use crate::loss::{LossSettings, batch_loss};
-use crate::metrics::{MetricsLog, PhaseTimes, StepRecord, plot_loss_curve};
+use crate::metrics::{MetricsLog, PhaseTimes, StepRecord, plot_curriculum, plot_loss_curve};
 use crate::networks::Networks;
 use crate::pose::slot_poses;
+use crate::run_folder::RunFolder;
 use crate::validate::{ScoreRules, SplitScore, score_split};
 
 /// Largest offset the histogram of selected `k` tracks.
@@ -53,8 +56,6 @@ pub struct TrainOptions {
     /// Stop once this many epochs of the schedule are done (after that epoch's checkpoint and
     /// validation; no final weights are written): a warm-up stage on its own.
     pub stop_after_epochs: Option<usize>,
-    /// Show a progress bar.
-    pub progress: bool,
     /// Score on the validation split after each epoch.
     pub validate: bool,
 }
@@ -74,13 +75,6 @@ pub struct TrainSummary {
     pub networks: Networks,
 }
 
-fn noise_sharing(n: NoiseName) -> NoiseSharing {
-    match n {
-        NoiseName::PerTerm => NoiseSharing::PerTerm,
-        NoiseName::PerGroup => NoiseSharing::PerGroup,
-    }
-}
-
 /// A seed for `(seed, epoch, position)` so every random choice is a pure function of the
 /// position in the schedule (SplitMix64 finaliser).
 fn mix(seed: u64, a: u64, b: u64) -> u64 {
@@ -89,43 +83,6 @@ fn mix(seed: u64, a: u64, b: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
-}
-
-/// Checks the run folder before any work: a new run needs a missing or empty folder (a folder
-/// of other files is never written into), a resumed one the run's own `config.toml` with the
-/// same configuration. Nothing is written here.
-fn check_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
-    let dir = &opts.run_dir;
-    let cfg_path = dir.join("config.toml");
-    if cfg_path.exists() {
-        if !opts.resume {
-            return Err(TrainError::RunExists { path: dir.clone() });
-        }
-        let saved = TrainConfig::load(&cfg_path)?;
-        if &saved != config {
-            return Err(TrainError::Config(format!(
-                "{}: the run was started with a different configuration; resume it with that one",
-                cfg_path.display()
-            )));
-        }
-        return Ok(());
-    }
-    if opts.resume {
-        return Err(TrainError::io(
-            dir,
-            "--resume names a folder without a run (no config.toml)",
-        ));
-    }
-    if dir.exists() {
-        let mut entries = std::fs::read_dir(dir).map_err(|e| TrainError::io(dir, e))?;
-        if entries.next().is_some() {
-            return Err(TrainError::io(
-                dir,
-                "the folder is not empty and holds no run; choose a new or empty --out",
-            ));
-        }
-    }
-    Ok(())
 }
 
 /// Refuses a position resumed from checkpoint `dir` that the schedule does not have (a
@@ -164,19 +121,6 @@ fn check_position(
         return Ok(());
     };
     Err(TrainError::io(dir.join("state.json"), problem))
-}
-
-/// Creates the run folder and writes its `config.toml`, once everything the run needs has
-/// loaded: a start that fails earlier leaves nothing behind to block the retry.
-fn start_run_dir(config: &TrainConfig, opts: &TrainOptions) -> Result<()> {
-    let dir = &opts.run_dir;
-    let cfg_path = dir.join("config.toml");
-    if opts.resume {
-        return Ok(());
-    }
-    std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
-    let text = config.to_toml()?;
-    std::fs::write(&cfg_path, text).map_err(|e| TrainError::io(&cfg_path, e))
 }
 
 /// burn's parameter initialisation draws from the backend's global generator; holding this lock
@@ -283,131 +227,209 @@ fn plan_epoch(
     Ok((requests, plans))
 }
 
-/// Trains `config` as `opts` says; see the crate docs.
-pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
-    config.validate()?;
-    check_run_dir(config, opts)?;
-    let curriculum = Curriculum::new(config)?;
-    let device = &opts.device;
-    let (w, h) = (config.data.width, config.data.height);
-    let mut data_cfg = DatasetConfig::train(w, h, config.run.seed);
-    data_cfg.augment = config.data.augment;
-    data_cfg.jitter_mode = match config.method.color_jitter {
-        curriculum::config::ColorJitter::PerSample => JitterMode::Shared,
-        curriculum::config::ColorJitter::PerFrame => JitterMode::PerFrame,
-    };
-    let dataset = Arc::new(Dataset::new(
-        &config.data.root,
-        &config.data.train_split,
-        data_cfg,
-    )?);
-    let num_scales = model::depth_decoder::NUM_SCALES;
+/// Where a run stands, for a progress display: sent once before the first step and after every
+/// step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    /// Global steps done.
+    pub step: usize,
+    /// Global steps of the whole run.
+    pub total_steps: usize,
+    /// Run epoch of the last step.
+    pub epoch: usize,
+    /// Loss of the last step (`None` before the first of this invocation).
+    pub loss: Option<f32>,
+}
 
-    let mut nets = init_networks(config, device)?;
-    let mut optim = optimizer(config);
-    let checkpoints = Checkpoints::new(&opts.run_dir);
-    let mut pos = Position {
-        epoch: curriculum.epochs().start,
-        step_in_epoch: 0,
-        global_step: 0,
-    };
-    // The checkpoint resumed (or started) from, if any.
-    let mut resumed_from = None;
-    if let Some(dir) = &opts.start_from {
-        if opts.resume {
-            return Err(TrainError::Config(
-                "a run is either resumed or started from a checkpoint, not both".into(),
-            ));
+/// One epoch being trained: its loader and sample plans.
+struct EpochRun {
+    epoch: usize,
+    lr: f64,
+    loader: Loader,
+    plans: Vec<SamplePlan>,
+}
+
+/// A run between steps. See the module docs.
+pub struct Trainer {
+    config: TrainConfig,
+    opts: TrainOptions,
+    run: RunFolder,
+    curriculum: Curriculum,
+    dataset: Arc<Dataset>,
+    // Always `Some` between calls; taken while the optimiser consumes and returns it.
+    nets: Option<Networks>,
+    optim: ModuleOptimizer,
+    checkpoints: Checkpoints,
+    log: MetricsLog,
+    pos: Position,
+    encoder_group: Option<ParamGroup>,
+    warper: InverseWarp,
+    steps_per_epoch: usize,
+    epoch: Option<EpochRun>,
+    losses: Vec<f32>,
+    validation: Vec<(usize, SplitScore)>,
+}
+
+impl Trainer {
+    /// Checks the configuration and the run folder, loads the data and the networks, resumes
+    /// or starts from a checkpoint, and writes the run's `config.toml`; the first step is not
+    /// trained yet.
+    pub fn new(config: &TrainConfig, opts: &TrainOptions) -> Result<Self> {
+        let run = RunFolder::new(&opts.run_dir);
+        run.check_for(config, opts.resume)?;
+        let curriculum = Curriculum::new(config.curriculum()?)?;
+        let device = &opts.device;
+        let (w, h) = (config.data.width, config.data.height);
+        let mut data_cfg = DatasetConfig::train(w, h, config.run.seed);
+        data_cfg.augment = config.data.augment;
+        data_cfg.jitter_mode = config.method.color_jitter;
+        let dataset = Arc::new(Dataset::new(
+            &config.data.root,
+            &config.data.train_split,
+            data_cfg,
+        )?);
+
+        let mut nets = init_networks(config, device)?;
+        let mut optim = optimizer(config);
+        let checkpoints = run.checkpoints();
+        let mut pos = Position {
+            epoch: curriculum.epochs().start,
+            step_in_epoch: 0,
+            global_step: 0,
+        };
+        // The checkpoint resumed (or started) from, if any.
+        let mut resumed_from = None;
+        if let Some(dir) = &opts.start_from {
+            if opts.resume {
+                return Err(TrainError::Config(
+                    "a run is either resumed or started from a checkpoint, not both".into(),
+                ));
+            }
+            let (o, p) = Checkpoints::load(dir, &mut nets, optimizer(config))?;
+            (optim, pos) = (o, p);
+            tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "started from a checkpoint");
+            resumed_from = Some(dir.clone());
         }
-        let (o, p) = Checkpoints::load(dir, &mut nets, optimizer(config))?;
-        (optim, pos) = (o, p);
-        tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "started from a checkpoint");
-        resumed_from = Some(dir.clone());
-    }
-    if opts.resume {
-        let candidates = checkpoints.resume_candidates()?;
-        let mut first_error = None;
-        for dir in &candidates {
-            let mut trial = nets.clone();
-            match Checkpoints::load(dir, &mut trial, optimizer(config)) {
-                Ok((o, p)) => {
-                    (nets, optim, pos) = (trial, o, p);
-                    tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "resumed");
-                    resumed_from = Some(dir.clone());
-                    break;
-                }
-                Err(e) => {
-                    tracing::warn!(checkpoint = %dir.display(), error = %e, "checkpoint unreadable; trying an older one");
-                    first_error.get_or_insert(e);
+        if opts.resume {
+            let candidates = checkpoints.resume_candidates()?;
+            let mut first_error = None;
+            for dir in &candidates {
+                let mut trial = nets.clone();
+                match Checkpoints::load(dir, &mut trial, optimizer(config)) {
+                    Ok((o, p)) => {
+                        (nets, optim, pos) = (trial, o, p);
+                        tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "resumed");
+                        resumed_from = Some(dir.clone());
+                        break;
+                    }
+                    Err(e) => {
+                        tracing::warn!(checkpoint = %dir.display(), error = %e, "checkpoint unreadable; trying an older one");
+                        first_error.get_or_insert(e);
+                    }
                 }
             }
+            if let (None, Some(e)) = (&resumed_from, first_error) {
+                // Every checkpoint failed: say why the latest did rather than start over silently.
+                return Err(e);
+            }
         }
-        if let (None, Some(e)) = (&resumed_from, first_error) {
-            // Every checkpoint failed: say why the latest did rather than start over silently.
-            return Err(e);
+        // Parameter ids survive optimiser steps, so the encoder's group is built once.
+        let encoder_group = config
+            .schedule
+            .encoder_learning_rate
+            .map(|_| nets.depth.encoder_params());
+        let warper = InverseWarp::new(h, w, device)?;
+        let full_batches = dataset.len() / config.run.batch_size;
+        let steps_per_epoch = config
+            .schedule
+            .max_steps_per_epoch
+            .map_or(full_batches, |m| m.min(full_batches));
+        if steps_per_epoch == 0 {
+            return Err(TrainError::Config(format!(
+                "{}: {} samples make no batch of {}",
+                config.data.train_split.display(),
+                dataset.len(),
+                config.run.batch_size
+            )));
         }
-    }
-    // Parameter ids survive optimiser steps, so the encoder's group is built once.
-    let encoder_group = config
-        .schedule
-        .encoder_learning_rate
-        .map(|_| nets.depth.encoder_params());
-    let warper = InverseWarp::new(h, w, device)?;
-    let full_batches = dataset.len() / config.run.batch_size;
-    let steps_per_epoch = config
-        .schedule
-        .max_steps_per_epoch
-        .map_or(full_batches, |m| m.min(full_batches));
-    if steps_per_epoch == 0 {
-        return Err(TrainError::Config(format!(
-            "{}: {} samples make no batch of {}",
-            config.data.train_split.display(),
-            dataset.len(),
-            config.run.batch_size
-        )));
-    }
-    let total_steps = steps_per_epoch * curriculum.epochs().len();
-    if let Some(dir) = &resumed_from {
-        check_position(pos, curriculum.epochs(), steps_per_epoch, dir)?;
-    }
-    start_run_dir(config, opts)?;
-    if opts.start_from.is_some() {
-        // The run's own first checkpoint: a kill before the next one resumes here, not from
-        // scratch.
-        let name = format!("start-{:07}", pos.global_step);
-        checkpoints.save(&name, &nets, &optim, pos)?;
-    }
-    let mut log = if opts.resume {
-        MetricsLog::open_resumed(&opts.run_dir, pos)?
-    } else {
-        MetricsLog::open(&opts.run_dir)?
-    };
-    let bar = if opts.progress {
-        let bar = indicatif::ProgressBar::new(total_steps as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} steps, {elapsed} elapsed, ETA {eta} {msg}",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        bar.set_position(pos.global_step as u64);
-        bar
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-
-    let mut losses_seen = Vec::new();
-    let mut validation = Vec::new();
-    let sharing = noise_sharing(config.method.identity_noise);
-    for epoch in pos.epoch..curriculum.epochs().end {
-        let epoch_plan = curriculum.epoch_plan(epoch, 0.0);
-        let (requests, plans) = plan_epoch(&curriculum, &dataset, config, epoch, steps_per_epoch)?;
-        let skip = if epoch == pos.epoch {
-            pos.step_in_epoch
+        if let Some(dir) = &resumed_from {
+            check_position(pos, curriculum.epochs(), steps_per_epoch, dir)?;
+        }
+        // Only now that everything has loaded: a start that fails earlier leaves nothing
+        // behind to block the retry.
+        if !opts.resume {
+            run.write_config(config)?;
+        }
+        if opts.start_from.is_some() {
+            // The run's own first checkpoint: a kill before the next one resumes here, not from
+            // scratch.
+            let name = format!("start-{:07}", pos.global_step);
+            checkpoints.save(&name, &nets, &optim, pos)?;
+        }
+        let log = if opts.resume {
+            MetricsLog::open_resumed(&run.metrics_path(), pos)?
         } else {
-            0
+            MetricsLog::open(&run.metrics_path())?
         };
-        let b = config.run.batch_size;
+        Ok(Self {
+            config: config.clone(),
+            opts: opts.clone(),
+            run,
+            curriculum,
+            dataset,
+            nets: Some(nets),
+            optim,
+            checkpoints,
+            log,
+            pos,
+            encoder_group,
+            warper,
+            steps_per_epoch,
+            epoch: None,
+            losses: Vec::new(),
+            validation: Vec::new(),
+        })
+    }
+
+    /// Where the run stands.
+    pub fn position(&self) -> Position {
+        self.pos
+    }
+
+    /// Steps of each epoch.
+    pub fn steps_per_epoch(&self) -> usize {
+        self.steps_per_epoch
+    }
+
+    /// Steps of the whole schedule.
+    pub fn total_steps(&self) -> usize {
+        self.steps_per_epoch * self.curriculum.epochs().len()
+    }
+
+    /// Whether every epoch of the schedule is done.
+    pub fn is_done(&self) -> bool {
+        self.pos.epoch >= self.curriculum.epochs().end
+    }
+
+    /// The networks as they are now.
+    pub fn networks(&self) -> &Networks {
+        self.nets
+            .as_ref()
+            .expect("networks are back after every step")
+    }
+
+    /// Starts the loader of the current epoch, skipping the steps a resumed position has done.
+    fn begin_epoch(&mut self) -> Result<()> {
+        let epoch = self.pos.epoch;
+        let b = self.config.run.batch_size;
+        let (requests, plans) = plan_epoch(
+            &self.curriculum,
+            &self.dataset,
+            &self.config,
+            epoch,
+            self.steps_per_epoch,
+        )?;
+        let skip = self.pos.step_in_epoch;
         let loader_cfg = LoaderConfig {
             batch_size: b,
             drop_last: true,
@@ -415,185 +437,245 @@ pub fn train(config: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> 
             workers: 2,
         };
         let loader = Loader::spawn(
-            dataset.clone(),
+            self.dataset.clone(),
             requests[skip * b..].to_vec(),
             epoch as u64,
             &loader_cfg,
         )?;
-        let mut plan_chunks = plans[skip * b..].chunks(b);
-        for (i, samples) in loader.enumerate() {
-            let step_in_epoch = skip + i;
-            let started = Instant::now();
-            let mut clock = PhaseClock::new(started);
-            let mut phase_ms = PhaseTimes::default();
-            let samples = samples?;
-            phase_ms.data_wait = clock.lap();
-            let batch_plans = plan_chunks
-                .next()
-                .map(<[SamplePlan]>::to_vec)
-                .unwrap_or_default();
-            let step_plan =
-                curriculum.epoch_plan(epoch, step_in_epoch as f64 / steps_per_epoch as f64);
-            let mut k_histogram = vec![0usize; MAX_K + 1];
-            for p in &batch_plans {
-                k_histogram[p.selection.k.min(MAX_K)] += 1;
+        self.epoch = Some(EpochRun {
+            epoch,
+            lr: self.curriculum.epoch_plan(epoch, 0.0).lr,
+            loader,
+            plans,
+        });
+        Ok(())
+    }
+
+    /// Trains one step of the current epoch: plan, forward, loss, backward, Adam, log, and the
+    /// step checkpoint when one is due. Returns its record, or `None` when the epoch has no
+    /// step left (call [`Trainer::end_epoch`]) or the run is done.
+    pub fn step(&mut self) -> Result<Option<StepRecord>> {
+        if self.is_done() {
+            return Ok(None);
+        }
+        if self.epoch.is_none() {
+            self.begin_epoch()?;
+        }
+        let device = self.opts.device.clone();
+        let config = &self.config;
+        let Some(run) = self.epoch.as_mut() else {
+            return Ok(None);
+        };
+        let (epoch, lr) = (run.epoch, run.lr);
+        let step_in_epoch = self.pos.step_in_epoch;
+        let started = Instant::now();
+        let mut clock = PhaseClock::new(started);
+        let mut phase_ms = PhaseTimes::default();
+        let Some(samples) = run.loader.next() else {
+            return Ok(None);
+        };
+        let samples = samples?;
+        phase_ms.data_wait = clock.lap();
+        let b = config.run.batch_size;
+        let batch_plans = run
+            .plans
+            .get(step_in_epoch * b..(step_in_epoch + 1) * b)
+            .map(<[SamplePlan]>::to_vec)
+            .unwrap_or_default();
+        let step_plan = self
+            .curriculum
+            .epoch_plan(epoch, step_in_epoch as f64 / self.steps_per_epoch as f64);
+        let mut k_histogram = vec![0usize; MAX_K + 1];
+        for p in &batch_plans {
+            k_histogram[p.selection.k.min(MAX_K)] += 1;
+        }
+        let num_scales = model::depth_decoder::NUM_SCALES;
+        let (batch, images) = collate(&samples, batch_plans, num_scales, &device)?;
+        phase_ms.collate = clock.lap();
+        let nets = self
+            .nets
+            .take()
+            .expect("networks are back after every step");
+        let disps = nets.depth.forward(batch.target_aug.clone());
+        phase_ms.depth = clock.lap();
+        let poses = slot_poses(&nets.pose, &batch, &images, &device)?;
+        phase_ms.pose = clock.lap();
+        let settings = LossSettings {
+            scales: step_plan.scales.clone(),
+            smoothness: config.loss.smoothness,
+            min_depth: config.loss.min_depth as f32,
+            max_depth: config.loss.max_depth as f32,
+            identity_noise: config.method.identity_noise,
+            noise_seed: mix(
+                config.run.seed,
+                epoch as u64,
+                (1 << 32) + step_in_epoch as u64,
+            ),
+        };
+        let out = batch_loss(&disps, &batch, &poses, &self.warper, &settings);
+        let out = match out {
+            Ok(out) => out,
+            Err(e) => {
+                self.nets = Some(nets);
+                return Err(e);
             }
-            let (batch, images) = collate(&samples, batch_plans, num_scales, device)?;
-            phase_ms.collate = clock.lap();
-            let disps = nets.depth.forward(batch.target_aug.clone());
-            phase_ms.depth = clock.lap();
-            let poses = slot_poses(&nets.pose, &batch, &images, device)?;
-            phase_ms.pose = clock.lap();
-            let settings = LossSettings {
-                scales: step_plan.scales.clone(),
-                smoothness: config.loss.smoothness,
-                min_depth: config.loss.min_depth as f32,
-                max_depth: config.loss.max_depth as f32,
-                sharing,
-                noise_seed: mix(
-                    config.run.seed,
-                    epoch as u64,
-                    (1 << 32) + step_in_epoch as u64,
-                ),
-            };
-            let out = batch_loss(&disps, &batch, &poses, &warper, &settings)?;
-            let value = out.total.clone().into_scalar::<f32>();
-            phase_ms.loss = clock.lap();
-            let step = pos.global_step + 1;
-            if !value.is_finite() {
-                return Err(TrainError::NonFinite {
-                    value,
-                    epoch,
-                    step,
-                    frames: batch.names.join(", "),
-                });
-            }
-            let grads = GradientsParams::from_grads(out.total.backward(), &nets);
-            phase_ms.backward = clock.lap();
-            let lrs = learning_rates(config, encoder_group.as_ref(), epoch_plan.lr);
-            nets = optim.step(lrs, nets, grads);
-            phase_ms.optimizer = clock.lap();
-            pos = Position {
-                epoch,
-                step_in_epoch: step_in_epoch + 1,
-                global_step: step,
-            };
-            losses_seen.push(value);
-            log.write(&StepRecord {
-                kind: "step",
+        };
+        let value = out.total.clone().into_scalar::<f32>();
+        phase_ms.loss = clock.lap();
+        let step = self.pos.global_step + 1;
+        if !value.is_finite() {
+            self.nets = Some(nets);
+            return Err(TrainError::NonFinite {
+                value,
                 epoch,
                 step,
-                loss: value,
-                loss_per_scale: out
-                    .per_scale
-                    .iter()
-                    .map(|t| t.clone().into_scalar::<f32>())
-                    .collect(),
-                lr: epoch_plan.lr,
-                tau: step_plan.tau,
-                k_histogram,
-                automask_share: out.automask_share.into_scalar::<f32>(),
-                step_ms: started.elapsed().as_secs_f64() * 1e3,
-                phase_ms,
-            })?;
-            bar.set_position(step as u64);
-            bar.set_message(format!("epoch {epoch} loss {value:.4}"));
-            if config
-                .run
-                .checkpoint_every_steps
-                .is_some_and(|n| step.is_multiple_of(n))
-            {
-                checkpoints.save(&format!("step-{step:07}"), &nets, &optim, pos)?;
-                if let Some(keep) = config.run.keep_checkpoints {
-                    checkpoints.prune(keep)?;
-                }
-            }
-            if opts.stop_after_steps == Some(step) {
-                bar.abandon_with_message("stopped");
-                return Ok(TrainSummary {
-                    run_dir: opts.run_dir.clone(),
-                    steps: step,
-                    losses: losses_seen,
-                    validation,
-                    networks: nets,
-                });
-            }
-        }
-        pos = Position {
-            epoch: epoch + 1,
-            step_in_epoch: 0,
-            global_step: pos.global_step,
-        };
-        checkpoints.save(&format!("epoch-{epoch:03}"), &nets, &optim, pos)?;
-        if let Some(keep) = config.run.keep_checkpoints {
-            checkpoints.prune(keep)?;
-        }
-        if opts.validate {
-            let score = score_split(
-                &nets.depth.valid(),
-                &config.data.root,
-                &config.data.val_split,
-                &ScoreRules::for_run(config, false),
-                (w, h),
-                (config.loss.min_depth as f32, config.loss.max_depth as f32),
-                Some(VAL_IMAGES_PER_EPOCH),
-                &device.clone().inner(),
-            )?;
-            tracing::info!(
-                epoch,
-                abs_rel = score.model.abs_rel,
-                a1 = score.model.a1,
-                "validation"
-            );
-            log.write(
-                &serde_json::json!({ "kind": "validation", "epoch": epoch, "score": score }),
-            )?;
-            validation.push((epoch, score));
-        }
-        if opts.stop_after_epochs == Some(epoch + 1) {
-            bar.abandon_with_message("stage done");
-            return Ok(TrainSummary {
-                run_dir: opts.run_dir.clone(),
-                steps: pos.global_step,
-                losses: losses_seen,
-                validation,
-                networks: nets,
+                frames: batch.names.join(", "),
             });
         }
+        let grads = GradientsParams::from_grads(out.total.backward(), &nets);
+        phase_ms.backward = clock.lap();
+        let lrs = learning_rates(config, self.encoder_group.as_ref(), lr);
+        self.nets = Some(self.optim.step(lrs, nets, grads));
+        phase_ms.optimizer = clock.lap();
+        self.pos = Position {
+            epoch,
+            step_in_epoch: step_in_epoch + 1,
+            global_step: step,
+        };
+        self.losses.push(value);
+        let record = StepRecord {
+            kind: "step",
+            epoch,
+            step,
+            loss: value,
+            loss_per_scale: out
+                .per_scale
+                .iter()
+                .map(|t| t.clone().into_scalar::<f32>())
+                .collect(),
+            lr,
+            tau: step_plan.tau,
+            k_histogram,
+            automask_share: out.automask_share.into_scalar::<f32>(),
+            step_ms: started.elapsed().as_secs_f64() * 1e3,
+            phase_ms,
+        };
+        self.log.write(&record)?;
+        if config
+            .run
+            .checkpoint_every_steps
+            .is_some_and(|n| step.is_multiple_of(n))
+        {
+            let name = format!("step-{step:07}");
+            self.checkpoints
+                .save(&name, self.networks(), &self.optim, self.pos)?;
+            if let Some(keep) = config.run.keep_checkpoints {
+                self.checkpoints.prune(keep)?;
+            }
+        }
+        Ok(Some(record))
     }
-    bar.finish_with_message("done");
-    save_final(&opts.run_dir, &nets)?;
-    plot_loss_curve(log.path(), &opts.run_dir.join("loss_curve.png"))?;
-    Ok(TrainSummary {
-        run_dir: opts.run_dir.clone(),
-        steps: pos.global_step,
-        losses: losses_seen,
-        validation,
-        networks: nets,
-    })
+
+    /// Ends the current epoch (its steps done): the end-of-epoch checkpoint and, if asked for,
+    /// validation, whose score is returned.
+    pub fn end_epoch(&mut self) -> Result<Option<SplitScore>> {
+        let epoch = self.pos.epoch;
+        self.epoch = None;
+        self.pos = Position {
+            epoch: epoch + 1,
+            step_in_epoch: 0,
+            global_step: self.pos.global_step,
+        };
+        self.checkpoints.save(
+            &Checkpoints::end_of_epoch_name(epoch),
+            self.networks(),
+            &self.optim,
+            self.pos,
+        )?;
+        if let Some(keep) = self.config.run.keep_checkpoints {
+            self.checkpoints.prune(keep)?;
+        }
+        if !self.opts.validate {
+            return Ok(None);
+        }
+        let c = &self.config;
+        let score = score_split(
+            &self.networks().depth.valid(),
+            &c.data.root,
+            &c.data.val_split,
+            &ScoreRules::for_run(c, false),
+            (c.data.width, c.data.height),
+            (c.loss.min_depth as f32, c.loss.max_depth as f32),
+            Some(VAL_IMAGES_PER_EPOCH),
+            &self.opts.device.clone().inner(),
+        )?;
+        tracing::info!(
+            epoch,
+            abs_rel = score.model.abs_rel,
+            a1 = score.model.a1,
+            "validation"
+        );
+        self.log
+            .write(&serde_json::json!({ "kind": "validation", "epoch": epoch, "score": score }))?;
+        self.validation.push((epoch, score.clone()));
+        Ok(Some(score))
+    }
+
+    /// What the run has done so far, with its networks (no final weights are written).
+    pub fn into_summary(self) -> TrainSummary {
+        TrainSummary {
+            run_dir: self.opts.run_dir,
+            steps: self.pos.global_step,
+            losses: self.losses,
+            validation: self.validation,
+            networks: self.nets.expect("networks are back after every step"),
+        }
+    }
+
+    /// Writes the final weights, the training curves and the curriculum figure of a completed
+    /// run.
+    pub fn finish(self) -> Result<TrainSummary> {
+        self.run.save_final(self.networks())?;
+        plot_loss_curve(&self.run.metrics_path(), &self.run.loss_curve_path())?;
+        plot_curriculum(&self.run.metrics_path(), &self.run.curriculum_path())?;
+        Ok(self.into_summary())
+    }
 }
 
-/// Writes the final depth and pose networks as `depth.bpk` / `pose.bpk` (burn) and
-/// `depth.safetensors` / `pose.safetensors` (PyTorch names); replaces earlier finals of the run.
-fn save_final(run: &Path, nets: &Networks) -> Result<()> {
-    for (name, ext) in [
-        ("depth", "bpk"),
-        ("pose", "bpk"),
-        ("depth", "safetensors"),
-        ("pose", "safetensors"),
-    ] {
-        let path = run.join(format!("{name}.{ext}"));
-        if path.exists() {
-            std::fs::remove_file(&path).map_err(|e| TrainError::io(&path, e))?;
+/// Trains `config` as `opts` says, calling `progress` before the first step and after every
+/// step; see the module docs.
+pub fn train(
+    config: &TrainConfig,
+    opts: &TrainOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<TrainSummary> {
+    let mut trainer = Trainer::new(config, opts)?;
+    let total_steps = trainer.total_steps();
+    let pos = trainer.position();
+    progress(Progress {
+        step: pos.global_step,
+        total_steps,
+        epoch: pos.epoch,
+        loss: None,
+    });
+    while !trainer.is_done() {
+        while let Some(record) = trainer.step()? {
+            progress(Progress {
+                step: record.step,
+                total_steps,
+                epoch: record.epoch,
+                loss: Some(record.loss),
+            });
+            if opts.stop_after_steps == Some(record.step) {
+                return Ok(trainer.into_summary());
+            }
         }
-        match (name, ext) {
-            ("depth", "bpk") => model::weights::save_burnpack(&nets.depth, &path, false)?,
-            ("pose", "bpk") => model::weights::save_burnpack(&nets.pose, &path, false)?,
-            ("depth", _) => model::weights::save_safetensors(&nets.depth, &path)?,
-            _ => model::weights::save_safetensors(&nets.pose, &path)?,
+        trainer.end_epoch()?;
+        if opts.stop_after_epochs == Some(trainer.position().epoch) {
+            return Ok(trainer.into_summary());
         }
     }
-    Ok(())
+    trainer.finish()
 }
 
 /// Milliseconds between successive calls, for [`PhaseTimes`].

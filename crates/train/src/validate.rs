@@ -13,9 +13,9 @@
 
 use std::path::Path;
 
+use crate::config::{DatasetKind, TrainConfig};
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use curriculum::config::{DatasetKind, TrainConfig};
 use data::gt_export::{GtSource, collect_gt};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
 use eval::{

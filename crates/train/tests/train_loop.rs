@@ -6,9 +6,14 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use burn::prelude::*;
-use curriculum::TrainConfig;
 use data::SynthConfig;
-use train::{TrainOptions, train};
+use train::TrainConfig;
+use train::{Progress, TrainOptions, TrainSummary, Trainer};
+
+/// The loop without a progress display.
+fn train(config: &TrainConfig, opts: &TrainOptions) -> train::Result<TrainSummary> {
+    train::train(config, opts, &mut |_| {})
+}
 
 #[cfg(feature = "wgpu")]
 #[path = "../../../tests/support/wgpu_device.rs"]
@@ -75,7 +80,6 @@ fn options(run: &Path) -> TrainOptions {
         start_from: None,
         stop_after_steps: None,
         stop_after_epochs: None,
-        progress: false,
         validate: false,
     }
 }
@@ -122,16 +126,69 @@ fn a_few_dozen_steps_lower_the_loss() {
         "config.toml",
         "metrics.jsonl",
         "loss_curve.png",
+        "curriculum.png",
         "depth.bpk",
         "depth.safetensors",
         "pose.bpk",
     ] {
         assert!(run.join(f).exists(), "{f} missing");
     }
+    for f in ["loss_curve.svg", "curriculum.svg"] {
+        let svg = std::fs::read_to_string(run.join(f)).expect("the SVG beside the PNG");
+        assert!(svg.starts_with("<svg") && svg.contains("epoch"), "{f}");
+    }
     assert_eq!(summary.validation.len(), 2);
     // A second run into the same folder is refused instead of overwriting it.
     let again = train(&cfg, &opts).expect_err("run folder exists");
     assert!(again.to_string().contains("--resume"), "{again}");
+}
+
+#[test]
+fn single_steps_of_the_trainer_are_the_loop_and_report_progress() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(3, 2);
+    let mut seen: Vec<Progress> = Vec::new();
+    let whole = train::train(&cfg, &options(&tmp.path().join("loop")), &mut |p| {
+        seen.push(p)
+    })
+    .expect("the loop");
+    // Once before the first step, then once per step.
+    assert_eq!(seen.len(), 7);
+    assert_eq!((seen[0].step, seen[0].loss), (0, None));
+    assert!(seen.iter().all(|p| p.total_steps == 6));
+    assert_eq!(seen[6].step, 6);
+    assert_eq!(seen[4].epoch, 1);
+
+    let mut t = Trainer::new(&cfg, &options(&tmp.path().join("steps"))).expect("trainer");
+    assert_eq!((t.steps_per_epoch(), t.total_steps()), (3, 6));
+    let mut losses = Vec::new();
+    for epoch in 0..2 {
+        for step_in_epoch in 0..3 {
+            let record = t.step().expect("step").expect("a step is left");
+            assert_eq!(
+                (record.epoch, t.position().step_in_epoch),
+                (epoch, step_in_epoch + 1)
+            );
+            losses.push(record.loss);
+        }
+        assert!(
+            t.step().expect("end of epoch").is_none(),
+            "the epoch has 3 steps"
+        );
+        assert!(!t.is_done());
+        t.end_epoch().expect("end of epoch");
+        assert_eq!(t.position().epoch, epoch + 1);
+    }
+    assert!(t.is_done());
+    assert!(t.step().expect("done").is_none());
+    let stepped = t.finish().expect("final weights");
+    assert_eq!(
+        losses, whole.losses,
+        "stepping by hand is the loop, bit for bit"
+    );
+    assert_eq!(weights(&stepped.networks), weights(&whole.networks));
+    assert!(tmp.path().join("steps/depth.bpk").is_file());
 }
 
 #[test]
@@ -265,8 +322,8 @@ fn monovit_backbone_trains_with_its_own_encoder_learning_rate() {
     let _serial = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
     let mut cfg = tiny_config(2, 1);
-    cfg.model.backbone = curriculum::config::Backbone::Monovit; // width 8: the reduced preset
-    cfg.schedule.optimizer = curriculum::config::Optimizer::Adamw;
+    cfg.model.backbone = model::Backbone::Monovit; // width 8: the reduced preset
+    cfg.schedule.optimizer = train::config::Optimizer::Adamw;
     cfg.schedule.weight_decay = 0.01;
     // The encoder group's rate is a millionth of the rest: its weights must barely move.
     cfg.schedule.encoder_learning_rate = Some(1e-9);
@@ -355,9 +412,9 @@ fn trains_a_few_steps_on_wgpu() {
 
 #[test]
 fn kitti_runs_are_scored_on_velodyne_with_the_garg_crop_the_synthetic_world_on_its_exact_gt() {
-    use curriculum::config::DatasetKind;
     use data::gt_export::GtSource;
     use eval::Scaling;
+    use train::config::DatasetKind;
     use train::{ScoreRules, score_split};
 
     let mut cfg = tiny_config(1, 1);
@@ -384,7 +441,7 @@ fn kitti_runs_are_scored_on_velodyne_with_the_garg_crop_the_synthetic_world_on_i
         Scaling::Median
     );
     // This world is made without scans: every image lacks velodyne ground truth, and scoring
-    // stops at the first, naming its file (`cli eval kitti --split eigen` scores the same rules
+    // stops at the first, naming its file (`baseboost eval kitti --split eigen` scores the same rules
     // on a world with scans in the cli tests).
     let device = Device::flex();
     let nets = train::Networks::init(&cfg.model, &device);
@@ -463,7 +520,7 @@ fn train_mode_pose_of_each_slot_matches_a_per_pair_forward() {
 
     let _serial = serial();
     let mut cfg = tiny_config(1, 1);
-    cfg.method.sources = curriculum::config::SourcesName::Md2Skip1;
+    cfg.method.sources = curriculum::SourcesName::Md2Skip1;
     cfg.method.trimin = false;
     cfg.method.incremental = false;
     cfg.method.partial_incremental = false;
@@ -476,7 +533,7 @@ fn train_mode_pose_of_each_slot_matches_a_per_pair_forward() {
         DatasetConfig::train(cfg.data.width, cfg.data.height, 7),
     )
     .expect("dataset");
-    let curriculum = Curriculum::new(&cfg).expect("curriculum");
+    let curriculum = Curriculum::new(cfg.curriculum().expect("valid config")).expect("curriculum");
     let epoch = curriculum.epoch_plan(0, 0.0);
     let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(3);
     let (mut samples, mut plans) = (Vec::new(), Vec::new());

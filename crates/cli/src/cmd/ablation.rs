@@ -1,4 +1,4 @@
-//! `cli ablation`: paired comparisons of Table 1 rows on the synthetic world.
+//! `baseboost ablation`: paired comparisons of Table 1 rows on the synthetic world.
 //!
 //! Runs this short and from scratch are chaotic (one reordering of float sums moved a run by 0.1
 //! AbsRel), so rows are compared in pairs: for each seed one warm-up stage is trained with the
@@ -17,13 +17,15 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
 use burn::prelude::*;
-use curriculum::TrainConfig;
-use curriculum::config::{DatasetKind, SourcesName};
+use curriculum::SourcesName;
 use serde::{Deserialize, Serialize};
+use train::TrainConfig;
+use train::config::DatasetKind;
 
 use crate::backend::Backend;
-use crate::cmd::eval::{DepthPredictor, SynsScenes, WeightsArgs};
-use crate::cmd::train::{DEFAULT_CONFIG, resolve_data, test_score};
+use crate::depth_eval::SynsScenes;
+use crate::predictor::{DepthPredictor, WeightsArgs};
+use crate::run_setup::{DEFAULT_CONFIG, resolve_data, test_score};
 
 /// Table 1's rows, each defined by its configuration file (method and stages at paper scale).
 const ROWS: [(u8, &str, &str); 8] = [
@@ -101,9 +103,6 @@ pub struct Args {
     /// Backend to train on.
     #[arg(long, value_enum, default_value_t = Backend::Flex)]
     pub backend: Backend,
-    /// Do not show progress bars.
-    #[arg(long)]
-    pub quiet: bool,
 }
 
 /// What an ablation was asked to do; `--resume` refuses a different one.
@@ -230,8 +229,9 @@ fn warmup_config(base: &TrainConfig, seed: u64) -> TrainConfig {
 
 /// The checkpoint a finished warm-up leaves: the end of its last epoch.
 fn warmup_checkpoint(dir: &Path, warmup_epochs: usize) -> PathBuf {
-    dir.join("checkpoints")
-        .join(format!("epoch-{:03}", warmup_epochs - 1))
+    train::RunFolder::new(dir)
+        .checkpoints()
+        .end_of_epoch(warmup_epochs - 1)
 }
 
 fn train_piece(
@@ -241,7 +241,7 @@ fn train_piece(
     stop_after_epochs: Option<usize>,
     args: &Args,
 ) -> anyhow::Result<train::TrainSummary> {
-    let resume = run_dir.join("config.toml").exists();
+    let resume = train::RunFolder::new(run_dir).holds_run();
     let opts = train::TrainOptions {
         run_dir: run_dir.to_path_buf(),
         resume,
@@ -249,11 +249,13 @@ fn train_piece(
         start_from: if resume { None } else { start_from },
         stop_after_steps: None,
         stop_after_epochs,
-        progress: !args.quiet,
         validate: false,
     };
     tracing::info!(run = %run_dir.display(), resume, "training");
-    Ok(train::train(config, &opts)?)
+    let bar = crate::progress::TrainBar::default();
+    let summary = train::train(config, &opts, &mut |p| bar.update(p));
+    bar.finish();
+    Ok(summary?)
 }
 
 /// Trains (or resumes) and scores one row for one seed.

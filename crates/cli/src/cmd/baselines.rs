@@ -1,6 +1,6 @@
-//! `cli baselines`: the step BaseBoostDepth's code never released. For every image of a split it
-//! runs a pose network on (frame, next frame) of the same camera and writes `b = |t|` as the fifth
-//! column of a new split file (`<folder> <frame> <l|r> kt <b>`), the input of the curriculum.
+//! `baseboost baselines`: the step BaseBoostDepth's code never released. For every image of a split
+//! it runs a pose network on (frame, next frame) of the same camera and writes `b = |t|` as the
+//! fifth column of a new split file (`<folder> <frame> <l|r> kt <b>`), the input of the curriculum.
 //! `b` is in the pose network's own units, where Monodepth2's stereo baseline is 0.1.
 
 use std::path::PathBuf;
@@ -12,9 +12,10 @@ use data::kitti_raw::KittiRaw;
 use data::split::read_split;
 
 use crate::backend::Backend;
-use crate::cmd::eval::{WeightsArgs, load_pose, progress, stack_images};
+use crate::predictor::{WeightsArgs, load_pose, stack_images};
+use crate::progress;
 
-/// Arguments of `cli baselines`.
+/// Arguments of `baseboost baselines`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Pose weights: MD2/BBD folder (`pose_encoder.pth`, `pose.pth`) or one of our run folders.
@@ -43,7 +44,7 @@ pub struct Args {
     pub backend: Backend,
 }
 
-/// Runs `cli baselines`.
+/// Runs `baseboost baselines`.
 pub fn run(a: Args) -> anyhow::Result<()> {
     if a.out.exists() {
         bail!("{}: already exists; not overwriting", a.out.display());
@@ -94,7 +95,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let rgb = Rgb8::load(&p)?;
         Ok(data::lanczos::resize_lanczos(&rgb, w, h).to_image())
     };
-    let pb = progress(pairs.len(), "baselines");
+    let pb = progress::bar(pairs.len(), "baselines");
     let mut translations = Vec::with_capacity(pairs.len());
     for chunk in pairs.chunks(a.batch) {
         let mut earlier = Vec::with_capacity(chunk.len());

@@ -1,5 +1,5 @@
-//! `cli bench loss`: times BaseBoost's full per-target loss at 1x3x192x640 with six sources, as
-//! tri-minimization uses them for k ≥ 3 (`±k, ±(k−1), ±(k−2)`):
+//! `baseboost bench loss`: times BaseBoost's full per-target loss at 1x3x192x640 with six sources,
+//! as tri-minimization uses them for k ≥ 3 (`±k, ±(k−1), ±(k−2)`):
 //!
 //! - disparity (sigmoid output at full resolution) → depth (`disp_to_depth`, 0.1..100 m),
 //!   back-projected once;
@@ -19,9 +19,9 @@ use anyhow::{Context, ensure};
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use losses::{
-    CandidateKind, CandidateStack, DISPARITY_SMOOTHNESS, IdentityNoise, InverseWarp, NoiseSharing,
-    POSE_ERROR_ALPHA, PhotometricTarget, error_induced, intrinsics_inverse, pinhole_intrinsics,
-    smooth_loss, transformation_from_parameters,
+    CandidateStack, DISPARITY_SMOOTHNESS, InverseWarp, NoiseSource, POSE_ERROR_ALPHA,
+    PhotometricTarget, error_induced, intrinsics_inverse, pinhole_intrinsics, smooth_loss,
+    transformation_from_parameters,
 };
 
 const HEIGHT: usize = 192;
@@ -81,35 +81,24 @@ fn loss(inp: &Inputs, warper: &InverseWarp, seed: u64) -> anyhow::Result<Tensor<
     let mut stack = CandidateStack::new();
     // The target's SSIM statistics once for all 18 comparisons, as the trainer does.
     let target = PhotometricTarget::new(inp.target.clone())?;
-    for ((offset, source), (aa, tr)) in SOURCES.iter().zip(&inp.sources).zip(&inp.poses) {
+    for (noise_map, ((offset, source), (aa, tr))) in
+        SOURCES.iter().zip(&inp.sources).zip(&inp.poses).enumerate()
+    {
         let t = transformation_from_parameters(aa.clone(), tr.clone(), *offset < 0)?;
         let t_err = error_induced(t.clone(), POSE_ERROR_ALPHA)?;
         let warped = warper.warp_points(source.clone(), points.clone(), t, k.clone())?;
         let warped_err = warper.warp_points(source.clone(), points.clone(), t_err, k.clone())?;
-        stack.push(CandidateKind::Reprojection, target.error(warped)?, &[true])?;
-        stack.push(
-            CandidateKind::ErrorInduced,
-            target.error(warped_err)?,
-            &[true],
-        )?;
-        let identity = target.error(source.clone())?;
-        stack.push(
-            CandidateKind::Identity {
-                group: offset.unsigned_abs() as usize,
-            },
-            identity,
-            &[true],
-        )?;
+        stack.push(target.error(warped)?, &[true])?;
+        stack.push(target.error(warped_err)?, &[true])?;
+        // Monodepth2's independent noise per identity term.
+        stack.push_identity(noise_map, target.error(source.clone())?, &[true])?;
     }
     ensure!(
         stack.len() == 18,
         "expected 18 candidates, built {}",
         stack.len()
     );
-    let noise = IdentityNoise::Seeded {
-        seed,
-        sharing: NoiseSharing::PerTerm,
-    };
+    let noise = NoiseSource::Seeded { seed };
     let min = stack.minimum(&noise)?.min;
     let smooth = smooth_loss(inp.disp.clone(), inp.target.clone())?;
     Ok(min.mean() + smooth * DISPARITY_SMOOTHNESS)

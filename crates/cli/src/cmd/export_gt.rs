@@ -1,4 +1,4 @@
-//! `cli export-gt`: ground-truth depth of a test split into one safetensors file
+//! `baseboost export-gt`: ground-truth depth of a test split into one safetensors file
 //! (format documented in `data::gt_export`).
 
 use std::path::PathBuf;
@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use data::gt_export::{GtSource, collect_gt, write_gt};
 
-/// Arguments of `cli export-gt`.
+/// Arguments of `baseboost export-gt`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// KITTI raw root (for a synthetic dataset: `<DIR>/kitti`).
@@ -15,13 +15,14 @@ pub struct Args {
     /// Split: a split file, or a name resolved as `<splits-dir>/<name>/test_files.txt`.
     #[arg(long)]
     pub split: String,
-    /// Directory holding split folders (default: `<data>/../splits`, where `cli synth` puts them).
+    /// Directory holding split folders (default: `<data>/../splits`, where `baseboost synth` puts
+    /// them).
     #[arg(long)]
     pub splits_dir: Option<PathBuf>,
     /// Ground-truth source: `velodyne` (Eigen) or `improved` (Eigen benchmark PNGs). Default:
     /// `improved` for split names containing "benchmark", `velodyne` otherwise.
-    #[arg(long)]
-    pub gt: Option<String>,
+    #[arg(long, value_enum)]
+    pub gt: Option<GtArg>,
     /// Output file (`.safetensors`).
     #[arg(long)]
     pub out: PathBuf,
@@ -30,7 +31,16 @@ pub struct Args {
     pub overwrite: bool,
 }
 
-/// Runs `cli export-gt`.
+/// `--gt`: where the ground truth comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GtArg {
+    /// Projected velodyne scans (Eigen split).
+    Velodyne,
+    /// KITTI's improved ground-truth PNGs (Eigen benchmark split).
+    Improved,
+}
+
+/// Runs `baseboost export-gt`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let as_file = PathBuf::from(&args.split);
     let split_file = if as_file.is_file() {
@@ -42,10 +52,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .unwrap_or_else(|| args.data.join("..").join("splits"));
         dir.join(&args.split).join("test_files.txt")
     };
-    let source = match args.gt.as_deref() {
-        Some("velodyne") => GtSource::Velodyne,
-        Some("improved") => GtSource::Improved,
-        Some(other) => anyhow::bail!("--gt must be `velodyne` or `improved`, got {other:?}"),
+    let source = match args.gt {
+        Some(GtArg::Velodyne) => GtSource::Velodyne,
+        Some(GtArg::Improved) => GtSource::Improved,
         None if args.split.contains("benchmark") => GtSource::Improved,
         None => GtSource::Velodyne,
     };

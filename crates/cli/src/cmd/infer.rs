@@ -1,5 +1,5 @@
-//! `cli infer`: depth of your own images. Images (or folders of them) of any size are resized to
-//! the network size, predicted in batches, and the disparity is resized back (bilinear, OpenCV
+//! `baseboost infer`: depth of your own images. Images (or folders of them) of any size are resized
+//! to the network size, predicted in batches, and the disparity is resized back (bilinear, OpenCV
 //! semantics) to the image size. Per image `<stem>` it writes, under `--out`:
 //! - `<stem>_disp.png`: the disparity in the magma colormap, normalised as Monodepth2's
 //!   `test_simple.py` does (min .. 95th percentile);
@@ -18,36 +18,15 @@ use data::Rgb8;
 use data::intrinsics::MD2_KITTI_NORMALISED;
 use eval::DepthMap;
 
-use crate::cmd::eval::{DepthPredictor, WeightsArgs};
+use crate::colormap::colorize;
 use crate::output;
+use crate::predictor::{DepthPredictor, WeightsArgs};
+use crate::progress;
 
 /// Image file extensions picked up from folders.
 const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
-/// Upper percentile of the colour normalisation (Monodepth2 `test_simple.py`).
-const VMAX_PERCENTILE: f64 = 95.0;
-/// Matplotlib's magma at indices 0, 16, ..., 240, 255 of its 256-entry table (BIDS colormaps,
-/// CC0); colours in between are interpolated linearly.
-const MAGMA: [(f32, [f32; 3]); 17] = [
-    (0.0, [0.001462, 0.000466, 0.013866]),
-    (16.0, [0.039608, 0.031090, 0.133515]),
-    (32.0, [0.113094, 0.065492, 0.276784]),
-    (48.0, [0.211718, 0.061992, 0.418647]),
-    (64.0, [0.316654, 0.071690, 0.485380]),
-    (80.0, [0.414709, 0.110431, 0.504662]),
-    (96.0, [0.512831, 0.148179, 0.507648]),
-    (112.0, [0.613617, 0.181811, 0.498536]),
-    (128.0, [0.716387, 0.214982, 0.475290]),
-    (144.0, [0.816914, 0.255895, 0.436461]),
-    (160.0, [0.904281, 0.319610, 0.388137]),
-    (176.0, [0.960949, 0.418323, 0.359630]),
-    (192.0, [0.986700, 0.535582, 0.382210]),
-    (208.0, [0.996096, 0.653659, 0.446213]),
-    (224.0, [0.996898, 0.769591, 0.534892]),
-    (240.0, [0.992440, 0.884330, 0.640099]),
-    (255.0, [0.987053, 0.991438, 0.749504]),
-];
 
-/// Arguments of `cli infer`.
+/// Arguments of `baseboost infer`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     #[command(flatten)]
@@ -82,48 +61,6 @@ fn positive_finite(s: &str) -> Result<f32, String> {
     } else {
         Err(format!("must be a positive, finite number, got {s}"))
     }
-}
-
-/// The magma colour (8-bit) of `t` in [0, 1] (clipped).
-pub fn magma(t: f32) -> [u8; 3] {
-    let pos = (if t.is_nan() { 0.0 } else { t.clamp(0.0, 1.0) }) * 255.0;
-    let j = MAGMA
-        .iter()
-        .position(|(p, _)| *p >= pos)
-        .unwrap_or(MAGMA.len() - 1)
-        .max(1);
-    let ((p0, c0), (p1, c1)) = (MAGMA[j - 1], MAGMA[j]);
-    let f = ((pos - p0) / (p1 - p0)).clamp(0.0, 1.0);
-    // `as u8` truncates, as matplotlib's `(rgba * 255).astype(np.uint8)` does.
-    std::array::from_fn(|c| ((c0[c] + f * (c1[c] - c0[c])) * 255.0) as u8)
-}
-
-/// NumPy's `percentile` with linear interpolation.
-fn percentile(values: &[f32], q: f64) -> f32 {
-    let mut v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f32::total_cmp);
-    let pos = q / 100.0 * (v.len() - 1) as f64;
-    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-    let f = (pos - lo as f64) as f32;
-    v[lo] + f * (v[hi] - v[lo])
-}
-
-/// Colours a disparity map (min .. 95th percentile -> magma).
-///
-/// # Shapes
-/// `[h, w]` -> RGB `h x w`.
-pub fn colorize(disp: &DepthMap) -> image::RgbImage {
-    let vmin = disp.data.iter().copied().fold(f32::INFINITY, f32::min);
-    let vmax = percentile(&disp.data, VMAX_PERCENTILE);
-    let range = if vmax > vmin { vmax - vmin } else { 1.0 };
-    let mut img = image::RgbImage::new(disp.width as u32, disp.height as u32);
-    for (i, p) in img.pixels_mut().enumerate() {
-        *p = image::Rgb(magma((disp.data[i] - vmin) / range));
-    }
-    img
 }
 
 /// Images named by `paths` (folders expanded, sorted); errors name the missing path.
@@ -214,7 +151,7 @@ fn write_ply(path: &Path, depth: &DepthMap, rgb: &Rgb8) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `cli infer`.
+/// Runs `baseboost infer`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.batch_size == 0 {
         bail!("--batch-size must be at least 1");
@@ -273,7 +210,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let pred = DepthPredictor::load(&args.weights)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let pb = indicatif::ProgressBar::new(inputs.len() as u64);
+    let pb = progress::bar(inputs.len(), "infer");
     for (chunk, outs) in inputs
         .chunks(args.batch_size)
         .zip(outputs.chunks(args.batch_size))
@@ -322,20 +259,5 @@ mod tests {
         for bad in ["0", "-1", "NaN", "inf", "abc"] {
             assert!(positive_finite(bad).is_err(), "{bad}");
         }
-    }
-
-    #[test]
-    fn magma_ends_and_anchor_match_the_table() {
-        assert_eq!(magma(0.0), [0, 0, 3]);
-        assert_eq!(magma(1.0), [251, 252, 191]);
-        // Index 128 of matplotlib's table: (0.716387, 0.214982, 0.475290).
-        assert_eq!(magma(128.0 / 255.0), [182, 54, 121]);
-        assert_eq!(magma(f32::NAN), magma(0.0));
-    }
-
-    #[test]
-    fn percentile_interpolates_like_numpy() {
-        // np.percentile([1, 2, 3, 4], 95) = 3.85
-        assert!((percentile(&[4.0, 1.0, 3.0, 2.0], 95.0) - 3.85).abs() < 1e-6);
     }
 }

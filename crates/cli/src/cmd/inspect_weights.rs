@@ -1,4 +1,5 @@
-//! `cli inspect-weights PATH`: what a `.pth` / `.safetensors` file holds and which network it fits.
+//! `baseboost inspect-weights PATH`: what a `.pth` / `.safetensors` file holds and which network it
+//! fits.
 
 use std::path::PathBuf;
 

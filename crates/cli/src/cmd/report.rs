@@ -1,235 +1,226 @@
-//! `--report DIR` of `cli eval`: one self-contained HTML page (`DIR/index.html`) with the result
-//! tables, plots and a few input | prediction | ground-truth rows, the images as PNGs beside it.
-//! An existing report is never overwritten.
+//! `baseboost report RUN [--out DIR]`: an HTML page of a training run (`DIR/index.html`, default
+//! `RUN/report/`): the validation scores per epoch and the end-of-run test as tables, the
+//! training-curve and curriculum figures (drawn afresh from `metrics.jsonl`), and a few
+//! validation images with the prediction of each end-of-epoch checkpoint still in the run
+//! (`checkpoints/epoch-NNN/`; pruned ones are listed as missing).
 
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context as _, bail};
-use data::{Image, Rgb8};
-use eval::DepthMap;
+use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
+use eval::{Cell, DepthMap, MetricsTable};
+use train::metrics::RunLog;
+use train::{Networks, RunFolder, ScoreRules};
 
-use crate::cmd::infer::colorize;
+use crate::backend::Backend;
+use crate::predictor::DepthPredictor;
+use crate::report::{Example, HtmlReport, rgb8_to_image};
 
-/// How many example rows a depth report shows.
-pub(crate) const EXAMPLE_ROWS: usize = 4;
-
-/// An HTML report being written.
-pub(crate) struct HtmlReport {
-    dir: PathBuf,
-    title: String,
-    body: String,
-    images: usize,
+/// Arguments of `baseboost report`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The run folder (holding `config.toml` and `metrics.jsonl`).
+    pub run: PathBuf,
+    /// Report folder (default: `RUN/report`); an existing report is not overwritten.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Validation images shown per checkpoint.
+    #[arg(long, default_value_t = 2)]
+    pub images: usize,
+    /// Backend to run the checkpoints on.
+    #[arg(long, value_enum, default_value = "flex")]
+    pub backend: Backend,
 }
 
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
+/// The validation records as a table: one row per epoch, the network's metrics and the
+/// constant floor's AbsRel.
+fn validation_table(log: &RunLog) -> MetricsTable {
+    let mut t = MetricsTable::new(
+        "Validation after each epoch (mean per image; the floor is the best constant prediction)",
+        &[
+            "Epoch",
+            "Abs Rel",
+            "Sq Rel",
+            "RMSE",
+            "RMSE log",
+            "δ < 1.25",
+            "δ < 1.25²",
+            "δ < 1.25³",
+            "Floor Abs Rel",
+        ],
+    );
+    for v in &log.validations {
+        let m = &v.model;
+        let mut row = vec![Cell::Count(v.epoch)];
+        row.extend(
+            [m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3].map(|x| Cell::num(x, 3)),
+        );
+        row.push(Cell::num(v.constant_floor.abs_rel, 3));
+        t.rows.push(row);
+    }
+    t
 }
 
-/// Markdown table cells of one `| a | b |` line.
-fn cells(line: &str) -> Vec<String> {
-    line.trim()
-        .trim_start_matches('|')
-        .trim_end_matches('|')
-        .split('|')
-        .map(|c| escape(c.trim()))
-        .collect()
+/// The end-of-run test of `results.json` (`baseboost train`), when it has one.
+fn test_table(results: &serde_json::Value) -> Option<MetricsTable> {
+    let test = results.get("test").filter(|t| !t.is_null())?;
+    let mut t = MetricsTable::new(
+        format!(
+            "End-of-run test: {} images, {} ground truth, protocol: {}",
+            test["images"],
+            results["test_ground_truth"].as_str().unwrap_or("?"),
+            test["protocol"].as_str().unwrap_or("?")
+        ),
+        &[
+            "Prediction",
+            "Abs Rel",
+            "Sq Rel",
+            "RMSE",
+            "RMSE log",
+            "δ < 1.25",
+            "δ < 1.25²",
+            "δ < 1.25³",
+        ],
+    );
+    for (name, key) in [("network", "model"), ("constant floor", "constant_floor")] {
+        let m: eval::EigenMetrics = serde_json::from_value(test[key].clone()).ok()?;
+        let mut row = vec![Cell::Text(name.into())];
+        row.extend(
+            [m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3].map(|x| Cell::num(x, 3)),
+        );
+        t.rows.push(row);
+    }
+    Some(t)
 }
 
-/// The HTML of the Markdown this crate prints: pipe tables (header, `---` row, body) and plain
-/// lines as paragraphs.
-pub(crate) fn markdown_to_html(md: &str) -> String {
-    let mut out = String::new();
-    let lines: Vec<&str> = md.lines().collect();
-    let mut i = 0;
-    while i < lines.len() {
-        let l = lines[i].trim();
-        if l.starts_with('|') {
-            out.push_str("<table>\n");
-            let mut header = true;
-            while i < lines.len() && lines[i].trim().starts_with('|') {
-                let row = lines[i].trim();
-                let is_rule = row.chars().all(|c| matches!(c, '|' | '-' | ':' | ' '));
-                if !is_rule {
-                    let tag = if header { "th" } else { "td" };
-                    out.push_str("<tr>");
-                    for c in cells(row) {
-                        let _ = write!(out, "<{tag}>{c}</{tag}>");
-                    }
-                    out.push_str("</tr>\n");
-                }
-                header = false;
-                i += 1;
-            }
-            out.push_str("</table>\n");
-        } else {
-            if !l.is_empty() {
-                let _ = writeln!(out, "<p>{}</p>", escape(l.trim_start_matches('#').trim()));
-            }
-            i += 1;
+fn figure(fig: &eval::plot::Figure) -> anyhow::Result<image::RgbImage> {
+    let r = fig.render()?;
+    image::RgbImage::from_raw(r.width, r.height, r.rgb).context("plot buffer has the wrong size")
+}
+
+/// Runs `baseboost report`.
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let run = RunFolder::new(&a.run);
+    if !run.holds_run() {
+        bail!("{}: not a run folder (no config.toml)", a.run.display());
+    }
+    let config = run.read_config()?;
+    let log = RunLog::read(&run.metrics_path())
+        .with_context(|| format!("reading {}", run.metrics_path().display()))?;
+    let out = a.out.clone().unwrap_or_else(|| run.dir().join("report"));
+    let mut h = HtmlReport::create(&out, &format!("Training run {}", config.name))?;
+    h.paragraph(&format!(
+        "{} steps logged over {} epochs; {} validations.",
+        log.steps.len(),
+        log.steps.last().map_or(0, |s| s.epoch + 1),
+        log.validations.len()
+    ));
+    h.heading("Scores");
+    h.table(&validation_table(&log));
+    let results = run.results_path();
+    if results.is_file() {
+        let text = std::fs::read_to_string(&results)
+            .with_context(|| format!("reading {}", results.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("parsing {}", results.display()))?;
+        if let Some(t) = test_table(&v) {
+            h.table(&t);
         }
     }
-    out
+    h.heading("Training curves");
+    h.figure(
+        &figure(&log.training_figure())?,
+        "loss per step (total and per scale), automask share per step, validation per epoch",
+    )?;
+    h.heading("Curriculum");
+    h.figure(
+        &figure(&log.curriculum_figure())?,
+        "τ per step and the share of samples per selected offset k in each epoch",
+    )?;
+    h.heading("Validation predictions per epoch");
+    validation_rows(&run, &config, a.images, a.backend, &mut h)?;
+    let index = h.finish()?;
+    println!("report: {}", index.display());
+    Ok(())
 }
 
-/// 8-bit RGB of a network-input image (`[3, H, W]` in [0, 1]).
-pub(crate) fn image_to_rgb(im: &Image) -> image::RgbImage {
-    let plane = im.width * im.height;
-    image::RgbImage::from_fn(im.width as u32, im.height as u32, |x, y| {
-        let i = y as usize * im.width + x as usize;
-        let px = |c: usize| (im.data[c * plane + i].clamp(0.0, 1.0) * 255.0).round() as u8;
-        image::Rgb([px(0), px(1), px(2)])
-    })
-}
-
-/// An 8-bit RGB image as `image` holds it.
-pub(crate) fn rgb8_to_image(rgb: &Rgb8) -> anyhow::Result<image::RgbImage> {
-    image::RgbImage::from_raw(rgb.width as u32, rgb.height as u32, rgb.data.clone())
-        .context("RGB buffer has the wrong size")
-}
-
-/// Ground-truth depth coloured like a prediction (as disparity `1/d`; pixels without ground
-/// truth stay black).
-pub(crate) fn colorize_gt(gt: &DepthMap) -> anyhow::Result<image::RgbImage> {
-    let valid: Vec<f32> = gt
-        .data
-        .iter()
-        .map(|&d| if d > 0.0 { 1.0 / d } else { 0.0 })
+/// The first `n` validation images with each end-of-epoch checkpoint's prediction.
+fn validation_rows(
+    run: &RunFolder,
+    config: &train::TrainConfig,
+    n: usize,
+    backend: Backend,
+    h: &mut HtmlReport,
+) -> anyhow::Result<()> {
+    let epochs = config.schedule.epochs;
+    let checkpoints = run.checkpoints();
+    let kept: Vec<(usize, PathBuf)> = (0..epochs)
+        .map(|e| (e, checkpoints.end_of_epoch(e)))
+        .filter(|(_, d)| train::checkpoint::Checkpoints::has_networks(d))
         .collect();
-    let mut img = colorize(&DepthMap::new("gt disparity", gt.width, gt.height, valid)?);
-    for (p, &d) in img.pixels_mut().zip(&gt.data) {
-        if d <= 0.0 {
-            *p = image::Rgb([0, 0, 0]);
-        }
+    let missing: Vec<String> = (0..epochs)
+        .filter(|e| !kept.iter().any(|(k, _)| k == e))
+        .map(|e| e.to_string())
+        .collect();
+    if !missing.is_empty() {
+        h.paragraph(&format!(
+            "No end-of-epoch checkpoint (pruned or not reached) for epoch(s) {}.",
+            missing.join(", ")
+        ));
     }
-    Ok(img)
-}
-
-impl HtmlReport {
-    /// Starts a report in `dir` (created); refuses a folder that already holds one.
-    pub(crate) fn create(dir: &Path, title: &str) -> anyhow::Result<Self> {
-        let index = dir.join("index.html");
-        if index.exists() {
-            bail!(
-                "{}: a report is already there; not overwriting",
-                index.display()
+    if kept.is_empty() || n == 0 {
+        return Ok(());
+    }
+    let c = &config.data;
+    let rules = ScoreRules::for_run(config, false);
+    let dataset = Dataset::new(
+        &c.root,
+        &c.val_split,
+        DatasetConfig::eval(c.width, c.height),
+    )?;
+    let gt = data::gt_export::collect_gt(&c.root, &c.val_split, rules.gt)
+        .with_context(|| format!("collecting the ground truth of {}", c.val_split.display()))?;
+    let device = backend.device()?;
+    let request = FrameRequest {
+        offsets: vec![0],
+        stereo: false,
+    };
+    let p = &rules.protocol;
+    for (epoch, dir) in kept {
+        let mut nets = Networks::init(&config.model, &device);
+        train::checkpoint::Checkpoints::load_networks(&dir, &mut nets)?;
+        let pred = DepthPredictor::from_model(nets.depth, device.clone(), c.width, c.height);
+        let mut examples = Vec::new();
+        for (i, g) in gt.depths.iter().enumerate().take(n.min(dataset.len())) {
+            let sample = dataset.sample(i, &request, 0)?;
+            let frame = sample
+                .frame(FrameId::Offset(0))
+                .with_context(|| format!("{}: target frame missing", sample.line))?;
+            let disp = pred.predict(&[&frame.color[0]])?.swap_remove(0);
+            let l = &sample.line;
+            let path = dataset.kitti().image_path(&l.folder, l.frame, l.side);
+            let rgb = data::Rgb8::load(&path)?;
+            let id = format!("epoch {epoch}: {}", sample.line);
+            let gt_map = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data.clone())?;
+            let result = eval::evaluate_kitti_image(&id, &disp, &gt_map, p)?;
+            let factor = result.scale_factor(p.scaling);
+            let depth = eval::kitti::scaled_depth(
+                &disp,
+                g.width,
+                g.height,
+                factor,
+                (p.min_depth, p.max_depth),
             );
+            let id = format!("{id} (AbsRel {:.3})", result.metrics.abs_rel);
+            examples.push(Example::new(
+                id,
+                rgb8_to_image(&rgb)?,
+                &depth,
+                &gt_map,
+                (p.min_depth, p.max_depth),
+            )?);
         }
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        Ok(Self {
-            dir: dir.to_path_buf(),
-            title: title.to_string(),
-            body: String::new(),
-            images: 0,
-        })
+        h.examples(&examples)?;
     }
-
-    /// A section heading.
-    pub(crate) fn heading(&mut self, text: &str) {
-        let _ = writeln!(self.body, "<h2>{}</h2>", escape(text));
-    }
-
-    /// Markdown output (tables, lines) as HTML.
-    pub(crate) fn markdown(&mut self, md: &str) {
-        self.body.push_str(&markdown_to_html(md));
-    }
-
-    fn save(&mut self, img: &image::RgbImage) -> anyhow::Result<String> {
-        self.images += 1;
-        let name = format!("img_{:03}.png", self.images);
-        let path = self.dir.join(&name);
-        if path.exists() {
-            bail!("{}: already exists; not overwriting", path.display());
-        }
-        img.save(&path)
-            .with_context(|| format!("writing {}", path.display()))?;
-        Ok(name)
-    }
-
-    /// A figure with a caption.
-    pub(crate) fn figure(&mut self, img: &image::RgbImage, caption: &str) -> anyhow::Result<()> {
-        let name = self.save(img)?;
-        let _ = writeln!(
-            self.body,
-            "<figure><img src=\"{name}\"><figcaption>{}</figcaption></figure>",
-            escape(caption)
-        );
-        Ok(())
-    }
-
-    /// One row of images side by side, each with a label, under a caption.
-    pub(crate) fn image_row(
-        &mut self,
-        caption: &str,
-        images: &[(&str, &image::RgbImage)],
-    ) -> anyhow::Result<()> {
-        let _ = writeln!(
-            self.body,
-            "<p class=\"row\">{}</p><div class=\"row\">",
-            escape(caption)
-        );
-        for (label, img) in images {
-            let name = self.save(img)?;
-            let _ = writeln!(
-                self.body,
-                "<figure><img src=\"{name}\"><figcaption>{}</figcaption></figure>",
-                escape(label)
-            );
-        }
-        self.body.push_str("</div>\n");
-        Ok(())
-    }
-
-    /// Writes `index.html`; returns its path.
-    pub(crate) fn finish(self) -> anyhow::Result<PathBuf> {
-        let index = self.dir.join("index.html");
-        let html = format!(
-            "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{t}</title>\n<style>\
-body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse;margin:1em 0}}\
-td,th{{border:1px solid #bbb;padding:4px 8px;text-align:right}}th{{background:#eee}}\
-div.row{{display:flex;gap:8px;flex-wrap:wrap}}figure{{margin:0}}img{{max-width:100%}}\
-figcaption{{font-size:0.85em;color:#444}}</style></head>\n<body><h1>{t}</h1>\n{b}</body></html>\n",
-            t = escape(&self.title),
-            b = self.body
-        );
-        std::fs::write(&index, html).with_context(|| format!("writing {}", index.display()))?;
-        tracing::info!(report = %index.display(), "HTML report written");
-        Ok(index)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn markdown_tables_become_html_tables() {
-        let md = "# title\n| a | b<c |\n|---|---|\n| 1 | 2 |\n";
-        let html = markdown_to_html(md);
-        assert_eq!(
-            html,
-            "<p>title</p>\n<table>\n<tr><th>a</th><th>b&lt;c</th></tr>\n<tr><td>1</td><td>2</td></tr>\n</table>\n"
-        );
-    }
-
-    #[test]
-    fn a_report_is_never_overwritten() {
-        let dir = std::env::temp_dir().join(format!("bb-report-test-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let mut r = HtmlReport::create(&dir, "t").unwrap();
-        r.markdown("| x |\n|---|\n| 1 |");
-        let img = image::RgbImage::new(4, 2);
-        r.image_row("row", &[("input", &img), ("prediction", &img)])
-            .unwrap();
-        let index = r.finish().unwrap();
-        let text = std::fs::read_to_string(&index).unwrap();
-        assert!(text.contains("<td>1</td>") && text.contains("img_002.png"));
-        assert!(dir.join("img_001.png").is_file());
-        let err = HtmlReport::create(&dir, "t").err().unwrap().to_string();
-        assert!(err.contains("not overwriting"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
+    Ok(())
 }

@@ -1,11 +1,11 @@
-//! `cli synth`: writes (or reuses) a synthetic driving dataset in the KITTI raw, KITTI odometry
-//! and SYNS layouts (see `data::synth`).
+//! `baseboost synth`: writes (or reuses) a synthetic driving dataset in the KITTI raw, KITTI
+//! odometry and SYNS layouts (see `data::synth`).
 
 use std::path::PathBuf;
 
 use anyhow::Context as _;
 
-/// Arguments of `cli synth`.
+/// Arguments of `baseboost synth`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Output directory (created; reused if its manifest matches, never overwritten otherwise).
@@ -59,7 +59,7 @@ fn parse_size(s: &str) -> Result<(usize, usize), String> {
     Ok((w, h))
 }
 
-/// Runs `cli synth`.
+/// Runs `baseboost synth`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = data::SynthConfig {
         seed: args.seed,
@@ -76,7 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..data::SynthConfig::default()
     };
     let start = std::time::Instant::now();
-    let m = data::ensure_dataset(&args.out, &config)
+    let m = crate::progress::ensure_synthetic(&args.out, &config)
         .with_context(|| format!("synthesising into {}", args.out.display()))?;
     tracing::info!(
         out = %args.out.display(),

@@ -1,4 +1,4 @@
-//! `cli train`: with no arguments, makes (or reuses) the synthetic dataset, trains
+//! `baseboost train`: with no arguments, makes (or reuses) the synthetic dataset, trains
 //! `configs/default.toml`, scores the synthetic test split and writes a run folder (weights,
 //! config, metrics, loss curve, depth PNGs, results).
 
@@ -7,14 +7,12 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use curriculum::TrainConfig;
-use curriculum::config::DatasetKind;
-use data::{Dataset, DatasetConfig, FrameId, FrameRequest, SynthConfig};
+use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
+use train::TrainConfig;
+use train::config::DatasetKind;
 
 use crate::backend::Backend;
-
-/// The default configuration, embedded so the command works from any directory.
-pub(crate) const DEFAULT_CONFIG: &str = include_str!("../../../../configs/default.toml");
+use crate::run_setup::{DEFAULT_CONFIG, resolve_data, test_score};
 
 /// Arguments of `train`.
 #[derive(clap::Args, Debug)]
@@ -34,9 +32,6 @@ pub struct Args {
     /// Continue the run in this folder from its latest checkpoint.
     #[arg(long, conflicts_with = "out")]
     pub resume: Option<PathBuf>,
-    /// Do not show a progress bar.
-    #[arg(long)]
-    pub quiet: bool,
 }
 
 fn load_config(args: &Args) -> anyhow::Result<TrainConfig> {
@@ -46,77 +41,16 @@ fn load_config(args: &Args) -> anyhow::Result<TrainConfig> {
     })
 }
 
-/// Points the configuration at the synthetic world (made or reused) or at `--data`; returns the
-/// synthetic world's folder and manifest. The default world must have the default settings (a
-/// stale one is refused); a world named by `--data` (e.g. a small one from `cli synth`) is taken
-/// as its manifest describes it.
-pub(crate) fn resolve_data(
-    config: &mut TrainConfig,
-    data: Option<&Path>,
-) -> anyhow::Result<Option<(PathBuf, data::Manifest)>> {
-    Ok(match config.data.dataset {
-        DatasetKind::Synthetic => {
-            let dir = data.map_or_else(|| config.data.root.clone(), Path::to_path_buf);
-            let started = std::time::Instant::now();
-            let given = match data {
-                Some(d) => data::read_manifest(d)?,
-                None => None,
-            };
-            let manifest = match given {
-                Some(m) => m,
-                None => data::ensure_dataset(&dir, &SynthConfig::default()).with_context(|| {
-                    format!("making the synthetic dataset in {}", dir.display())
-                })?,
-            };
-            tracing::info!(dir = %dir.display(), secs = started.elapsed().as_secs_f64(), files = manifest.files, "synthetic dataset ready");
-            config.data.root = manifest.kitti_root(&dir);
-            config.data.train_split = manifest.split_file(&dir, "train_baselines");
-            config.data.val_split = manifest.split_file(&dir, "val");
-            config.data.test_split = Some(manifest.split_file(&dir, "test"));
-            Some((dir, manifest))
-        }
-        _ => {
-            if let Some(d) = data {
-                config.data.root = d.to_path_buf();
-            }
-            None
-        }
-    })
-}
-
-/// The end-of-run test of `net` on `config`'s test split by the dataset's rules (`None` when
-/// the configuration names no test split).
-pub(crate) fn test_score(
-    config: &TrainConfig,
-    net: &model::DepthModel,
-    device: &Device,
-) -> anyhow::Result<Option<train::SplitScore>> {
-    let Some(split) = &config.data.test_split else {
-        return Ok(None);
-    };
-    Ok(Some(train::score_split(
-        net,
-        &config.data.root,
-        split,
-        &train::ScoreRules::for_run(config, true),
-        (config.data.width, config.data.height),
-        (config.loss.min_depth as f32, config.loss.max_depth as f32),
-        None,
-        device,
-    )?))
-}
-
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (config, run_dir, resume) = match &args.resume {
-        Some(run) => {
-            let cfg = run.join("config.toml");
-            (
-                TrainConfig::load(&cfg).with_context(|| format!("resuming {}", run.display()))?,
-                run.clone(),
-                true,
-            )
-        }
+        Some(run) => (
+            train::RunFolder::new(run)
+                .read_config()
+                .with_context(|| format!("resuming {}", run.display()))?,
+            run.clone(),
+            true,
+        ),
         None => {
             let mut config = load_config(&args)?;
             resolve_data(&mut config, args.data.as_deref())?;
@@ -151,11 +85,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         start_from: None,
         stop_after_steps: None,
         stop_after_epochs: None,
-        progress: !args.quiet,
         validate: true,
     };
     let started = std::time::Instant::now();
-    let summary = train::train(&config, &opts)?;
+    let bar = crate::progress::TrainBar::default();
+    let summary = train::train(&config, &opts, &mut |p| bar.update(p));
+    bar.finish();
+    let summary = summary?;
+    let folder = train::RunFolder::new(&run_dir);
     let minutes = started.elapsed().as_secs_f64() / 60.0;
     let plain = device.clone().inner();
     let net = summary.networks.depth.valid();
@@ -172,7 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "test_ground_truth": rules.gt.as_str(),
         "test": score,
     });
-    let results_path = run_dir.join("results.json");
+    let results_path = folder.results_path();
     std::fs::write(&results_path, serde_json::to_string_pretty(&results)?)
         .with_context(|| format!("writing {}", results_path.display()))?;
     let shown = config
@@ -180,7 +117,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .test_split
         .as_ref()
         .unwrap_or(&config.data.val_split);
-    write_depth_pngs(&net, &config, shown, &run_dir.join("depth"), &plain)?;
+    write_depth_pngs(&net, &config, shown, &folder.previews_dir(), &plain)?;
     println!(
         "run: {} ({} steps, {minutes:.1} min)",
         run_dir.display(),

@@ -1,4 +1,4 @@
-//! The synthetic driving world (`cli synth`): procedural streets rendered by ray casting with exact
+//! The synthetic driving world (`baseboost synth`): procedural streets rendered by ray casting with exact
 //! depth, poses and moving objects, written in the real layouts (KITTI raw with calibration,
 //! velodyne and improved ground truth; MD2 split files and BBD's baseline file; a KITTI odometry
 //! copy; SYNS test sets in both layouts) so every loader, training and evaluation run end to end.
@@ -30,7 +30,7 @@ use rayon::prelude::*;
 
 use crate::dataset::sample_seed;
 use crate::error::{DataError, Result, write_file};
-use crate::geometry::{Mat4, from_rt, mul, rigid_inverse, rot_y};
+use crate::geometry::{Mat4, from_rt, rigid_inverse, rot_y};
 use crate::intrinsics::{
     Intrinsics, KITTI_STEREO_BASELINE_M, MD2_KITTI_NORMALISED, MD2_STEREO_BASELINE, SYNS_SHAPE,
 };
@@ -273,10 +273,7 @@ impl Drive {
 
     /// Rectified camera `cam` (0..3) to world at `frame`.
     pub fn camera_to_world(&self, frame: usize, cam: usize) -> Mat4 {
-        mul(
-            &self.trajectory.rig_to_world[frame],
-            &rig::camera_to_rig(cam),
-        )
+        self.trajectory.rig_to_world[frame] * rig::camera_to_rig(cam)
     }
 
     /// Pose of camera `cam` at frame `b` relative to frame `a`: maps points of camera-`a`
@@ -288,10 +285,7 @@ impl Drive {
         cam_b: usize,
         frame_b: usize,
     ) -> Mat4 {
-        mul(
-            &rigid_inverse(&self.camera_to_world(frame_b, cam_b)),
-            &self.camera_to_world(frame_a, cam_a),
-        )
+        rigid_inverse(&self.camera_to_world(frame_b, cam_b)) * self.camera_to_world(frame_a, cam_a)
     }
 
     /// Renders camera 2 or 3 at a frame.
@@ -316,7 +310,7 @@ impl Drive {
 
     /// Velodyne scan at a frame (points in the velodyne frame).
     pub fn lidar(&self, frame: usize, config: &SynthConfig) -> Vec<crate::velodyne::VeloPoint> {
-        let m = mul(&self.trajectory.rig_to_world[frame], &rig::velo_to_rig());
+        let m = self.trajectory.rig_to_world[frame] * rig::velo_to_rig();
         self.world.lidar_scan(
             &to_view(&m),
             frame as f32,
@@ -327,11 +321,7 @@ impl Drive {
 }
 
 fn to_view(m: &Mat4) -> [[f32; 4]; 3] {
-    [
-        m[0].map(|v| v as f32),
-        m[1].map(|v| v as f32),
-        m[2].map(|v| v as f32),
-    ]
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)] as f32))
 }
 
 /// Dense ground truth from a render: z-depth where it is ≤ [`MAX_GT_DEPTH`], else 0.
@@ -429,6 +419,17 @@ pub fn read_manifest(dir: &Path) -> Result<Option<Manifest>> {
 /// or a non-empty directory that is not a finished synthetic dataset, is an error (never
 /// overwritten). An interrupted generation with the same settings is redone.
 pub fn ensure_dataset(dir: &Path, config: &SynthConfig) -> Result<Manifest> {
+    ensure_dataset_with_progress(dir, config, &|_, _| {})
+}
+
+/// [`ensure_dataset`], calling `progress(frames_done, frames_total)` as the drives' frames are
+/// rendered (from the rendering threads, in no particular order of frames; the counts only
+/// grow). Nothing is reported when the dataset is reused.
+pub fn ensure_dataset_with_progress(
+    dir: &Path,
+    config: &SynthConfig,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Manifest> {
     config.validate()?;
     let mpath = dir.join(MANIFEST);
     if let Some(m) = read_manifest(dir)? {
@@ -460,7 +461,7 @@ pub fn ensure_dataset(dir: &Path, config: &SynthConfig) -> Result<Manifest> {
             });
         }
     }
-    generate(dir, config)
+    generate(dir, config, progress)
 }
 
 fn config_diff(a: &SynthConfig, b: &SynthConfig) -> String {
@@ -480,8 +481,14 @@ fn config_diff(a: &SynthConfig, b: &SynthConfig) -> String {
 }
 
 /// Generates the dataset unconditionally (use [`ensure_dataset`]).
-fn generate(dir: &Path, config: &SynthConfig) -> Result<Manifest> {
+fn generate(
+    dir: &Path,
+    config: &SynthConfig,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Manifest> {
     let start = std::time::Instant::now();
+    let total_frames = config.drives * config.frames;
+    let frames_done = std::sync::atomic::AtomicUsize::new(0);
     std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     let cfg_json =
         serde_json::to_string_pretty(config).map_err(|e| DataError::Config(e.to_string()))?;
@@ -521,6 +528,8 @@ fn generate(dir: &Path, config: &SynthConfig) -> Result<Manifest> {
                     write_velodyne(&p, &drive.lidar(f, config))?;
                     paths.push(p);
                 }
+                let done = frames_done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                progress(done, total_frames);
                 Ok(paths)
             })
             .collect();
@@ -536,7 +545,7 @@ fn generate(dir: &Path, config: &SynthConfig) -> Result<Manifest> {
                 .trajectory
                 .rig_to_world
                 .iter()
-                .map(|m| mul(&p0, m))
+                .map(|m| p0 * m)
                 .collect()
         };
         let pose_path = kitti.root().join(&folder).join("poses.txt");
@@ -548,7 +557,7 @@ fn generate(dir: &Path, config: &SynthConfig) -> Result<Manifest> {
         let baseline = |f: usize, side: Side| -> f64 {
             let (a, b) = if f + 1 < m { (f, f + 1) } else { (f - 1, f) };
             let t = drive.relative_pose(side.camera(), a, side.camera(), b);
-            (t[0][3].powi(2) + t[1][3].powi(2) + t[2][3].powi(2)).sqrt() * units
+            (t[(0, 3)].powi(2) + t[(1, 3)].powi(2) + t[(2, 3)].powi(2)).sqrt() * units
         };
         let line = |f: usize, side: Side, b: Option<f64>| SplitLine {
             folder: folder.clone(),

@@ -9,21 +9,21 @@
 //! `generate_depth_map` undoes, so projected velodyne points land on the pixel that saw them.
 
 use crate::calib::{CamToCam, NUM_CAMERAS, OdometryCalib, VeloToCam};
-use crate::geometry::{Mat3, Mat4, from_rt, mul, mul3, rot_x, rot_y};
+use crate::geometry::{Mat3, Mat4, from_rt, rot_x, rot_y};
 use crate::intrinsics::{Intrinsics, MD2_KITTI_NORMALISED};
 
 /// Camera centres along the rig's x axis (metres), cameras 0..3 as KITTI: 1 is 0.54 m right of 0,
 /// 2 is 6 cm left of 0 and 3 is 0.54 m right of 2.
 pub const CAMERA_X: [f64; NUM_CAMERAS] = [0.0, 0.54, -0.06, 0.48];
 
-/// KITTI-style velodyne → camera-0 axes (x fwd, y left, z up → x right, y down, z fwd).
-const VELO_AXES: Mat3 = [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]];
+/// KITTI-style velodyne → camera-0 axes (x fwd, y left, z up → x right, y down, z fwd), row-major.
+const VELO_AXES: [f64; 9] = [0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0];
 /// Velodyne position in the camera-0 frame (8 cm above, 27 cm behind).
 const VELO_T: [f64; 3] = [0.0, -0.08, -0.27];
 
 /// `R_rect_00`: a small rectifying rotation so the calibration chain is exercised.
 pub fn r_rect_00() -> Mat3 {
-    mul3(&rot_y(0.002), &rot_x(-0.003))
+    rot_y(0.002) * rot_x(-0.003)
 }
 
 /// Render intrinsics at `width x height` (MD2 normalised K, 0-based pixel centres).
@@ -51,22 +51,19 @@ pub fn cam_to_cam(width: usize, height: usize) -> CamToCam {
 /// `calib_velo_to_cam.txt` content for the rig (to the unrectified camera 0).
 pub fn velo_to_cam() -> VeloToCam {
     VeloToCam {
-        r: VELO_AXES,
+        r: Mat3::from_row_slice(&VELO_AXES),
         t: VELO_T,
     }
 }
 
 /// Velodyne → rig (rectified camera 0): `R_rect_00 · [R | T]`.
 pub fn velo_to_rig() -> Mat4 {
-    mul(&from_rt(&r_rect_00(), [0.0; 3]), &velo_to_cam().to_4x4())
+    from_rt(&r_rect_00(), [0.0; 3]) * velo_to_cam().to_4x4()
 }
 
 /// Camera `cam` → rig transform (pure translation along x).
 pub fn camera_to_rig(cam: usize) -> Mat4 {
-    from_rt(
-        &[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-        [CAMERA_X[cam], 0.0, 0.0],
-    )
+    from_rt(&Mat3::identity(), [CAMERA_X[cam], 0.0, 0.0])
 }
 
 /// Odometry `calib.txt` for the rig (`Tr` = velodyne → rectified camera 0).

@@ -5,7 +5,10 @@
 //! runs along +z. Road and raised pavements are analytic; everything else (facades, parked cars,
 //! poles, lamp arms, tree trunks and canopies, picket fences, railings, a far wall) is a list of
 //! simple shapes binned into a 2-D uniform grid over x-z and traversed with a DDA. A few cars move
-//! independently (their shapes are offset by `velocity · time`).
+//! independently (their shapes are offset by `velocity · time`). [`World::generate_with`] lays the
+//! street out in named steps, drawing every size, spacing and chance from [`WorldParams`].
+
+use std::ops::Range;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -22,10 +25,6 @@ const MAX_HEIGHT: f32 = 40.0;
 pub const T_MAX: f32 = 400.0;
 /// Lateral half-extent of the world grid.
 const X_EXTENT: f32 = 60.0;
-/// Distance from the start of the drive to the first buildings behind the camera.
-const Z_BEFORE: f32 = 40.0;
-/// Space after the last camera position before the far wall closes the street.
-const Z_AFTER_MIN: f32 = 90.0;
 
 /// Surface appearance; evaluated by `render::albedo`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -240,274 +239,607 @@ fn bounds_of(shape: &Shape) -> ([f32; 3], [f32; 3]) {
     }
 }
 
-fn random_colour(rng: &mut ChaCha8Rng, lo: f32, hi: f32) -> [f32; 3] {
-    [
-        rng.random_range(lo..hi),
-        rng.random_range(lo..hi),
-        rng.random_range(lo..hi),
-    ]
+/// Number of facade styles `render::albedo` draws (see [`Material::Facade`]).
+const FACADE_STYLES: u8 = 4;
+/// Height of the pavements' top surface (y down).
+const PAVE_TOP: f32 = GROUND_Y - CURB;
+/// How far the grid reaches past both ends of the street (past the far wall's back).
+const GRID_MARGIN: f32 = 10.0;
+
+/// The numbers [`World::generate_with`] draws a street from, grouped by the step that uses them.
+///
+/// Ranges are sampled uniformly, `*_p` fields are probabilities, lengths are metres (heights up
+/// from the road or pavement), speeds are metres per frame and colours are linear RGB in `0..1`.
+/// Distances "from the kerb" point away from the road unless said otherwise. [`Default`] holds the
+/// values every synthetic dataset has been generated with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldParams {
+    // Layout.
+    /// Road half-width (centre line to kerb).
+    pub road_half: Range<f32>,
+    /// Width of the parking lane along each kerb; the camera lane is centred in the rest of the
+    /// half road.
+    pub parking_lane: f32,
+    /// Street built behind the first camera position.
+    pub before: f32,
+    /// Least street after the last camera position, before the far wall.
+    pub after_min: f32,
+    /// Street after `after_min`, drawn once.
+    pub after_extra: Range<f32>,
+    /// Pavement width (kerb to facade line), drawn per side.
+    pub pavement: Range<f32>,
+
+    // Facades: a row of buildings, some slots being alleys.
+    /// Length of one building slot along the street.
+    pub building_length: Range<f32>,
+    /// Chance that a slot is an alley with a building further back.
+    pub alley_p: f32,
+    /// Alley width along the street.
+    pub alley_width: Range<f32>,
+    /// Distance of the building behind an alley from the facade line.
+    pub alley_back: Range<f32>,
+    /// Height of the building behind an alley.
+    pub alley_height: Range<f32>,
+    /// Depth (across the street) of the building behind an alley.
+    pub alley_depth: f32,
+    /// How far the building behind an alley reaches past the alley at both ends.
+    pub alley_overlap: f32,
+    /// Colour range of the building behind an alley (each channel).
+    pub alley_colour: Range<f32>,
+    /// Chance that a building stands right on the facade line.
+    pub flush_p: f32,
+    /// Setback of the other buildings behind the facade line.
+    pub setback: Range<f32>,
+    /// Building height.
+    pub building_height: Range<f32>,
+    /// Building depth (across the street).
+    pub building_depth: f32,
+    /// Brick colour ranges (red, green, blue) of the brick styles.
+    pub brick_colour: [Range<f32>; 3],
+    /// Colour range of the plaster and concrete styles (each channel).
+    pub plaster_colour: Range<f32>,
+
+    // Picket fences in front of set-back buildings.
+    /// Least setback with room for a front fence.
+    pub fence_min_setback: f32,
+    /// Chance of a front fence where there is room.
+    pub fence_p: f32,
+    /// Fence height.
+    pub fence_height: Range<f32>,
+    /// Distance of the fence in front of the facade.
+    pub fence_offset: f32,
+    /// How far the fence's ends stop short of the building's ends.
+    pub fence_inset: f32,
+    /// Slat spacing.
+    pub picket_pitch: Range<f32>,
+    /// Slat width.
+    pub picket_slat: Range<f32>,
+    /// Fence colour range (each channel).
+    pub fence_colour: Range<f32>,
+
+    // Cars, parked and moving.
+    /// Car length.
+    pub car_length: Range<f32>,
+    /// Car width.
+    pub car_width: Range<f32>,
+    /// Car height (roof).
+    pub car_height: Range<f32>,
+    /// Paint colour range (each channel).
+    pub car_colour: Range<f32>,
+    /// Chance that a parking slot holds a car.
+    pub parked_p: f32,
+    /// Distance of a parked car's centre line from the kerb, towards the road.
+    pub parked_from_kerb: f32,
+    /// Gap after a parked car.
+    pub parked_gap: Range<f32>,
+    /// Length of an empty parking slot.
+    pub parking_empty: Range<f32>,
+    /// Nearest start of an oncoming car (in the other lane).
+    pub oncoming_start: f32,
+    /// Shortest drive length the oncoming cars' start range is sized for.
+    pub oncoming_min_length: f32,
+    /// Farthest start of an oncoming car past the end of the drive.
+    pub oncoming_beyond: f32,
+    /// Speed of an oncoming car (towards the camera).
+    pub oncoming_speed: Range<f32>,
+    /// Start of a car ahead in the camera lane.
+    pub ahead_start: Range<f32>,
+    /// Speed of a car ahead; faster than the fastest camera, so it pulls away and never collides.
+    pub ahead_speed: Range<f32>,
+
+    // Street lamps: a pole with an arm over the road.
+    /// Position of the first lamp after the start of the street.
+    pub lamp_first: Range<f32>,
+    /// Spacing of the lamps.
+    pub lamp_spacing: Range<f32>,
+    /// Distance of the poles from the kerb.
+    pub lamp_from_kerb: f32,
+    /// Pole radius.
+    pub lamp_radius: Range<f32>,
+    /// Pole height.
+    pub lamp_height: Range<f32>,
+    /// Length of the arm over the road.
+    pub lamp_arm: Range<f32>,
+    /// Thickness of the arm (square section).
+    pub lamp_arm_thickness: f32,
+    /// Pole and arm colour.
+    pub lamp_colour: [f32; 3],
+
+    // Trees.
+    /// Least pavement width with trees.
+    pub tree_min_pavement: f32,
+    /// Position of the first tree slot after the start of the street.
+    pub tree_first: Range<f32>,
+    /// Spacing of the tree slots.
+    pub tree_spacing: Range<f32>,
+    /// Chance that a slot holds a tree.
+    pub tree_p: f32,
+    /// Distance of the trunks from the kerb.
+    pub tree_from_kerb: f32,
+    /// Trunk radius.
+    pub trunk_radius: Range<f32>,
+    /// Trunk height.
+    pub trunk_height: Range<f32>,
+    /// Canopy (sphere) radius.
+    pub canopy_radius: Range<f32>,
+    /// Height of the canopy's centre above the trunk's top, in canopy radii.
+    pub canopy_rise: f32,
+
+    // Railings along the kerb.
+    /// Length of one railing slot.
+    pub railing_length: Range<f32>,
+    /// Chance that a slot holds a railing.
+    pub railing_p: f32,
+    /// Gap after a slot.
+    pub railing_gap: Range<f32>,
+    /// Distance of the railings from the kerb.
+    pub railing_from_kerb: f32,
+    /// Railing height.
+    pub railing_height: f32,
+    /// Post spacing.
+    pub railing_pitch: Range<f32>,
+    /// Post width.
+    pub railing_post: f32,
+    /// Railing colour range (each channel).
+    pub railing_colour: Range<f32>,
+
+    // The far wall closing the street.
+    /// Wall height.
+    pub wall_height: Range<f32>,
+    /// Wall depth along the street.
+    pub wall_depth: f32,
+    /// Wall colour range (each channel).
+    pub wall_colour: Range<f32>,
+}
+
+impl Default for WorldParams {
+    fn default() -> Self {
+        Self {
+            road_half: 5.8..6.8,
+            parking_lane: 2.0,
+            before: 40.0,
+            after_min: 90.0,
+            after_extra: 0.0..60.0,
+            pavement: 2.5..4.0,
+
+            building_length: 8.0..25.0,
+            alley_p: 0.15,
+            alley_width: 3.0..8.0,
+            alley_back: 12.0..20.0,
+            alley_height: 8.0..25.0,
+            alley_depth: 10.0,
+            alley_overlap: 5.0,
+            alley_colour: 0.35..0.8,
+            flush_p: 0.3,
+            setback: 0.0..2.0,
+            building_height: 5.0..20.0,
+            building_depth: 12.0,
+            brick_colour: [0.45..0.7, 0.2..0.35, 0.12..0.25],
+            plaster_colour: 0.45..0.85,
+
+            fence_min_setback: 0.7,
+            fence_p: 0.4,
+            fence_height: 1.0..1.3,
+            fence_offset: 0.5,
+            fence_inset: 0.5,
+            picket_pitch: 0.14..0.25,
+            picket_slat: 0.05..0.09,
+            fence_colour: 0.4..0.85,
+
+            car_length: 3.8..4.6,
+            car_width: 1.7..1.9,
+            car_height: 1.4..1.6,
+            car_colour: 0.05..0.9,
+            parked_p: 0.55,
+            parked_from_kerb: 1.1,
+            parked_gap: 0.8..6.0,
+            parking_empty: 5.0..10.0,
+            oncoming_start: 30.0,
+            oncoming_min_length: 31.0,
+            oncoming_beyond: 100.0,
+            oncoming_speed: 0.8..1.6,
+            ahead_start: 12.0..25.0,
+            ahead_speed: 1.7..2.1,
+
+            lamp_first: 0.0..10.0,
+            lamp_spacing: 12.0..25.0,
+            lamp_from_kerb: 0.45,
+            lamp_radius: 0.06..0.11,
+            lamp_height: 5.0..8.0,
+            lamp_arm: 1.2..2.0,
+            lamp_arm_thickness: 0.1,
+            lamp_colour: [0.35, 0.37, 0.4],
+
+            tree_min_pavement: 2.8,
+            tree_first: 0.0..8.0,
+            tree_spacing: 7.0..16.0,
+            tree_p: 0.6,
+            tree_from_kerb: 1.6,
+            trunk_radius: 0.12..0.25,
+            trunk_height: 2.5..3.5,
+            canopy_radius: 1.3..2.2,
+            canopy_rise: 0.5,
+
+            railing_length: 6.0..15.0,
+            railing_p: 0.25,
+            railing_gap: 5.0..20.0,
+            railing_from_kerb: 0.25,
+            railing_height: 1.0,
+            railing_pitch: 1.2..2.0,
+            railing_post: 0.05,
+            railing_colour: 0.1..0.5,
+
+            wall_height: 15.0..30.0,
+            wall_depth: 5.0,
+            wall_colour: 0.5..0.8,
+        }
+    }
+}
+
+/// Axis-aligned box from `[x0, x1] × [y0, y1] × [z0, z1]`.
+fn aabb_shape(x: (f32, f32), y: (f32, f32), z: (f32, f32)) -> Shape {
+    Shape::Aabb {
+        min: [x.0, y.0, z.0],
+        max: [x.1, y.1, z.1],
+    }
+}
+
+/// What the generation steps share. Every step draws from the one random stream in turn, so the
+/// steps' order and each step's order of draws are part of what a seed means.
+struct Street<'a> {
+    p: &'a WorldParams,
+    rng: ChaCha8Rng,
+    road_half: f32,
+    z_start: f32,
+    z_end: f32,
+    objects: Vec<Object>,
+}
+
+impl Street<'_> {
+    fn draw(&mut self, range: &Range<f32>) -> f32 {
+        self.rng.random_range(range.clone())
+    }
+
+    fn chance(&mut self, p: f32) -> bool {
+        self.rng.random::<f32>() < p
+    }
+
+    fn colour(&mut self, range: &Range<f32>) -> [f32; 3] {
+        [self.draw(range), self.draw(range), self.draw(range)]
+    }
+
+    fn push(&mut self, shape: Shape, material: Material) {
+        self.objects.push(Object { shape, material });
+    }
+
+    /// One side of the street (`side` is -1 left, +1 right): its pavement width, then each step.
+    fn side(&mut self, side: f32) {
+        let pave_w = self.draw(&self.p.pavement);
+        self.facades(side, self.road_half + pave_w);
+        self.parked_cars(side);
+        self.lamps(side);
+        if pave_w > self.p.tree_min_pavement {
+            self.trees(side);
+        }
+        self.railings(side);
+    }
+
+    /// The row of buildings whose facade line is at `|x| = face`, with alleys.
+    fn facades(&mut self, side: f32, face: f32) {
+        let mut z = self.z_start;
+        while z < self.z_end {
+            // Drawn before the alley decision although an alley ignores it: keeps the seeds' worlds.
+            let len = self.draw(&self.p.building_length);
+            z += if self.chance(self.p.alley_p) {
+                self.alley(side, face, z)
+            } else {
+                self.building(side, face, z, len);
+                len
+            };
+        }
+    }
+
+    /// An alley starting at `z` that shows a building further back; returns its width.
+    fn alley(&mut self, side: f32, face: f32, z: f32) -> f32 {
+        let p = self.p;
+        let gap = self.draw(&p.alley_width);
+        let back = face + self.draw(&p.alley_back);
+        let h = self.draw(&p.alley_height);
+        let x = if side > 0.0 {
+            (back, back + p.alley_depth)
+        } else {
+            (-back - p.alley_depth, -back)
+        };
+        let material = Material::Facade {
+            style: self.rng.random_range(0..FACADE_STYLES),
+            base: self.colour(&p.alley_colour),
+            seed: self.rng.random(),
+        };
+        let z = (z - p.alley_overlap, z + gap + p.alley_overlap);
+        self.push(aabb_shape(x, (PAVE_TOP - h, PAVE_TOP), z), material);
+        gap
+    }
+
+    /// A building over `z..z + len`, maybe set back and fenced.
+    fn building(&mut self, side: f32, face: f32, z: f32, len: f32) {
+        let p = self.p;
+        let setback = if self.chance(p.flush_p) {
+            0.0
+        } else {
+            self.draw(&p.setback)
+        };
+        let h = self.draw(&p.building_height);
+        let fx = face + setback;
+        let x = if side > 0.0 {
+            (fx, fx + p.building_depth)
+        } else {
+            (-fx - p.building_depth, -fx)
+        };
+        let style = self.rng.random_range(0..FACADE_STYLES);
+        let base = match style {
+            0 | 2 => {
+                let [r, g, b] = &p.brick_colour;
+                [self.draw(r), self.draw(g), self.draw(b)]
+            }
+            _ => self.colour(&p.plaster_colour),
+        };
+        let material = Material::Facade {
+            style,
+            base,
+            seed: self.rng.random(),
+        };
+        self.push(
+            aabb_shape(x, (PAVE_TOP - h, PAVE_TOP), (z, z + len)),
+            material,
+        );
+        if setback > p.fence_min_setback && self.chance(p.fence_p) {
+            self.front_fence(side, fx, z, len);
+        }
+    }
+
+    /// A picket fence in front of the building at `|x| = fx` over `z..z + len`.
+    fn front_fence(&mut self, side: f32, fx: f32, z: f32, len: f32) {
+        let p = self.p;
+        let fh = self.draw(&p.fence_height);
+        let pitch = self.draw(&p.picket_pitch);
+        let slat = self.draw(&p.picket_slat);
+        let colour = self.colour(&p.fence_colour);
+        let shape = Shape::Plane {
+            x: side * (fx - p.fence_offset),
+            y0: PAVE_TOP - fh,
+            y1: PAVE_TOP,
+            z0: z + p.fence_inset,
+            z1: z + len - p.fence_inset,
+            cutout: Cutout::Picket { pitch, slat },
+        };
+        self.push(shape, Material::Wood(colour));
+    }
+
+    /// Parked cars in the parking lane, with empty slots.
+    fn parked_cars(&mut self, side: f32) {
+        let p = self.p;
+        let mut z = self.z_start;
+        while z < self.z_end {
+            let len = self.draw(&p.car_length);
+            if self.chance(p.parked_p) {
+                let w = self.draw(&p.car_width);
+                let h = self.draw(&p.car_height);
+                let colour = self.colour(&p.car_colour);
+                let x = side * (self.road_half - p.parked_from_kerb);
+                self.objects
+                    .extend(car_parts(x, z + len / 2.0, len, w, h, colour));
+                z += len + self.draw(&p.parked_gap);
+            } else {
+                z += self.draw(&p.parking_empty);
+            }
+        }
+    }
+
+    /// Street lamps: thin poles on the pavement with an arm over the road.
+    fn lamps(&mut self, side: f32) {
+        let p = self.p;
+        let mut z = self.z_start + self.draw(&p.lamp_first);
+        while z < self.z_end {
+            let r = self.draw(&p.lamp_radius);
+            let h = self.draw(&p.lamp_height);
+            let px = side * (self.road_half + p.lamp_from_kerb);
+            let pole = Shape::Cylinder {
+                cx: px,
+                cz: z,
+                r,
+                y0: PAVE_TOP - h,
+                y1: PAVE_TOP,
+            };
+            self.push(pole, Material::Metal(p.lamp_colour));
+            let arm = self.draw(&p.lamp_arm);
+            let x = if side > 0.0 {
+                (px - arm, px)
+            } else {
+                (px, px + arm)
+            };
+            let t = p.lamp_arm_thickness;
+            let arm = aabb_shape(
+                x,
+                (PAVE_TOP - h, PAVE_TOP - h + t),
+                (z - t / 2.0, z + t / 2.0),
+            );
+            self.push(arm, Material::Metal(p.lamp_colour));
+            z += self.draw(&p.lamp_spacing);
+        }
+    }
+
+    /// Trees on the pavement: a trunk under a round canopy.
+    fn trees(&mut self, side: f32) {
+        let p = self.p;
+        let mut z = self.z_start + self.draw(&p.tree_first);
+        while z < self.z_end {
+            if self.chance(p.tree_p) {
+                let r = self.draw(&p.trunk_radius);
+                let h = self.draw(&p.trunk_height);
+                let tx = side * (self.road_half + p.tree_from_kerb);
+                let trunk = Shape::Cylinder {
+                    cx: tx,
+                    cz: z,
+                    r,
+                    y0: PAVE_TOP - h,
+                    y1: PAVE_TOP,
+                };
+                self.push(trunk, Material::Bark);
+                let cr = self.draw(&p.canopy_radius);
+                let canopy = Shape::Sphere {
+                    c: [tx, PAVE_TOP - h - p.canopy_rise * cr, z],
+                    r: cr,
+                };
+                let foliage = Material::Foliage(self.rng.random());
+                self.push(canopy, foliage);
+            }
+            z += self.draw(&p.tree_spacing);
+        }
+    }
+
+    /// Railings along the kerb, in slots with gaps.
+    fn railings(&mut self, side: f32) {
+        let p = self.p;
+        let mut z = self.z_start;
+        while z < self.z_end {
+            let len = self.draw(&p.railing_length);
+            if self.chance(p.railing_p) {
+                let pitch = self.draw(&p.railing_pitch);
+                let colour = self.colour(&p.railing_colour);
+                let shape = Shape::Plane {
+                    x: side * (self.road_half + p.railing_from_kerb),
+                    y0: PAVE_TOP - p.railing_height,
+                    y1: PAVE_TOP,
+                    z0: z,
+                    z1: z + len,
+                    cutout: Cutout::Railing {
+                        pitch,
+                        post: p.railing_post,
+                    },
+                };
+                self.push(shape, Material::Metal(colour));
+            }
+            z += len + self.draw(&p.railing_gap);
+        }
+    }
+
+    /// The wall across the whole grid that closes the street at `z_end`.
+    fn far_wall(&mut self) {
+        let p = self.p;
+        let h = self.draw(&p.wall_height);
+        let material = Material::Facade {
+            style: 1,
+            base: self.colour(&p.wall_colour),
+            seed: self.rng.random(),
+        };
+        let z = (self.z_end, self.z_end + p.wall_depth);
+        self.push(
+            aabb_shape((-X_EXTENT, X_EXTENT), (PAVE_TOP - h, PAVE_TOP), z),
+            material,
+        );
+    }
+
+    /// A car oncoming in the other lane or driving ahead in the camera lane (centred at
+    /// `x = lane_x`) of a drive `length` metres long.
+    fn moving_car(&mut self, oncoming: bool, lane_x: f32, length: f32) -> MovingCar {
+        let p = self.p;
+        let (x, z0, velocity) = if oncoming {
+            let far = length.max(p.oncoming_min_length) + p.oncoming_beyond;
+            let z0 = self.draw(&(p.oncoming_start..far));
+            (-lane_x, z0, -self.draw(&p.oncoming_speed))
+        } else {
+            let z0 = self.draw(&p.ahead_start);
+            (lane_x, z0, self.draw(&p.ahead_speed))
+        };
+        let len = self.draw(&p.car_length);
+        let w = self.draw(&p.car_width);
+        let h = self.draw(&p.car_height);
+        let colour = self.colour(&p.car_colour);
+        let parts = car_parts(x, z0, len, w, h, colour);
+        let mut lo = [f32::MAX; 3];
+        let mut hi = [f32::MIN; 3];
+        for part in &parts {
+            let (a, b) = bounds_of(&part.shape);
+            for k in 0..3 {
+                lo[k] = lo[k].min(a[k]);
+                hi[k] = hi[k].max(b[k]);
+            }
+        }
+        MovingCar {
+            parts,
+            bounds: (lo, hi),
+            velocity,
+        }
+    }
 }
 
 impl World {
-    /// Generates a street for a drive of `length` metres whose moving cars start around it.
+    /// Generates a street for a drive of `length` metres whose moving cars start around it, from
+    /// [`WorldParams::default`].
     pub fn generate(seed: u64, length: f32, moving_cars: usize) -> Self {
+        Self::generate_with(&WorldParams::default(), seed, length, moving_cars)
+    }
+
+    /// Generates a street from `params`: per side (left, then right) the facades, parked cars,
+    /// lamps, trees and railings, then the far wall and the moving cars.
+    ///
+    /// # Panics
+    ///
+    /// If a range of `params` is empty. Spacings and lengths must be positive, or the street
+    /// never ends.
+    pub fn generate_with(params: &WorldParams, seed: u64, length: f32, moving_cars: usize) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let road_half: f32 = rng.random_range(5.8..6.8);
-        let lane_x = (road_half - 2.0) / 2.0;
-        let pave_top = GROUND_Y - CURB;
-        let z_start = -Z_BEFORE;
-        let z_end = length + Z_AFTER_MIN + rng.random_range(0.0..60.0);
-        let mut objects = Vec::new();
-        for side in [-1.0f32, 1.0] {
-            let pave_w: f32 = rng.random_range(2.5..4.0);
-            let face = road_half + pave_w;
-            // Facades, with alleys that show buildings further back.
-            let mut z = z_start;
-            while z < z_end {
-                let len: f32 = rng.random_range(8.0..25.0);
-                if rng.random::<f32>() < 0.15 {
-                    let gap = rng.random_range(3.0..8.0);
-                    let back = face + rng.random_range(12.0..20.0);
-                    let h = rng.random_range(8.0..25.0);
-                    let (x0, x1) = if side > 0.0 {
-                        (back, back + 10.0)
-                    } else {
-                        (-back - 10.0, -back)
-                    };
-                    objects.push(Object {
-                        shape: Shape::Aabb {
-                            min: [x0, pave_top - h, z - 5.0],
-                            max: [x1, pave_top, z + gap + 5.0],
-                        },
-                        material: Material::Facade {
-                            style: rng.random_range(0..4),
-                            base: random_colour(&mut rng, 0.35, 0.8),
-                            seed: rng.random(),
-                        },
-                    });
-                    z += gap;
-                    continue;
-                }
-                let setback = if rng.random::<f32>() < 0.3 {
-                    0.0
-                } else {
-                    rng.random_range(0.0..2.0)
-                };
-                let h = rng.random_range(5.0..20.0);
-                let fx = face + setback;
-                let (x0, x1) = if side > 0.0 {
-                    (fx, fx + 12.0)
-                } else {
-                    (-fx - 12.0, -fx)
-                };
-                let style: u8 = rng.random_range(0..4);
-                let base = match style {
-                    0 | 2 => [
-                        rng.random_range(0.45..0.7),
-                        rng.random_range(0.2..0.35),
-                        rng.random_range(0.12..0.25),
-                    ],
-                    _ => random_colour(&mut rng, 0.45, 0.85),
-                };
-                objects.push(Object {
-                    shape: Shape::Aabb {
-                        min: [x0, pave_top - h, z],
-                        max: [x1, pave_top, z + len],
-                    },
-                    material: Material::Facade {
-                        style,
-                        base,
-                        seed: rng.random(),
-                    },
-                });
-                if setback > 0.7 && rng.random::<f32>() < 0.4 {
-                    let fh = rng.random_range(1.0..1.3);
-                    objects.push(Object {
-                        shape: Shape::Plane {
-                            x: side * (fx - 0.5),
-                            y0: pave_top - fh,
-                            y1: pave_top,
-                            z0: z + 0.5,
-                            z1: z + len - 0.5,
-                            cutout: Cutout::Picket {
-                                pitch: rng.random_range(0.14..0.25),
-                                slat: rng.random_range(0.05..0.09),
-                            },
-                        },
-                        material: Material::Wood(random_colour(&mut rng, 0.4, 0.85)),
-                    });
-                }
-                z += len;
-            }
-            // Parked cars in the parking lane.
-            let mut z = z_start;
-            while z < z_end {
-                let len = rng.random_range(3.8..4.6);
-                if rng.random::<f32>() < 0.55 {
-                    let w = rng.random_range(1.7..1.9);
-                    let h = rng.random_range(1.4..1.6);
-                    let colour = random_colour(&mut rng, 0.05, 0.9);
-                    objects.extend(car_parts(
-                        side * (road_half - 1.1),
-                        z + len / 2.0,
-                        len,
-                        w,
-                        h,
-                        colour,
-                    ));
-                    z += len + rng.random_range(0.8..6.0);
-                } else {
-                    z += rng.random_range(5.0..10.0);
-                }
-            }
-            // Street lamps: thin poles with an arm over the road.
-            let mut z = z_start + rng.random_range(0.0..10.0);
-            while z < z_end {
-                let (r, h) = (rng.random_range(0.06..0.11), rng.random_range(5.0..8.0));
-                let px = side * (road_half + 0.45);
-                objects.push(Object {
-                    shape: Shape::Cylinder {
-                        cx: px,
-                        cz: z,
-                        r,
-                        y0: pave_top - h,
-                        y1: pave_top,
-                    },
-                    material: Material::Metal([0.35, 0.37, 0.4]),
-                });
-                let arm = rng.random_range(1.2..2.0);
-                let (ax0, ax1) = if side > 0.0 {
-                    (px - arm, px)
-                } else {
-                    (px, px + arm)
-                };
-                objects.push(Object {
-                    shape: Shape::Aabb {
-                        min: [ax0, pave_top - h, z - 0.05],
-                        max: [ax1, pave_top - h + 0.1, z + 0.05],
-                    },
-                    material: Material::Metal([0.35, 0.37, 0.4]),
-                });
-                z += rng.random_range(12.0..25.0);
-            }
-            // Trees on wide pavements.
-            if pave_w > 2.8 {
-                let mut z = z_start + rng.random_range(0.0..8.0);
-                while z < z_end {
-                    if rng.random::<f32>() < 0.6 {
-                        let (r, h) = (rng.random_range(0.12..0.25), rng.random_range(2.5..3.5));
-                        let tx = side * (road_half + 1.6);
-                        objects.push(Object {
-                            shape: Shape::Cylinder {
-                                cx: tx,
-                                cz: z,
-                                r,
-                                y0: pave_top - h,
-                                y1: pave_top,
-                            },
-                            material: Material::Bark,
-                        });
-                        let cr = rng.random_range(1.3..2.2);
-                        objects.push(Object {
-                            shape: Shape::Sphere {
-                                c: [tx, pave_top - h - 0.5 * cr, z],
-                                r: cr,
-                            },
-                            material: Material::Foliage(rng.random()),
-                        });
-                    }
-                    z += rng.random_range(7.0..16.0);
-                }
-            }
-            // Railings along the kerb.
-            let mut z = z_start;
-            while z < z_end {
-                let len = rng.random_range(6.0..15.0);
-                if rng.random::<f32>() < 0.25 {
-                    objects.push(Object {
-                        shape: Shape::Plane {
-                            x: side * (road_half + 0.25),
-                            y0: pave_top - 1.0,
-                            y1: pave_top,
-                            z0: z,
-                            z1: z + len,
-                            cutout: Cutout::Railing {
-                                pitch: rng.random_range(1.2..2.0),
-                                post: 0.05,
-                            },
-                        },
-                        material: Material::Metal(random_colour(&mut rng, 0.1, 0.5)),
-                    });
-                }
-                z += len + rng.random_range(5.0..20.0);
-            }
+        let road_half = rng.random_range(params.road_half.clone());
+        let z_start = -params.before;
+        let z_end = length + params.after_min + rng.random_range(params.after_extra.clone());
+        let mut street = Street {
+            p: params,
+            rng,
+            road_half,
+            z_start,
+            z_end,
+            objects: Vec::new(),
+        };
+        for side in [-1.0, 1.0] {
+            street.side(side);
         }
-        // The far wall closing the street.
-        let wall_h = rng.random_range(15.0..30.0);
-        objects.push(Object {
-            shape: Shape::Aabb {
-                min: [-X_EXTENT, pave_top - wall_h, z_end],
-                max: [X_EXTENT, pave_top, z_end + 5.0],
-            },
-            material: Material::Facade {
-                style: 1,
-                base: random_colour(&mut rng, 0.5, 0.8),
-                seed: rng.random(),
-            },
-        });
-        let mut cars = Vec::new();
-        for i in 0..moving_cars {
-            let oncoming = i % 2 == 0;
-            let (x, z0, v) = if oncoming {
-                (
-                    -lane_x,
-                    rng.random_range(30.0..length.max(31.0) + 100.0),
-                    -rng.random_range(0.8..1.6),
-                )
-            } else {
-                // Faster than the fastest camera, so it pulls away and never collides.
-                (
-                    lane_x,
-                    rng.random_range(12.0..25.0),
-                    rng.random_range(1.7..2.1),
-                )
-            };
-            let len = rng.random_range(3.8..4.6);
-            let parts = car_parts(
-                x,
-                z0,
-                len,
-                rng.random_range(1.7..1.9),
-                rng.random_range(1.4..1.6),
-                random_colour(&mut rng, 0.05, 0.9),
-            );
-            let mut lo = [f32::MAX; 3];
-            let mut hi = [f32::MIN; 3];
-            for p in &parts {
-                let (a, b) = bounds_of(&p.shape);
-                for k in 0..3 {
-                    lo[k] = lo[k].min(a[k]);
-                    hi[k] = hi[k].max(b[k]);
-                }
-            }
-            cars.push(MovingCar {
-                parts,
-                bounds: (lo, hi),
-                velocity: v,
-            });
-        }
+        street.far_wall();
+        let lane_x = (road_half - params.parking_lane) / 2.0;
+        let cars = (0..moving_cars)
+            .map(|i| street.moving_car(i.is_multiple_of(2), lane_x, length))
+            .collect();
         let mut w = World {
             road_half,
             lane_x,
-            objects,
+            objects: street.objects,
             cars,
-            grid_z0: z_start - 10.0,
+            grid_z0: z_start - GRID_MARGIN,
             nx: 0,
             nz: 0,
             cell_start: vec![],
             cell_items: vec![],
         };
-        w.build_grid(z_end + 10.0);
+        w.build_grid(z_end + GRID_MARGIN);
         w
     }
 
@@ -854,6 +1186,134 @@ fn intersect_shape(shape: &Shape, o: [f32; 3], d: [f32; 3], limit: f32) -> Optio
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// FNV-1a over the bits of every number that defines a world (shapes, materials, moving cars
+    /// and the grid), so equal digests mean bit-identical worlds.
+    fn digest(w: &World) -> u64 {
+        struct Fnv(u64);
+        impl Fnv {
+            fn u(&mut self, x: u32) {
+                for b in x.to_le_bytes() {
+                    self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+                }
+            }
+            fn f(&mut self, xs: &[f32]) {
+                xs.iter().for_each(|x| self.u(x.to_bits()));
+            }
+        }
+        let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+        let object = |h: &mut Fnv, o: &Object| {
+            match o.shape {
+                Shape::Aabb { min, max } => {
+                    h.u(0);
+                    h.f(&min);
+                    h.f(&max);
+                }
+                Shape::Cylinder { cx, cz, r, y0, y1 } => {
+                    h.u(1);
+                    h.f(&[cx, cz, r, y0, y1]);
+                }
+                Shape::Sphere { c, r } => {
+                    h.u(2);
+                    h.f(&c);
+                    h.f(&[r]);
+                }
+                Shape::Plane {
+                    x,
+                    y0,
+                    y1,
+                    z0,
+                    z1,
+                    cutout,
+                } => {
+                    h.u(3);
+                    h.f(&[x, y0, y1, z0, z1]);
+                    match cutout {
+                        Cutout::Picket { pitch, slat } => h.f(&[0.0, pitch, slat]),
+                        Cutout::Railing { pitch, post } => h.f(&[1.0, pitch, post]),
+                    }
+                }
+            }
+            match o.material {
+                Material::Asphalt => h.u(10),
+                Material::Pavement => h.u(11),
+                Material::Kerb => h.u(12),
+                Material::Facade { style, base, seed } => {
+                    h.u(13);
+                    h.u(u32::from(style));
+                    h.f(&base);
+                    h.u(seed);
+                }
+                Material::CarBody(c) => {
+                    h.u(14);
+                    h.f(&c);
+                }
+                Material::Glass => h.u(15),
+                Material::Tyre => h.u(16),
+                Material::Metal(c) => {
+                    h.u(17);
+                    h.f(&c);
+                }
+                Material::Bark => h.u(18),
+                Material::Foliage(s) => {
+                    h.u(19);
+                    h.u(s);
+                }
+                Material::Wood(c) => {
+                    h.u(20);
+                    h.f(&c);
+                }
+            }
+        };
+        h.f(&[w.road_half, w.lane_x, w.grid_z0]);
+        w.objects.iter().for_each(|o| object(&mut h, o));
+        for car in &w.cars {
+            h.f(&car.bounds.0);
+            h.f(&car.bounds.1);
+            h.f(&[car.velocity]);
+            car.parts.iter().for_each(|o| object(&mut h, o));
+        }
+        for n in [w.nx, w.nz, w.objects.len(), w.cars.len()] {
+            h.u(n as u32);
+        }
+        w.cell_start
+            .iter()
+            .chain(&w.cell_items)
+            .for_each(|&i| h.u(i));
+        h.0
+    }
+
+    #[test]
+    fn default_params_draw_the_same_worlds() {
+        // (seed, length, moving cars, objects, digest), the digests taken from the pre-refactor
+        // `generate` (one function of inline ranges): a change here changes every dataset.
+        let cases = [
+            (1, 0.0, 0, 196, 0x5f17_48a4_f50a_c5ea),
+            (7, 60.0, 2, 294, 0xb586_4815_85c9_1f97),
+            (0x5752_4c44, 120.0, 2, 456, 0xdaa7_5287_6a70_9369),
+            (42, 333.3, 5, 653, 0x88da_d10f_31bb_3148),
+            (u64::MAX, 900.0, 5, 1645, 0xf2a5_e156_bceb_3609),
+        ];
+        for (seed, length, cars, objects, want) in cases {
+            let w = World::generate(seed, length, cars);
+            assert_eq!(
+                (w.objects.len(), digest(&w)),
+                (objects, want),
+                "seed {seed}"
+            );
+            let with = World::generate_with(&WorldParams::default(), seed, length, cars);
+            assert_eq!(digest(&with), want, "seed {seed}");
+        }
+        // The digest sees a change as small as one lamp arm's thickness.
+        let params = WorldParams {
+            lamp_arm_thickness: 0.11,
+            ..WorldParams::default()
+        };
+        assert_ne!(
+            digest(&World::generate_with(&params, 7, 60.0, 2)),
+            cases[1].4
+        );
+    }
 
     #[test]
     fn ground_and_grid_hits_agree_with_brute_force() {

@@ -17,7 +17,10 @@ fn fixture(name: &str) -> PathBuf {
 
 fn load_u8(name: &str) -> (Vec<usize>, Vec<u8>) {
     let a = npy::read(&fixture(name)).unwrap();
-    (a.shape, a.data.iter().map(|&v| v as u8).collect())
+    match a.data {
+        npy::NpyData::U8(v) => (a.shape, v),
+        other => panic!("{name}: uint8 expected, found {}", other.dtype_name()),
+    }
 }
 
 /// Pillow's 8-bit resampling is integer arithmetic; the port is bit-exact (tolerance 0).
@@ -83,10 +86,13 @@ fn lanczos_follows_pillows_pass_order_on_real_sizes() {
 fn check(name: &str, got: &Image) {
     let want = npy::read(&fixture(&format!("jitter_{name}.npy"))).unwrap();
     assert_eq!(want.shape, vec![3, got.height, got.width]);
+    let npy::NpyData::F32(want) = want.data else {
+        panic!("{name}: float32 expected, found {}", want.data.dtype_name());
+    };
     let max = got
         .data
         .iter()
-        .zip(&want.data)
+        .zip(&want)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0f32, f32::max);
     // f32 tensor ops; differences are float rounding only.

@@ -257,7 +257,7 @@ fn odometry_and_syns_layouts_read_back() {
     let rel = drive.relative_pose(0, 3, 0, 0);
     for r in 0..3 {
         for c in 0..4 {
-            assert!((rel[r][c] - poses[3][r][c]).abs() < 1e-6, "{r} {c}");
+            assert!((rel[(r, c)] - poses[3][(r, c)]).abs() < 1e-6, "{r} {c}");
         }
     }
     let img = data::Rgb8::load(&odo.find_image(seq, 2, 0).unwrap()).unwrap();

@@ -92,7 +92,7 @@ impl Fixtures {
     fn poses(&self, name: &str) -> Vec<Pose> {
         self.f64s(name)
             .chunks_exact(16)
-            .map(|c| std::array::from_fn(|r| std::array::from_fn(|k| c[r * 4 + k])))
+            .map(eval::pose::pose_from_row_major)
             .collect()
     }
 }

@@ -7,11 +7,10 @@ use crate::common;
 use burn::prelude::*;
 use common::{Fixture, assert_close, values};
 use losses::{
-    BackprojectDepth, CandidateKind, CandidateMask, CandidateStack, IDENTITY_NOISE_STD,
-    IdentityNoise, LossError, NoiseSharing, POSE_ERROR_ALPHA, PhotometricTarget, Project3D,
-    compose, error_induced, intrinsics_inverse, inverse_warp, invert_rigid, min_over_candidates,
-    photometric_error, pinhole_intrinsics, smooth_loss, ssim, transformation_from_parameters,
-    upsample_bilinear,
+    BackprojectDepth, CandidateMask, CandidateStack, IDENTITY_NOISE_STD, LossError, NoiseSource,
+    POSE_ERROR_ALPHA, PhotometricTarget, Project3D, compose, error_induced, intrinsics_inverse,
+    inverse_warp, invert_rigid, min_over_candidates, photometric_error, pinhole_intrinsics,
+    smooth_loss, ssim, transformation_from_parameters, upsample_bilinear,
 };
 
 fn dev() -> Device {
@@ -216,43 +215,25 @@ fn invalid_candidates_never_win_and_only_the_winner_gets_gradient() {
     ));
 }
 
-/// A stack of one reprojection map and two identical identity maps.
-fn stack(dev: &Device, group_b: usize) -> CandidateStack {
+/// A stack of one reprojection map and two identical identity maps, with noise maps 0 and
+/// `map_b`.
+fn stack(dev: &Device, map_b: usize) -> CandidateStack {
     let v: Vec<f32> = (0..24).map(|i| ((i * 37) % 23) as f32 / 23.0).collect();
     let base = Tensor::<4>::from_data(TensorData::new(v, [2, 1, 3, 4]), dev);
     let mut s = CandidateStack::new();
-    s.push(
-        CandidateKind::Reprojection,
-        base.clone() + 1.0,
-        &[true, true],
-    )
-    .unwrap();
-    s.push(
-        CandidateKind::Identity { group: 0 },
-        base.clone(),
-        &[true, true],
-    )
-    .unwrap();
-    s.push(
-        CandidateKind::Identity { group: group_b },
-        base,
-        &[true, false],
-    )
-    .unwrap();
+    s.push(base.clone() + 1.0, &[true, true]).unwrap();
+    s.push_identity(0, base.clone(), &[true, true]).unwrap();
+    s.push_identity(map_b, base, &[true, false]).unwrap();
     s
 }
 
 #[test]
-fn identity_noise_is_deterministic_independent_per_term_or_shared_per_group() {
+fn identity_noise_is_deterministic_independent_per_map_and_shared_within_one() {
     let dev = dev();
-    let seeded = |sharing| IdentityNoise::Seeded { seed: 11, sharing };
-    // Per term: two identical identity maps get different noise, so both can win.
-    let a = stack(&dev, 0)
-        .minimum(&seeded(NoiseSharing::PerTerm))
-        .unwrap();
-    let b = stack(&dev, 0)
-        .minimum(&seeded(NoiseSharing::PerTerm))
-        .unwrap();
+    let seeded = NoiseSource::Seeded { seed: 11 };
+    // Distinct noise maps: two identical identity maps get different noise, so both can win.
+    let a = stack(&dev, 1).minimum(&seeded).unwrap();
+    let b = stack(&dev, 1).minimum(&seeded).unwrap();
     let (ia, ib): (Vec<i64>, Vec<i64>) = (
         a.argmin
             .clone()
@@ -280,10 +261,8 @@ fn identity_noise_is_deterministic_independent_per_term_or_shared_per_group() {
     // Sample 1 does not have candidate 2.
     assert!(!ia[12..].contains(&2));
     assert!(values(a.identity_won().float()).iter().all(|v| *v == 1.0));
-    // Per group (both terms in group 0): equal noise, so ties go to the first identity term.
-    let g = stack(&dev, 0)
-        .minimum(&seeded(NoiseSharing::PerGroup))
-        .unwrap();
+    // One shared map (both terms on map 0): equal noise, so ties go to the first identity term.
+    let g = stack(&dev, 0).minimum(&seeded).unwrap();
     let ig: Vec<i64> = g
         .argmin
         .into_data()
@@ -291,19 +270,17 @@ fn identity_noise_is_deterministic_independent_per_term_or_shared_per_group() {
         .try_into_vec()
         .unwrap();
     assert!(ig.iter().all(|i| *i == 1), "{ig:?}");
-    // Different groups under PerGroup behave like PerTerm.
-    let g2 = stack(&dev, 5)
-        .minimum(&seeded(NoiseSharing::PerGroup))
-        .unwrap();
+    // Only the first-seen order of the maps matters, not their numbers.
+    let g2 = stack(&dev, 5).minimum(&seeded).unwrap();
     let ig2: Vec<i64> = g2
         .argmin
         .into_data()
         .convert::<i64>()
         .try_into_vec()
         .unwrap();
-    assert!(ig2[..12].contains(&2));
+    assert_eq!(ig2, ia);
     // Noise magnitude: the minimum is within a few sigma of the clean identity map.
-    let off = stack(&dev, 0).minimum(&IdentityNoise::Off).unwrap();
+    let off = stack(&dev, 1).minimum(&NoiseSource::Off).unwrap();
     for (n, c) in values(a.min).iter().zip(values(off.min)) {
         assert!(
             (n - c).abs() < 6.0 * IDENTITY_NOISE_STD as f32,
@@ -322,8 +299,8 @@ fn explicit_identity_noise_is_added_scaled() {
         *x = if (b == 0) == (m == 1) { -1.0 } else { 1.0 };
     }
     let noise = Tensor::<4>::from_data(TensorData::new(v, [2, 2, 3, 4]), &dev);
-    let r = stack(&dev, 0)
-        .minimum(&IdentityNoise::Explicit(Box::new(noise)))
+    let r = stack(&dev, 1)
+        .minimum(&NoiseSource::Explicit(Box::new(noise)))
         .unwrap();
     let idx: Vec<i64> = r
         .argmin
@@ -337,7 +314,7 @@ fn explicit_identity_noise_is_added_scaled() {
     );
     let wrong = Tensor::<4>::zeros([2, 3, 3, 4], &dev);
     assert!(matches!(
-        stack(&dev, 0).minimum(&IdentityNoise::Explicit(Box::new(wrong))),
+        stack(&dev, 0).minimum(&NoiseSource::Explicit(Box::new(wrong))),
         Err(LossError::Shape { .. })
     ));
 }
@@ -430,5 +407,5 @@ fn wrong_shapes_are_typed_errors() {
         ),
         "{err}"
     );
-    assert!(CandidateStack::new().minimum(&IdentityNoise::Off).is_err());
+    assert!(CandidateStack::new().minimum(&NoiseSource::Off).is_err());
 }

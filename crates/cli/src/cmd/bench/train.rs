@@ -1,6 +1,6 @@
-//! `cli bench train`: the time of one training step (data already prefetched, forward of depth and
-//! pose networks, the loss, backward, Adam) as the trainer itself records it in `metrics.jsonl`.
-//! Each case runs the real trainer on the synthetic world for a few steps.
+//! `baseboost bench train`: the time of one training step (data already prefetched, forward of
+//! depth and pose networks, the loss, backward, Adam) as the trainer itself records it in
+//! `metrics.jsonl`. Each case runs the real trainer on the synthetic world for a few steps.
 //!
 //! Cases: the Monodepth2 monocular step (frames −1, +1; four scales) at 192x640 and 96x320, at
 //! each `--batch` (default 1 and 4), beside Monodepth2's own trainer step in PyTorch, and a
@@ -12,13 +12,13 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
-use curriculum::TrainConfig;
-use curriculum::config::SourcesName;
+use curriculum::SourcesName;
+use train::TrainConfig;
 
+use super::reference::Reference;
+use super::{Args, reference_reps, variants};
 use crate::backend::Backend;
-use crate::cmd::bench::{Args, reference_reps, variants};
-use crate::cmd::bench_reference::Reference;
-use crate::cmd::train::{DEFAULT_CONFIG, resolve_data};
+use crate::run_setup::{DEFAULT_CONFIG, resolve_data};
 
 /// Image sizes of the Monodepth2 cases (H, W).
 const MD2_SIZES: [(usize, usize); 2] = [(192, 640), (96, 320)];
@@ -213,12 +213,15 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                     start_from: None,
                     stop_after_steps: Some(steps),
                     stop_after_epochs: None,
-                    progress: false,
                     validate: false,
                 };
-                train::train(&case.config, &opts)
+                train::train(&case.config, &opts, &mut |_| {})
                     .with_context(|| format!("bench case {}", case.name))?;
-                let times = step_times(&run_dir.join("metrics.jsonl"), warmup, case.only_k)?;
+                let times = step_times(
+                    &train::RunFolder::new(&run_dir).metrics_path(),
+                    warmup,
+                    case.only_k,
+                )?;
                 if times.is_empty() {
                     bail!("{}: no step qualified for timing", case.name);
                 }

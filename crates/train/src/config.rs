@@ -12,65 +12,64 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{CurriculumError, Result};
-use crate::error_induced::{ErrorInducedRule, PAPER_ALPHA};
-use crate::source_selection::RANDOM_CAP_PROBABILITY;
-use crate::stages::{EpochMap, LrSchedule, PAPER_LR, PAPER_LR_GAMMA, PAPER_LR_MILESTONES};
-use crate::tri_min::{IdentityNoise, SourceMode};
+use curriculum::error_induced::{ErrorInducedRule, PAPER_ALPHA};
+use curriculum::source_selection::RANDOM_CAP_PROBABILITY;
+use curriculum::stages::{EpochMap, LrSchedule, PAPER_LR, PAPER_LR_GAMMA, PAPER_LR_MILESTONES};
+use curriculum::tri_min::{IdentityNoise, SourceMode};
+use curriculum::{CurriculumConfig, SourcesName};
+use data::ColorJitter;
+use model::Backbone;
 
-/// Network inputs must be divisible by 2⁵ (five stride-2 stages in the encoders).
-pub const SIZE_MULTIPLE: usize = 32;
-/// Smallest input side: the decoder reflection-pads its deepest features (side / 32) by one,
-/// which needs at least two pixels there.
-pub const MIN_INPUT_SIDE: usize = 2 * SIZE_MULTIPLE;
+use model::{MAX_SCALE, input_side_problem};
 
-/// `None` if `side` is a valid network input side, else what is wrong with it.
-pub fn input_side_problem(side: usize) -> Option<String> {
-    (side < MIN_INPUT_SIDE || !side.is_multiple_of(SIZE_MULTIPLE)).then(|| {
-        format!("must be a multiple of {SIZE_MULTIPLE} and at least {MIN_INPUT_SIDE}, got {side}")
-    })
+/// Errors of reading, writing and checking a configuration; each names the file or field.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The config file.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or does not match the schema.
+    #[error("{path}: {source}")]
+    Parse {
+        /// The config file.
+        path: PathBuf,
+        /// The TOML error (it carries line and column).
+        #[source]
+        source: Box<toml::de::Error>,
+    },
+    /// The config could not be serialised to TOML.
+    #[error("config `{name}` cannot be written as TOML: {source}")]
+    Write {
+        /// The config's name.
+        name: String,
+        /// The TOML error.
+        #[source]
+        source: toml::ser::Error,
+    },
+    /// A value violates a rule.
+    #[error("{origin}: `{field}` {problem}")]
+    Invalid {
+        /// The config file, or `<in-memory config>`.
+        origin: String,
+        /// The offending field, as `section.key`.
+        field: &'static str,
+        /// What is wrong.
+        problem: String,
+    },
 }
-/// The largest decoder scale (disparities at 1, 1/2, 1/4, 1/8).
-pub const MAX_SCALE: usize = 3;
-/// What [`CurriculumError::ConfigInvalid`] names when a config did not come from a file.
+
+/// Result of this module.
+pub type Result<T> = std::result::Result<T, ConfigError>;
+
+/// What [`ConfigError::Invalid`] names when a config did not come from a file.
 const IN_MEMORY: &str = "<in-memory config>";
-
-/// How each target's source frames are chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SourcesName {
-    /// BaseBoostDepth's curriculum (per-sample `k` from the baselines; `--rand`).
-    #[default]
-    Curriculum,
-    /// Monodepth2 `{−1, +1, s}` (ablation row 1).
-    Md2Skip1,
-    /// Monodepth2 minimum over `{±1, ±2, ±3, ±4, s}` (row 2).
-    Md2Skip4,
-    /// Monodepth2 `{−4, +4}` (row 3, `"[4]"`).
-    Md2Wide4,
-}
-
-/// Colour-jitter sharing (docs/reference.md §1.7, §7 decision 6).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ColorJitter {
-    /// One jitter per sample shared by all its frames (Monodepth2's intent; the default).
-    #[default]
-    PerSample,
-    /// Independent jitter per frame (BaseBoostDepth with torchvision ≥ 0.8).
-    PerFrame,
-}
-
-/// Depth backbone.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Backbone {
-    /// Monodepth2 ResNet-18 encoder + depth decoder.
-    #[default]
-    Resnet18,
-    /// MonoViT (MPViT-small encoder + HR-Depth-style decoder).
-    Monovit,
-}
 
 /// Optimiser.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -184,7 +183,7 @@ pub struct DataConfig {
     pub train_split: PathBuf,
     /// Validation split (scored after every epoch).
     pub val_split: PathBuf,
-    /// Test split scored once at the end of `cli train` (none: no end-of-run test). For KITTI
+    /// Test split scored once at the end of `baseboost train` (none: no end-of-run test). For KITTI
     /// the Eigen test split (`splits/eigen/test_files.txt`, velodyne ground truth).
     pub test_split: Option<PathBuf>,
     /// Network input width (multiple of 32).
@@ -217,7 +216,7 @@ pub struct ScheduleConfig {
     /// Total run epochs (the last epoch is `epochs − 1`).
     pub epochs: usize,
     /// Run epochs of warm-up; the rest is boosting (curriculum only). The curriculum maps run epochs
-    /// onto the paper's 10 + 10 (see [`crate::stages`]).
+    /// onto the paper's 10 + 10 (see [`curriculum::stages`]).
     pub warmup_epochs: usize,
     /// First epoch to run: 10 for `BaseBoostDepth_pre` (boosting only, from `model.init_weights`).
     pub start_epoch: usize,
@@ -354,7 +353,7 @@ impl Default for TrainConfig {
 impl TrainConfig {
     /// Reads, parses and validates a TOML config; errors name the file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| CurriculumError::Io {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -363,18 +362,17 @@ impl TrainConfig {
 
     /// Parses and validates TOML text; `origin` names the file in errors.
     pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self> {
-        let cfg: TrainConfig =
-            toml::from_str(text).map_err(|source| CurriculumError::ConfigParse {
-                path: origin.to_path_buf(),
-                source: Box::new(source),
-            })?;
+        let cfg: TrainConfig = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            path: origin.to_path_buf(),
+            source: Box::new(source),
+        })?;
         cfg.check(&origin.display().to_string())?;
         Ok(cfg)
     }
 
     /// The config as TOML (what a run folder stores).
     pub fn to_toml(&self) -> Result<String> {
-        toml::to_string_pretty(self).map_err(|source| CurriculumError::ConfigWrite {
+        toml::to_string_pretty(self).map_err(|source| ConfigError::Write {
             name: self.name.clone(),
             source,
         })
@@ -387,7 +385,7 @@ impl TrainConfig {
 
     fn check(&self, origin: &str) -> Result<()> {
         let bad = |field: &'static str, problem: String| {
-            Err(CurriculumError::ConfigInvalid {
+            Err(ConfigError::Invalid {
                 origin: origin.to_string(),
                 field,
                 problem,
@@ -562,21 +560,9 @@ impl TrainConfig {
 
     /// The source mode the switches describe.
     pub fn source_mode(&self) -> SourceMode {
-        let fixed = |mode: SourceMode| match mode {
-            SourceMode::Fixed { offsets, stereo } => SourceMode::Fixed {
-                offsets,
-                stereo: stereo && self.method.stereo,
-            },
-            other => other,
-        };
-        match self.method.sources {
-            SourcesName::Curriculum => SourceMode::Curriculum {
-                trimin: self.method.trimin,
-            },
-            SourcesName::Md2Skip1 => fixed(SourceMode::md2_skip1()),
-            SourcesName::Md2Skip4 => fixed(SourceMode::md2_skip4()),
-            SourcesName::Md2Wide4 => fixed(SourceMode::md2_wide4()),
-        }
+        self.method
+            .sources
+            .mode(self.method.trimin, self.method.stereo)
     }
 
     /// Run epochs → paper epochs (the Monodepth2 modes are all warm-up).
@@ -609,12 +595,34 @@ impl TrainConfig {
             .random_cap
             .then_some(self.method.random_cap_probability)
     }
+
+    /// What the method needs of this run (the config is validated first).
+    pub fn curriculum(&self) -> Result<CurriculumConfig> {
+        self.validate()?;
+        let s = &self.schedule;
+        Ok(CurriculumConfig {
+            mode: self.source_mode(),
+            map: self.epoch_map(),
+            lr: self.lr_schedule(),
+            error_induced: self.error_induced_rule(),
+            incremental: self.method.incremental,
+            partial: self.method.partial_incremental,
+            random_cap: self.random_cap(),
+            stereo: self.method.stereo,
+            identity_noise: self.method.identity_noise,
+            automask: self.loss.automask,
+            scales: s.scales.clone(),
+            boosting_scales: s.boosting_scales.clone(),
+            epochs: s.start_epoch..s.epochs,
+            tau_per_step: s.tau_per_step,
+        })
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::stages::Stage;
+    use curriculum::Stage;
 
     const CONFIGS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
 
@@ -766,6 +774,14 @@ mod tests {
     }
 
     #[test]
+    fn the_default_config_is_the_default_curriculum() {
+        assert_eq!(
+            TrainConfig::default().curriculum().unwrap(),
+            CurriculumConfig::default()
+        );
+    }
+
+    #[test]
     fn toml_round_trip() {
         for name in ["default", "bbd_pre", "md2_skip4"] {
             let c = load(name);
@@ -777,7 +793,7 @@ mod tests {
 
     fn invalid(text: &str) -> (&'static str, String) {
         match TrainConfig::from_toml_str(text, Path::new("configs/bad.toml")) {
-            Err(CurriculumError::ConfigInvalid {
+            Err(ConfigError::Invalid {
                 origin,
                 field,
                 problem,
@@ -847,7 +863,7 @@ mod tests {
             "name = ",
         ] {
             let err = TrainConfig::from_toml_str(text, Path::new("configs/typo.toml")).unwrap_err();
-            assert!(matches!(err, CurriculumError::ConfigParse { .. }), "{err}");
+            assert!(matches!(err, ConfigError::Parse { .. }), "{err}");
             assert!(err.to_string().starts_with("configs/typo.toml: "), "{err}");
         }
         let err = TrainConfig::load(Path::new("/nonexistent/x.toml")).unwrap_err();

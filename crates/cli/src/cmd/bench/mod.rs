@@ -1,12 +1,23 @@
-//! `cli bench <what>`: speed measurements on each compiled backend (warm-up, then the median).
+//! `baseboost bench <what>`: speed measurements on each compiled backend (warm-up, then the
+//! median).
 //!
 //! A benchmark measures speed only; correctness lives in the tests.
+
+mod eval;
+mod layers;
+// The loss benchmark stays at `cmd/bench_loss.rs`: `crates/losses/examples/bench_loss.rs`
+// compiles the same file by that path.
+#[path = "../bench_loss.rs"]
+mod loss;
+mod reference;
+mod train;
 
 use std::time::Instant;
 
 use burn::prelude::*;
-use model::DepthModel;
+use model::{Backbone, DepthModel};
 
+use self::reference::Reference;
 use crate::backend::Backend;
 
 /// What to measure.
@@ -22,24 +33,6 @@ pub enum What {
     Loss,
     /// Each convolution of the depth network at 192x640, fwd and fwd+bwd, beside PyTorch.
     Layers,
-}
-
-/// Depth backbone to measure.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Backbone {
-    /// Monodepth2 ResNet-18 encoder + depth decoder.
-    Resnet18,
-    /// MonoViT: MPViT-small encoder + HR-Depth-style decoder.
-    Monovit,
-}
-
-impl Backbone {
-    fn model(self) -> model::Backbone {
-        match self {
-            Self::Resnet18 => model::Backbone::Resnet18,
-            Self::Monovit => model::Backbone::Monovit,
-        }
-    }
 }
 
 /// Arguments of `bench`.
@@ -101,10 +94,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.backends.clone()
     };
     match args.what {
-        What::Eval => super::bench_eval::run(args.reps)?,
-        What::Train => super::bench_train::run(&backends, &args)?,
+        What::Eval => eval::run(args.reps)?,
+        What::Train => train::run(&backends, &args)?,
         What::Loss => loss(&backends, &args)?,
-        What::Layers => super::bench_layers::run(&backends, &args)?,
+        What::Layers => layers::run(&backends, &args)?,
         What::Forward => forward(&backends, &args)?,
     }
     Ok(())
@@ -121,7 +114,7 @@ pub fn reference_reps(args: &Args) -> Vec<String> {
 }
 
 fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
-    let reference = super::bench_reference::Reference::run("loss", &reference_reps(args))?;
+    let reference = Reference::run("loss", &reference_reps(args))?;
     println!(
         "full loss of one 1x3x192x640 target, 6 sources, 18 candidates; median of {}",
         args.reps
@@ -129,7 +122,7 @@ fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     println!("| backend | case | BaseBoost ms | PyTorch ms | ratio |");
     println!("|---|---|---|---|---|");
     for &b in backends {
-        let (fwd, fb) = super::bench_loss::run(&b.autodiff_device()?, args.reps)?;
+        let (fwd, fb) = loss::run(&b.autodiff_device()?, args.reps)?;
         for (case, ms) in [("loss_fwd_192x640", fwd), ("loss_fwd_bwd_192x640", fb)] {
             println!(
                 "| {} | {case} | {ms:.0} | {} |",
@@ -173,10 +166,10 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
             Backbone::Resnet18 => {
                 let mut a = vec!["--sizes".to_string(), format!("{h}x{w}")];
                 a.extend(reference_reps(args));
-                super::bench_reference::Reference::run("forward", &a)?
+                Reference::run("forward", &a)?
             }
             // The reference script has Monodepth2's networks only.
-            Backbone::Monovit => super::bench_reference::Reference::default(),
+            Backbone::Monovit => Reference::default(),
         };
         skipped = skipped.or(reference.note());
         for &b in backends {
@@ -204,7 +197,7 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
 /// Forward (eval) and forward + backward of the depth network on one backend.
 fn forward_depth_net(b: Backend, h: usize, w: usize, args: &Args) -> anyhow::Result<(f64, f64)> {
     let device = b.device()?;
-    let net = DepthModel::init(args.backbone.model(), 64, &device).valid();
+    let net = DepthModel::init(args.backbone, 64, &device).valid();
     let x = Tensor::<4>::random(
         [1, 3, h, w],
         burn::tensor::Distribution::Uniform(0.0, 1.0),
@@ -221,7 +214,7 @@ fn forward_depth_net(b: Backend, h: usize, w: usize, args: &Args) -> anyhow::Res
     });
 
     let ad = b.autodiff_device()?;
-    let net = DepthModel::init(args.backbone.model(), 64, &ad);
+    let net = DepthModel::init(args.backbone, 64, &ad);
     let x = Tensor::<4>::random(
         [1, 3, h, w],
         burn::tensor::Distribution::Uniform(0.0, 1.0),

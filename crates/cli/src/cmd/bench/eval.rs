@@ -2,7 +2,7 @@
 //! and, when `BASEBOOST_PYTHON` names a Python with the reference packages, the reference
 //! recipe in the same run (`eval::bench`).
 //!
-//! Wiring (for main.rs): `cmd::bench_eval::run(reps)`.
+//! Wiring: `cmd::bench::run` calls `eval::run(reps)`.
 
 use anyhow::Context;
 

@@ -1,4 +1,4 @@
-//! `cli bench layers`: every convolution of the Monodepth2 depth network at 1x3x192x640 (or
+//! `baseboost bench layers`: every convolution of the Monodepth2 depth network at 1x3x192x640 (or
 //! `--half`: 96x320; `--batch N`: N images), forward and forward + backward (input and weight gradients) one layer at a time, beside PyTorch's
 //! `F.conv2d` on the same shapes: the per-op view of where the depth network's time goes.
 
@@ -6,9 +6,9 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use kernels::{Conv2dSpec, Padding, conv2d};
 
+use super::reference::Reference;
+use super::{Args, median_ms, reference_reps, variants};
 use crate::backend::Backend;
-use crate::cmd::bench::{Args, median_ms, reference_reps, variants};
-use crate::cmd::bench_reference::Reference;
 
 /// One convolution: (name, c_in, c_out, kernel, stride, padding, reflect, H, W of its input).
 type Layer = (

@@ -1,0 +1,186 @@
+//! `baseboost eval kitti`: KITTI Eigen / Eigen-benchmark depth metrics of a depth network.
+
+use std::path::PathBuf;
+
+use anyhow::{Context as _, bail};
+use data::gt_export::{GtSource, collect_gt, read_gt_for_split};
+use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
+use eval::{DepthMap, KittiProtocol, KittiSplit, evaluate_kitti_image, summarize_kitti};
+
+use super::{ScalingArg, finish_depth_report, json_inputs, method_name, open_report, write_json};
+use crate::depth_eval::same_size;
+use crate::output;
+use crate::predictor::{DepthPredictor, WeightsArgs};
+use crate::progress;
+use crate::report::{EXAMPLE_ROWS, Example, rgb8_to_image};
+
+/// Arguments of `baseboost eval kitti`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub weights: WeightsArgs,
+    /// KITTI raw root (synthetic world: `<DIR>/kitti`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// `eigen` (velodyne GT) or `eigen_benchmark` (improved GT).
+    #[arg(long, value_enum, default_value = "eigen")]
+    pub split: SplitArg,
+    /// Protocol preset: `md2` or `bbd`.
+    #[arg(long, value_enum, default_value = "md2")]
+    pub protocol: ProtocolArg,
+    /// Scale alignment: `median`, `stereo` or `none`.
+    #[arg(long, value_enum, default_value = "median")]
+    pub scaling: ScalingArg,
+    /// Split file (default: `<data>/../splits/<split>/test_files.txt`).
+    #[arg(long)]
+    pub split_file: Option<PathBuf>,
+    /// Ground truth file (default: computed from the tree): the safetensors of `baseboost
+    /// export-gt`, or a `gt_depths.npz` of Monodepth2's or BaseBoostDepth's
+    /// `export_gt_depth.py`, whose maps are matched to the split file's lines in order.
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// Garg crop on or off, whatever the preset says (`md2` crops the Eigen split only, `bbd`
+    /// both; `--garg-crop true` with `--split eigen_benchmark --protocol md2` is the improved
+    /// ground truth with the crop).
+    #[arg(long)]
+    pub garg_crop: Option<bool>,
+    /// Write the report (mean and per-image values) as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Replace an existing `--json` file.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Write an HTML report (tables, example input | prediction | GT rows) into this folder.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+/// `--split`: which KITTI test split, and so which ground truth.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SplitArg {
+    /// Eigen test split, projected velodyne ground truth.
+    Eigen,
+    /// Eigen benchmark split, KITTI's improved ground truth.
+    #[value(name = "eigen_benchmark")]
+    EigenBenchmark,
+}
+
+/// `--protocol`: the evaluation preset.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProtocolArg {
+    /// Monodepth2's `evaluate_depth.py`.
+    Md2,
+    /// BaseBoostDepth's `evaluate_depth.py` (crop and 80 m cap on every split).
+    Bbd,
+}
+
+/// Runs `baseboost eval kitti`.
+pub fn run(a: Args) -> anyhow::Result<()> {
+    output::check_opt(
+        a.json.as_deref(),
+        a.overwrite,
+        &json_inputs(&a.weights, &[a.gt.as_deref(), a.split_file.as_deref()]),
+    )?;
+    let (split, source) = match a.split {
+        SplitArg::Eigen => (KittiSplit::Eigen, GtSource::Velodyne),
+        SplitArg::EigenBenchmark => (KittiSplit::EigenBenchmark, GtSource::Improved),
+    };
+    let scaling = a.scaling.scaling();
+    let mut protocol = match a.protocol {
+        ProtocolArg::Md2 => KittiProtocol::md2(split, scaling),
+        ProtocolArg::Bbd => KittiProtocol::bbd(split, scaling),
+    };
+    if let Some(crop) = a.garg_crop {
+        protocol.garg_crop = crop;
+    }
+    let split_file = a.split_file.clone().unwrap_or_else(|| {
+        a.data
+            .join("..")
+            .join("splits")
+            .join(split.name())
+            .join("test_files.txt")
+    });
+    let gt = match &a.gt {
+        Some(f) => read_gt_for_split(f, &split_file, source)
+            .with_context(|| format!("reading ground truth {}", f.display()))?,
+        None => collect_gt(&a.data, &split_file, source).with_context(|| {
+            format!(
+                "collecting {} ground truth of {}",
+                source.as_str(),
+                split_file.display()
+            )
+        })?,
+    };
+    let pred = DepthPredictor::load(&a.weights)?;
+    let dataset = Dataset::new(
+        &a.data,
+        &split_file,
+        DatasetConfig::eval(pred.width, pred.height),
+    )?;
+    if dataset.is_empty() {
+        // Metrics of nothing would print as zeros and pass for a result.
+        bail!("{}: the split lists no images", split_file.display());
+    }
+    if gt.lines.as_slice() != dataset.lines() {
+        bail!(
+            "ground truth ({} images) does not list the images of {} ({})",
+            gt.lines.len(),
+            split_file.display(),
+            dataset.len()
+        );
+    }
+    let request = FrameRequest {
+        offsets: vec![0],
+        stereo: false,
+    };
+    let html = open_report(a.report.as_deref(), "KITTI evaluation")?;
+    let mut examples = Vec::new();
+    let pb = progress::bar(dataset.len(), "kitti");
+    let mut results = Vec::with_capacity(dataset.len());
+    for (i, g) in gt.depths.iter().enumerate() {
+        let sample = dataset.sample(i, &request, 0)?;
+        let frame = sample
+            .frame(FrameId::Offset(0))
+            .with_context(|| format!("{}: target frame missing", sample.line))?;
+        let disp = pred.predict(&[&frame.color[0]])?.swap_remove(0);
+        let id = sample.line.to_string();
+        let l = &sample.line;
+        let image = dataset.kitti().image_path(&l.folder, l.frame, l.side);
+        let gt_file =
+            a.gt.as_deref()
+                .map_or("the computed ground truth".into(), |f| {
+                    f.display().to_string()
+                });
+        same_size(&image, (g.width, g.height), &format!("{gt_file} ({id})"))?;
+        let gt_map = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data.clone())?;
+        let result = evaluate_kitti_image(&id, &disp, &gt_map, &protocol)?;
+        if html.is_some() && examples.len() < EXAMPLE_ROWS {
+            // The input at its own size, and the prediction as the metrics scored it.
+            let input = rgb8_to_image(&data::Rgb8::load(&image)?)?;
+            let depth = eval::kitti::scaled_depth(
+                &disp,
+                g.width,
+                g.height,
+                result.scale_factor(protocol.scaling),
+                (protocol.min_depth, protocol.max_depth),
+            );
+            examples.push(Example::new(
+                id,
+                input,
+                &depth,
+                &gt_map,
+                (protocol.min_depth, protocol.max_depth),
+            )?);
+        }
+        results.push(result);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let report = summarize_kitti(&protocol, results);
+    let table = report.table(&method_name(&a.weights));
+    println!("{}", table.markdown());
+    if let Some(p) = &a.json {
+        write_json(p, &report)?;
+    }
+    finish_depth_report(html, &table, &examples)
+}

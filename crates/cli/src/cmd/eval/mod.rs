@@ -1,0 +1,118 @@
+//! `baseboost eval kitti|syns|pose`: runs the networks over a test set and hands their outputs to
+//! the `eval` crate, which computes every metric (KITTI Eigen, SYNS image/edge/point-cloud, pose
+//! ATE).
+//!
+//! Weights (`--weights`) are one of: a Monodepth2 / BaseBoostDepth folder (`encoder.pth`,
+//! `depth.pth`, and for pose `pose_encoder.pth`, `pose.pth`; the network size is read from
+//! `encoder.pth`), one of our run folders (`config.toml`, `depth.bpk`, `pose.bpk`) or a single
+//! depth `.bpk` file (with `config.toml` beside it, or `--base-width`). The networks are loaded by
+//! `crate::predictor`, shared with `baseboost infer`.
+//!
+//! One module per benchmark: `kitti`, `syns`, `pose`; this one holds the subcommand and what they
+//! share (the scaling flag, JSON and HTML report writing).
+
+mod kitti;
+mod pose;
+mod syns;
+
+use std::path::Path;
+
+use eval::Scaling;
+
+use crate::output;
+use crate::predictor::WeightsArgs;
+use crate::report::{Example, HtmlReport};
+
+/// Arguments of `baseboost eval`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// What to evaluate.
+    #[command(subcommand)]
+    pub which: Which,
+}
+
+/// The evaluations.
+#[derive(clap::Subcommand, Debug)]
+pub enum Which {
+    /// KITTI Eigen / Eigen-benchmark depth metrics.
+    Kitti(kitti::Args),
+    /// SYNS image, edge and point-cloud metrics.
+    Syns(syns::Args),
+    /// Pose ATE on KITTI odometry snippets against frame separation.
+    Pose(pose::Args),
+}
+
+/// Runs `baseboost eval`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.which {
+        Which::Kitti(a) => kitti::run(a),
+        Which::Syns(a) => syns::run(a),
+        Which::Pose(a) => pose::run(a),
+    }
+}
+
+/// `--scaling`: how predictions are scaled to the ground truth.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScalingArg {
+    /// Per-image median ratio (monocular models).
+    Median,
+    /// Multiply by the stereo scale factor, no median (stereo-trained models).
+    Stereo,
+    /// The prediction as it is (metric models).
+    None,
+}
+
+impl ScalingArg {
+    /// The `eval` crate's scaling.
+    fn scaling(self) -> Scaling {
+        match self {
+            Self::Median => Scaling::Median,
+            Self::Stereo => Scaling::Stereo,
+            Self::None => Scaling::None,
+        }
+    }
+}
+
+/// The method's name in the result tables: the weights' file or folder name.
+fn method_name(w: &WeightsArgs) -> String {
+    w.weights
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| w.weights.display().to_string())
+}
+
+/// The inputs an evaluation output must not replace: the weights and the given files.
+fn json_inputs<'a>(w: &'a WeightsArgs, files: &[Option<&'a Path>]) -> Vec<&'a Path> {
+    std::iter::once(w.weights.as_path())
+        .chain(files.iter().flatten().copied())
+        .collect()
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    output::write(path, text.as_bytes())?;
+    tracing::info!(out = %path.display(), "JSON report written");
+    Ok(())
+}
+
+/// The HTML report in `dir`, when `--report` names one.
+fn open_report(dir: Option<&Path>, title: &str) -> anyhow::Result<Option<HtmlReport>> {
+    dir.map(|d| HtmlReport::create(d, title)).transpose()
+}
+
+/// Writes a depth report: the metric table, then the example rows.
+fn finish_depth_report(
+    html: Option<HtmlReport>,
+    table: &eval::MetricsTable,
+    examples: &[Example],
+) -> anyhow::Result<()> {
+    let Some(mut h) = html else {
+        return Ok(());
+    };
+    h.heading("Metrics");
+    h.table(table);
+    h.heading("Examples");
+    h.examples(examples)?;
+    h.finish()?;
+    Ok(())
+}

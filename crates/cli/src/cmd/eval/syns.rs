@@ -1,0 +1,100 @@
+//! `baseboost eval syns`: SYNS image, edge and point-cloud metrics of a depth network.
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+use eval::{EdgeRecipe, SynsProtocol};
+
+use super::{ScalingArg, finish_depth_report, json_inputs, method_name, open_report, write_json};
+use crate::depth_eval::SynsScenes;
+use crate::output;
+use crate::predictor::{DepthPredictor, WeightsArgs};
+use crate::report::EXAMPLE_ROWS;
+
+/// Arguments of `baseboost eval syns`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub weights: WeightsArgs,
+    /// SYNS root: BBD layout (has `images/`) or SYNS-Patches devkit layout.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Split file (default: `<data>/splits/test_files.txt`).
+    #[arg(long)]
+    pub split_file: Option<PathBuf>,
+    /// Edge recipe: `bbd-sobel` or `mdb-canny` (which uses the devkit's GT edges when present).
+    #[arg(long, value_enum, default_value = "bbd-sobel")]
+    pub edges: EdgesArg,
+    /// Depth cap in metres: 125 (BaseBoostDepth) or 100 (monodepth_benchmark).
+    #[arg(long, default_value_t = eval::syns::SYNS_MAX_DEPTH_BBD)]
+    pub cap: f32,
+    /// Scale alignment: `median`, `stereo` or `none`.
+    #[arg(long, value_enum, default_value = "median")]
+    pub scaling: ScalingArg,
+    /// Skip the (expensive) point-cloud metrics.
+    #[arg(long)]
+    pub no_point_cloud: bool,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Replace existing `--json` / `--plot` files.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Write an HTML report (tables, example input | prediction | GT rows) into this folder.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+/// `--edges`: how depth edges are found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum EdgesArg {
+    /// BaseBoostDepth's: log depth, Gaussian blur, Sobel magnitude above its mean.
+    BbdSobel,
+    /// monodepth_benchmark's: log depth, Canny (the devkit's ground-truth edges when present).
+    MdbCanny,
+}
+
+impl EdgesArg {
+    /// The `eval` crate's edge recipe.
+    fn recipe(self) -> EdgeRecipe {
+        match self {
+            Self::BbdSobel => EdgeRecipe::BbdSobel,
+            Self::MdbCanny => EdgeRecipe::MdbCanny,
+        }
+    }
+}
+
+/// Runs `baseboost eval syns`.
+pub fn run(a: Args) -> anyhow::Result<()> {
+    output::check_opt(
+        a.json.as_deref(),
+        a.overwrite,
+        &json_inputs(&a.weights, &[]),
+    )?;
+    let edges = a.edges.recipe();
+    if a.cap.is_nan() || a.cap <= eval::syns::SYNS_MIN_DEPTH {
+        bail!(
+            "--cap must be above {} m, got {}",
+            eval::syns::SYNS_MIN_DEPTH,
+            a.cap
+        );
+    }
+    let protocol = SynsProtocol {
+        scaling: a.scaling.scaling(),
+        max_depth: a.cap,
+        edges,
+        point_cloud: !a.no_point_cloud,
+        ..SynsProtocol::default()
+    };
+    let scenes = SynsScenes::open(&a.data, a.split_file.as_deref())?;
+    let pred = DepthPredictor::load(&a.weights)?;
+    let html = open_report(a.report.as_deref(), "SYNS evaluation")?;
+    let keep = if html.is_some() { EXAMPLE_ROWS } else { 0 };
+    let (report, examples) = scenes.score(&pred, &protocol, keep)?;
+    let table = report.table(&method_name(&a.weights));
+    println!("{}", table.markdown());
+    if let Some(p) = &a.json {
+        write_json(p, &report)?;
+    }
+    finish_depth_report(html, &table, &examples)
+}

@@ -1,0 +1,75 @@
+//! How a `--weights` path is laid out: a Monodepth2 / BaseBoostDepth folder (`encoder.pth`,
+//! `depth.pth`, `pose_encoder.pth`, `pose.pth`), one of our run folders (`config.toml`,
+//! `depth.bpk`, `pose.bpk`) or a single `.bpk` file.
+//!
+//! The one place in the command line that reads a run folder for its weights, kept apart so a
+//! run-folder type in the `train` crate can replace it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::bail;
+use burn::store::pytorch_reader::{PickleValue, PytorchReader};
+
+/// How a `--weights` path is laid out.
+// Built once per command; the size difference between variants does not matter.
+#[allow(clippy::large_enum_variant)]
+pub(crate) enum WeightsLayout {
+    /// Monodepth2 folder.
+    Md2(PathBuf),
+    /// Our burnpack files: the file (depth or pose) and the run config, when there is one.
+    Burnpack {
+        /// The folder of the files (the path itself, or a file's parent), read as a run folder.
+        run: train::RunFolder,
+        /// The file named by the path, when it names a file rather than a folder.
+        file: Option<PathBuf>,
+        /// The run's `config.toml`, when there is one.
+        config: Option<train::TrainConfig>,
+    },
+}
+
+/// The layout of the `--weights` path `p`; an error for a missing path or a lone `.pth` file.
+pub(crate) fn layout(p: &Path) -> anyhow::Result<WeightsLayout> {
+    if !p.exists() {
+        bail!(
+            "{}: weights not found (no such file or directory)",
+            p.display()
+        );
+    }
+    if p.is_dir() && p.join("encoder.pth").is_file() {
+        return Ok(WeightsLayout::Md2(p.to_path_buf()));
+    }
+    if p.is_file() && p.extension().is_some_and(|e| e == "pth") {
+        bail!(
+            "{}: a single .pth file; --weights takes the Monodepth2 / BaseBoostDepth folder that \
+             holds encoder.pth and depth.pth (pose_encoder.pth and pose.pth for pose), a run \
+             folder, or a depth .bpk",
+            p.display()
+        );
+    }
+    let (dir, file) = if p.is_dir() {
+        (p.to_path_buf(), None)
+    } else {
+        let dir = p.parent().map(Path::to_path_buf).unwrap_or_default();
+        (dir, Some(p.to_path_buf()))
+    };
+    let run = train::RunFolder::new(dir);
+    let config = if run.holds_run() {
+        Some(run.read_config()?)
+    } else {
+        None
+    };
+    Ok(WeightsLayout::Burnpack { run, file, config })
+}
+
+/// The weights' own network size, if they record one.
+pub(crate) fn md2_stored_size(encoder: &Path) -> Option<(usize, usize)> {
+    let PickleValue::Dict(d) = PytorchReader::read_pickle_data(encoder, None).ok()? else {
+        return None;
+    };
+    match (d.get("width"), d.get("height")) {
+        (Some(PickleValue::Int(w)), Some(PickleValue::Int(h))) if *w > 0 && *h > 0 => {
+            Some((*w as usize, *h as usize))
+        }
+        _ => None,
+    }
+}

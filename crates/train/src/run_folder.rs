@@ -1,0 +1,248 @@
+//! The layout of a run folder, for writing (the trainer) and reading (evaluation, inference,
+//! reports). ARCHITECTURE.md describes the same layout for users:
+//!
+//! ```text
+//! RUN/
+//!   config.toml                 the configuration the run trains (written once, at the start)
+//!   checkpoints/LATEST          name of the newest complete checkpoint
+//!   checkpoints/<name>/         networks.bpk, optimizer.bpk, state.json (see `checkpoint.rs`)
+//!   metrics.jsonl               one JSON record per step and per validation
+//!   loss_curve.png (+ .svg)     training curves, drawn at the end: loss (total, per scale) and
+//!                               automask share per step, validation AbsRel and δ<1.25 per epoch
+//!   curriculum.png (+ .svg)     τ per step and the share of each selected offset k per epoch
+//!   depth.bpk, pose.bpk         final networks (burnpack)
+//!   depth.safetensors, pose.safetensors   the same with PyTorch parameter names
+//!   results.json, depth/        the end-of-run test and a few predictions (`baseboost train`)
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use crate::checkpoint::Checkpoints;
+use crate::config::TrainConfig;
+use crate::error::{Result, TrainError};
+use crate::networks::Networks;
+
+const CONFIG: &str = "config.toml";
+const METRICS: &str = "metrics.jsonl";
+const LOSS_CURVE: &str = "loss_curve.png";
+const CURRICULUM: &str = "curriculum.png";
+const RESULTS: &str = "results.json";
+const PREVIEWS: &str = "depth";
+
+/// One of the two trained networks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Net {
+    /// The depth network.
+    Depth,
+    /// The pose network.
+    Pose,
+}
+
+/// How final weights are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WeightsFormat {
+    /// burn's burnpack (`.bpk`), what this project loads back.
+    Burnpack,
+    /// safetensors with PyTorch's parameter names.
+    Safetensors,
+}
+
+/// A run folder (it need not exist yet).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunFolder {
+    dir: PathBuf,
+}
+
+impl RunFolder {
+    /// The run folder at `dir`.
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        Self { dir: dir.into() }
+    }
+
+    /// The folder itself.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// `config.toml`.
+    pub fn config_path(&self) -> PathBuf {
+        self.dir.join(CONFIG)
+    }
+
+    /// Whether a run was started here (its `config.toml` exists).
+    pub fn holds_run(&self) -> bool {
+        self.config_path().is_file()
+    }
+
+    /// The run's configuration.
+    pub fn read_config(&self) -> Result<TrainConfig> {
+        Ok(TrainConfig::load(&self.config_path())?)
+    }
+
+    /// Creates the folder and writes `config.toml`.
+    pub(crate) fn write_config(&self, config: &TrainConfig) -> Result<()> {
+        std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, e))?;
+        let path = self.config_path();
+        std::fs::write(&path, config.to_toml()?).map_err(|e| TrainError::io(&path, e))
+    }
+
+    /// The checkpoints of the run.
+    pub fn checkpoints(&self) -> Checkpoints {
+        Checkpoints::new(&self.dir)
+    }
+
+    /// `metrics.jsonl`.
+    pub fn metrics_path(&self) -> PathBuf {
+        self.dir.join(METRICS)
+    }
+
+    /// `loss_curve.png`.
+    pub fn loss_curve_path(&self) -> PathBuf {
+        self.dir.join(LOSS_CURVE)
+    }
+
+    /// `curriculum.png`.
+    pub fn curriculum_path(&self) -> PathBuf {
+        self.dir.join(CURRICULUM)
+    }
+
+    /// `results.json`: the end-of-run test.
+    pub fn results_path(&self) -> PathBuf {
+        self.dir.join(RESULTS)
+    }
+
+    /// `depth/`: a few test images with their predictions.
+    pub fn previews_dir(&self) -> PathBuf {
+        self.dir.join(PREVIEWS)
+    }
+
+    /// The final weights of `net` in `format`.
+    pub fn weights(&self, net: Net, format: WeightsFormat) -> PathBuf {
+        let name = match net {
+            Net::Depth => "depth",
+            Net::Pose => "pose",
+        };
+        let ext = match format {
+            WeightsFormat::Burnpack => "bpk",
+            WeightsFormat::Safetensors => "safetensors",
+        };
+        self.dir.join(format!("{name}.{ext}"))
+    }
+
+    /// Checks the folder before any work: a new run needs a missing or empty folder (a folder of
+    /// other files is never written into), a resumed one the run's own `config.toml` with the
+    /// same configuration. Nothing is written here.
+    pub(crate) fn check_for(&self, config: &TrainConfig, resume: bool) -> Result<()> {
+        let dir = &self.dir;
+        if self.config_path().exists() {
+            if !resume {
+                return Err(TrainError::RunExists { path: dir.clone() });
+            }
+            if &self.read_config()? != config {
+                return Err(TrainError::Config(format!(
+                    "{}: the run was started with a different configuration; resume it with that one",
+                    self.config_path().display()
+                )));
+            }
+            return Ok(());
+        }
+        if resume {
+            return Err(TrainError::io(
+                dir,
+                "--resume names a folder without a run (no config.toml)",
+            ));
+        }
+        if dir.exists() {
+            let mut entries = std::fs::read_dir(dir).map_err(|e| TrainError::io(dir, e))?;
+            if entries.next().is_some() {
+                return Err(TrainError::io(
+                    dir,
+                    "the folder is not empty and holds no run; choose a new or empty --out",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the final depth and pose networks in both formats; replaces earlier finals of the
+    /// run.
+    pub(crate) fn save_final(&self, nets: &Networks) -> Result<()> {
+        for net in [Net::Depth, Net::Pose] {
+            for format in [WeightsFormat::Burnpack, WeightsFormat::Safetensors] {
+                let path = self.weights(net, format);
+                if path.exists() {
+                    std::fs::remove_file(&path).map_err(|e| TrainError::io(&path, e))?;
+                }
+                match (net, format) {
+                    (Net::Depth, WeightsFormat::Burnpack) => {
+                        model::weights::save_burnpack(&nets.depth, &path, false)?
+                    }
+                    (Net::Pose, WeightsFormat::Burnpack) => {
+                        model::weights::save_burnpack(&nets.pose, &path, false)?
+                    }
+                    (Net::Depth, WeightsFormat::Safetensors) => {
+                        model::weights::save_safetensors(&nets.depth, &path)?
+                    }
+                    (Net::Pose, WeightsFormat::Safetensors) => {
+                        model::weights::save_safetensors(&nets.pose, &path)?
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_follow_the_documented_layout() {
+        let run = RunFolder::new("runs/x");
+        assert_eq!(run.config_path(), Path::new("runs/x/config.toml"));
+        assert_eq!(run.metrics_path(), Path::new("runs/x/metrics.jsonl"));
+        assert_eq!(run.loss_curve_path(), Path::new("runs/x/loss_curve.png"));
+        assert_eq!(run.curriculum_path(), Path::new("runs/x/curriculum.png"));
+        assert_eq!(
+            run.weights(Net::Pose, WeightsFormat::Safetensors),
+            Path::new("runs/x/pose.safetensors")
+        );
+        assert_eq!(
+            run.weights(Net::Depth, WeightsFormat::Burnpack),
+            Path::new("runs/x/depth.bpk")
+        );
+        assert!(!run.holds_run());
+    }
+
+    #[test]
+    fn a_folder_of_other_files_is_refused_and_a_resume_needs_a_run() {
+        let dir = std::env::temp_dir().join(format!("baseboost-runfolder-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let run = RunFolder::new(&dir);
+        let cfg = TrainConfig::default();
+        assert!(
+            run.check_for(&cfg, false).is_ok(),
+            "an empty folder is fine"
+        );
+        let e = run.check_for(&cfg, true).unwrap_err().to_string();
+        assert!(e.contains("no config.toml"), "{e}");
+        std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+        let e = run.check_for(&cfg, false).unwrap_err().to_string();
+        assert!(e.contains("not empty"), "{e}");
+        std::fs::remove_file(dir.join("notes.txt")).unwrap();
+        run.write_config(&cfg).unwrap();
+        assert!(run.holds_run());
+        assert_eq!(run.read_config().unwrap(), cfg);
+        assert!(matches!(
+            run.check_for(&cfg, false),
+            Err(TrainError::RunExists { .. })
+        ));
+        assert!(run.check_for(&cfg, true).is_ok());
+        let mut other = cfg.clone();
+        other.run.seed += 1;
+        let e = run.check_for(&other, true).unwrap_err().to_string();
+        assert!(e.contains("different configuration"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
