@@ -5,6 +5,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::table::Cell;
+
 /// δ thresholds of the KITTI accuracy metrics: δ < 1.25, 1.25², 1.25³.
 pub const DELTA_BASE: f64 = 1.25;
 
@@ -25,6 +27,44 @@ pub struct EigenMetrics {
     pub a2: f64,
     /// ... < 1.25³
     pub a3: f64,
+}
+
+impl EigenMetrics {
+    /// Column headers of the seven metrics, in the paper's order (Table 2).
+    pub const COLUMNS: [&'static str; 7] = [
+        "Abs Rel",
+        "Sq Rel",
+        "RMSE",
+        "RMSE log",
+        "δ < 1.25",
+        "δ < 1.25²",
+        "δ < 1.25³",
+    ];
+
+    /// The seven metrics in [`EigenMetrics::COLUMNS`] order.
+    pub fn values(&self) -> [f64; 7] {
+        [
+            self.abs_rel,
+            self.sq_rel,
+            self.rmse,
+            self.rmse_log,
+            self.a1,
+            self.a2,
+            self.a3,
+        ]
+    }
+
+    /// A table row: `first`, then the seven metrics with 3 decimals, as the paper prints them.
+    pub fn row(&self, first: Cell) -> Vec<Cell> {
+        let mut row = vec![first];
+        row.extend(self.values().map(|v| Cell::num(v, 3)));
+        row
+    }
+
+    /// Table headers: `first`, then [`EigenMetrics::COLUMNS`].
+    pub fn headers(first: &'static str) -> Vec<&'static str> {
+        std::iter::once(first).chain(Self::COLUMNS).collect()
+    }
 }
 
 /// The five SYNS image metrics of one image (or their mean), in the paper's column order.

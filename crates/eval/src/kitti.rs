@@ -321,21 +321,9 @@ impl KittiReport {
                 self.images.len(),
                 self.protocol_description
             ),
-            &[
-                "Method",
-                "Abs Rel",
-                "Sq Rel",
-                "RMSE",
-                "RMSE log",
-                "δ < 1.25",
-                "δ < 1.25²",
-                "δ < 1.25³",
-            ],
+            &EigenMetrics::headers("Method"),
         );
-        let mut row = vec![Cell::Text(method.to_string())];
-        row.extend(
-            [m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3].map(|v| Cell::num(v, 3)),
-        );
+        let row = m.row(Cell::Text(method.to_string()));
         t.rows.push(row);
         if let (Some(med), Some(std)) = (self.ratio_median, self.ratio_std) {
             t.notes

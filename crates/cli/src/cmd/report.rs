@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context as _, bail};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
-use eval::{Cell, DepthMap, MetricsTable};
+use eval::{Cell, DepthMap, EigenMetrics, MetricsTable};
 use train::metrics::RunLog;
 use train::{Networks, RunFolder, ScoreRules};
 
@@ -37,24 +37,10 @@ pub struct Args {
 fn validation_table(log: &RunLog) -> MetricsTable {
     let mut t = MetricsTable::new(
         "Validation after each epoch (mean per image; the floor is the best constant prediction)",
-        &[
-            "Epoch",
-            "Abs Rel",
-            "Sq Rel",
-            "RMSE",
-            "RMSE log",
-            "δ < 1.25",
-            "δ < 1.25²",
-            "δ < 1.25³",
-            "Floor Abs Rel",
-        ],
+        &[EigenMetrics::headers("Epoch"), vec!["Floor Abs Rel"]].concat(),
     );
     for v in &log.validations {
-        let m = &v.model;
-        let mut row = vec![Cell::Count(v.epoch)];
-        row.extend(
-            [m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3].map(|x| Cell::num(x, 3)),
-        );
+        let mut row = v.model.row(Cell::Count(v.epoch));
         row.push(Cell::num(v.constant_floor.abs_rel, 3));
         t.rows.push(row);
     }
@@ -71,23 +57,11 @@ fn test_table(results: &serde_json::Value) -> Option<MetricsTable> {
             results["test_ground_truth"].as_str().unwrap_or("?"),
             test["protocol"].as_str().unwrap_or("?")
         ),
-        &[
-            "Prediction",
-            "Abs Rel",
-            "Sq Rel",
-            "RMSE",
-            "RMSE log",
-            "δ < 1.25",
-            "δ < 1.25²",
-            "δ < 1.25³",
-        ],
+        &EigenMetrics::headers("Prediction"),
     );
     for (name, key) in [("network", "model"), ("constant floor", "constant_floor")] {
-        let m: eval::EigenMetrics = serde_json::from_value(test[key].clone()).ok()?;
-        let mut row = vec![Cell::Text(name.into())];
-        row.extend(
-            [m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3].map(|x| Cell::num(x, 3)),
-        );
+        let m: EigenMetrics = serde_json::from_value(test[key].clone()).ok()?;
+        let row = m.row(Cell::Text(name.into()));
         t.rows.push(row);
     }
     Some(t)

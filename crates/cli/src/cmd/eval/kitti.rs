@@ -7,9 +7,8 @@ use data::gt_export::{GtSource, collect_gt, read_gt_for_split};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
 use eval::{DepthMap, KittiProtocol, KittiSplit, evaluate_kitti_image, summarize_kitti};
 
-use super::{ScalingArg, finish_depth_report, json_inputs, method_name, open_report, write_json};
+use super::{Outputs, ScalingArg, finish_depth_report, method_name};
 use crate::depth_eval::same_size;
-use crate::output;
 use crate::predictor::{DepthPredictor, WeightsArgs};
 use crate::progress;
 use crate::report::{EXAMPLE_ROWS, Example, rgb8_to_image};
@@ -44,15 +43,8 @@ pub struct Args {
     /// ground truth with the crop).
     #[arg(long)]
     pub garg_crop: Option<bool>,
-    /// Write the report (mean and per-image values) as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Replace an existing `--json` file.
-    #[arg(long)]
-    pub overwrite: bool,
-    /// Write an HTML report (tables, example input | prediction | GT rows) into this folder.
-    #[arg(long)]
-    pub report: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: Outputs,
 }
 
 /// `--split`: which KITTI test split, and so which ground truth.
@@ -76,11 +68,8 @@ pub enum ProtocolArg {
 
 /// Runs `baseboost eval kitti`.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    output::check_opt(
-        a.json.as_deref(),
-        a.overwrite,
-        &json_inputs(&a.weights, &[a.gt.as_deref(), a.split_file.as_deref()]),
-    )?;
+    a.out
+        .check(&a.weights, &[a.gt.as_deref(), a.split_file.as_deref()], &[])?;
     let (split, source) = match a.split {
         SplitArg::Eigen => (KittiSplit::Eigen, GtSource::Velodyne),
         SplitArg::EigenBenchmark => (KittiSplit::EigenBenchmark, GtSource::Improved),
@@ -133,7 +122,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         offsets: vec![0],
         stereo: false,
     };
-    let html = open_report(a.report.as_deref(), "KITTI evaluation")?;
+    let html = a.out.open_report("KITTI evaluation")?;
     let mut examples = Vec::new();
     let pb = progress::bar(dataset.len(), "kitti");
     let mut results = Vec::with_capacity(dataset.len());
@@ -179,8 +168,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let report = summarize_kitti(&protocol, results);
     let table = report.table(&method_name(&a.weights));
     println!("{}", table.markdown());
-    if let Some(p) = &a.json {
-        write_json(p, &report)?;
-    }
+    a.out.write_json(&report)?;
     finish_depth_report(html, &table, &examples)
 }

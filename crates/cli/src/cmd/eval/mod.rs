@@ -15,7 +15,7 @@ mod kitti;
 mod pose;
 mod syns;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use eval::Scaling;
 
@@ -81,23 +81,57 @@ fn method_name(w: &WeightsArgs) -> String {
         .unwrap_or_else(|| w.weights.display().to_string())
 }
 
-/// The inputs an evaluation output must not replace: the weights and the given files.
-fn json_inputs<'a>(w: &'a WeightsArgs, files: &[Option<&'a Path>]) -> Vec<&'a Path> {
-    std::iter::once(w.weights.as_path())
-        .chain(files.iter().flatten().copied())
-        .collect()
+/// The output flags every evaluation shares.
+#[derive(clap::Args, Debug)]
+pub struct Outputs {
+    /// Write the report (mean and per-image values) as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Replace existing output files (`--json`, and `eval pose --plot`).
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Write an HTML report (tables, figures, example rows) into this folder.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
 }
 
-fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    output::write(path, text.as_bytes())?;
-    tracing::info!(out = %path.display(), "JSON report written");
-    Ok(())
-}
+impl Outputs {
+    /// Checks, before any work, that `--json` and the command's `more` outputs may be written:
+    /// none may replace the weights or the given `inputs`, nor an existing file without
+    /// `--overwrite`.
+    fn check(
+        &self,
+        w: &WeightsArgs,
+        inputs: &[Option<&Path>],
+        more: &[Option<&Path>],
+    ) -> anyhow::Result<()> {
+        let protected: Vec<&Path> = std::iter::once(w.weights.as_path())
+            .chain(inputs.iter().flatten().copied())
+            .collect();
+        for out in std::iter::once(self.json.as_deref()).chain(more.iter().copied()) {
+            output::check_opt(out, self.overwrite, &protected)?;
+        }
+        Ok(())
+    }
 
-/// The HTML report in `dir`, when `--report` names one.
-fn open_report(dir: Option<&Path>, title: &str) -> anyhow::Result<Option<HtmlReport>> {
-    dir.map(|d| HtmlReport::create(d, title)).transpose()
+    /// Writes `value` to `--json`, when given.
+    fn write_json<T: serde::Serialize>(&self, value: &T) -> anyhow::Result<()> {
+        let Some(path) = &self.json else {
+            return Ok(());
+        };
+        let text = serde_json::to_string_pretty(value)?;
+        output::write(path, text.as_bytes())?;
+        tracing::info!(out = %path.display(), "JSON report written");
+        Ok(())
+    }
+
+    /// The HTML report in `--report`, when given.
+    fn open_report(&self, title: &str) -> anyhow::Result<Option<HtmlReport>> {
+        self.report
+            .as_deref()
+            .map(|d| HtmlReport::create(d, title))
+            .transpose()
+    }
 }
 
 /// Writes a depth report: the metric table, then the example rows.

@@ -10,8 +10,7 @@ use data::odometry::KittiOdometry;
 use data::{Image, Rgb8};
 use model::PoseNet;
 
-use super::{json_inputs, open_report, write_json};
-use crate::output;
+use super::Outputs;
 use crate::predictor::{WeightsArgs, load_pose, stack_images};
 use crate::progress;
 
@@ -32,18 +31,11 @@ pub struct Args {
     /// Frames per snippet.
     #[arg(long, default_value_t = eval::pose::SNIPPET_FRAMES)]
     pub snippet_frames: usize,
-    /// Write the report as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Replace existing `--json` / `--plot` files.
-    #[arg(long)]
-    pub overwrite: bool,
     /// Write the pose figure (ATE against separation, trajectory, ATE along the sequence) as a PNG here.
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Write an HTML report (table and plot) into this folder.
-    #[arg(long)]
-    pub report: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: Outputs,
 }
 
 /// `P(i → j)` for frame `i` and each later frame `js` (Monodepth2 `evaluate_pose.py`: the pair in
@@ -73,9 +65,7 @@ fn pair_poses(
 
 /// Runs `baseboost eval pose`.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    for out in [a.json.as_deref(), a.plot.as_deref()] {
-        output::check_opt(out, a.overwrite, &json_inputs(&a.weights, &[]))?;
-    }
+    a.out.check(&a.weights, &[], &[a.plot.as_deref()])?;
     if a.max_separation == 0 {
         bail!("--max-separation must be at least 1");
     }
@@ -131,10 +121,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     )?;
     let table = report.table();
     println!("{}", table.markdown());
-    if let Some(p) = &a.json {
-        write_json(p, &report)?;
-    }
-    let mut html = open_report(a.report.as_deref(), "Pose evaluation")?;
+    a.out.write_json(&report)?;
+    let mut html = a.out.open_report("Pose evaluation")?;
     if a.plot.is_some() || html.is_some() {
         let traj = eval::pose::sequence_trajectories(&steps, &gt)?;
         let (img, caption) = pose_plot(&report, &traj)?;

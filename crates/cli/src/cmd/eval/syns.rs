@@ -5,9 +5,8 @@ use std::path::PathBuf;
 use anyhow::bail;
 use eval::{EdgeRecipe, SynsProtocol};
 
-use super::{ScalingArg, finish_depth_report, json_inputs, method_name, open_report, write_json};
+use super::{Outputs, ScalingArg, finish_depth_report, method_name};
 use crate::depth_eval::SynsScenes;
-use crate::output;
 use crate::predictor::{DepthPredictor, WeightsArgs};
 use crate::report::EXAMPLE_ROWS;
 
@@ -34,15 +33,8 @@ pub struct Args {
     /// Skip the (expensive) point-cloud metrics.
     #[arg(long)]
     pub no_point_cloud: bool,
-    /// Write the report as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Replace existing `--json` / `--plot` files.
-    #[arg(long)]
-    pub overwrite: bool,
-    /// Write an HTML report (tables, example input | prediction | GT rows) into this folder.
-    #[arg(long)]
-    pub report: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: Outputs,
 }
 
 /// `--edges`: how depth edges are found.
@@ -66,11 +58,7 @@ impl EdgesArg {
 
 /// Runs `baseboost eval syns`.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    output::check_opt(
-        a.json.as_deref(),
-        a.overwrite,
-        &json_inputs(&a.weights, &[]),
-    )?;
+    a.out.check(&a.weights, &[a.split_file.as_deref()], &[])?;
     let edges = a.edges.recipe();
     if a.cap.is_nan() || a.cap <= eval::syns::SYNS_MIN_DEPTH {
         bail!(
@@ -88,13 +76,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let scenes = SynsScenes::open(&a.data, a.split_file.as_deref())?;
     let pred = DepthPredictor::load(&a.weights)?;
-    let html = open_report(a.report.as_deref(), "SYNS evaluation")?;
+    let html = a.out.open_report("SYNS evaluation")?;
     let keep = if html.is_some() { EXAMPLE_ROWS } else { 0 };
     let (report, examples) = scenes.score(&pred, &protocol, keep)?;
     let table = report.table(&method_name(&a.weights));
     println!("{}", table.markdown());
-    if let Some(p) = &a.json {
-        write_json(p, &report)?;
-    }
+    a.out.write_json(&report)?;
     finish_depth_report(html, &table, &examples)
 }
