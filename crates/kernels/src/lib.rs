@@ -59,8 +59,17 @@ pub use ssim_ext::SsimKernels;
 /// 0 = not read yet, 1 = on, 2 = off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
 
-/// Whether flex devices use these kernels (default yes; `BASEBOOST_KERNELS=burn` says no).
+thread_local! {
+    /// Set inside [`with_burn_ops`]: this thread uses burn's own ops whatever the process says.
+    static BURN_OPS_HERE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether flex devices use these kernels (default yes; `BASEBOOST_KERNELS=burn` says no, and so
+/// does [`with_burn_ops`] on its thread).
 pub fn enabled() -> bool {
+    if BURN_OPS_HERE.with(std::cell::Cell::get) {
+        return false;
+    }
     match ENABLED.load(Ordering::Relaxed) {
         1 => true,
         2 => false,
@@ -75,6 +84,20 @@ pub fn enabled() -> bool {
 /// Turns the flex kernels on or off for the whole process (benchmarks compare both).
 pub fn set_enabled(on: bool) {
     ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+}
+
+/// Runs `f` with burn's own ops on flex devices, on this thread only. Every call that picks an
+/// implementation (forward, and the backward pass it records) runs on the caller's thread, so
+/// tests check burn's path on the CPU beside the kernels' without touching other tests' threads.
+pub fn with_burn_ops<R>(f: impl FnOnce() -> R) -> R {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            BURN_OPS_HERE.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(BURN_OPS_HERE.with(|c| c.replace(true)));
+    f()
 }
 
 /// A convolution's hyper-parameters (groups 1 or more, as burn's [`ConvOptions`]) and padding mode.

@@ -81,11 +81,9 @@ mod tests {
 
     #[test]
     fn the_built_optimiser_takes_pytorchs_step_with_epsilon_1e8() {
-        for device in [Device::flex(), {
-            #[allow(deprecated)]
-            Device::ndarray()
-        }] {
-            let ad = device.autodiff();
+        // The kernels' Adam step, then burn's (the path every other backend takes).
+        let check = || {
+            let ad = Device::flex().autodiff();
             let mut lin: Linear = LinearConfig::new(2, 1).with_bias(false).init(&ad);
             lin.weight = Param::from_tensor(Tensor::from_floats([[0.5], [-0.25]], &ad));
             let x = Tensor::<2>::from_floats([[2e-6, 1.0]], &ad);
@@ -113,6 +111,8 @@ mod tests {
             }
             // burn's default ε (1e-5) would have moved the first weight ~6x less.
             assert!((0.5 - got[0]) > 5.0 * (0.5 - first_step(0.5, 2e-6, lr, 1e-5)));
-        }
+        };
+        check();
+        kernels::with_burn_ops(check);
     }
 }

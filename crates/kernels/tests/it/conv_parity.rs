@@ -3,8 +3,9 @@
 //!
 //! Fixtures: `tests/fixtures/make_kernel_fixtures.py` (torch 2.15, float64 reference of float32
 //! inputs). Tolerance: |ours - torch| <= 1e-5 + 1e-4 * |torch| for every element.
-//! flex runs the project's kernels; ndarray runs burn's own ops through the same function, which
-//! checks the fallback (including reflection padding by burn's `pad`).
+//! flex runs the project's kernels, then burn's own ops through the same function
+//! (`kernels::with_burn_ops`), which checks the fallback other backends take (including
+//! reflection padding by burn's `pad`).
 
 use crate::common;
 
@@ -69,7 +70,6 @@ fn flex_kernels_match_pytorch() {
 }
 
 #[test]
-#[allow(deprecated)]
-fn ndarray_fallback_matches_pytorch() {
-    check(&Device::ndarray());
+fn burn_ops_fallback_matches_pytorch() {
+    kernels::with_burn_ops(|| check(&Device::flex()));
 }

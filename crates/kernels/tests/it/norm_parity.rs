@@ -2,8 +2,8 @@
 //! with PyTorch: values, gradients and the running-statistics update.
 //!
 //! Fixtures: `tests/fixtures/make_kernel_fixtures.py` (float64 reference of float32 inputs).
-//! Tolerance: |ours - torch| <= 1e-5 + 1e-4 * |torch|. flex runs the project's kernels, ndarray
-//! burn's own ops through the same functions.
+//! Tolerance: |ours - torch| <= 1e-5 + 1e-4 * |torch|. flex runs the project's kernels, then
+//! burn's own ops through the same functions (`kernels::with_burn_ops`: the other backends' path).
 
 use crate::common;
 
@@ -67,7 +67,6 @@ fn flex_kernels_match_pytorch() {
 }
 
 #[test]
-#[allow(deprecated)]
-fn ndarray_fallback_matches_pytorch() {
-    check(&Device::ndarray());
+fn burn_ops_fallback_matches_pytorch() {
+    kernels::with_burn_ops(|| check(&Device::flex()));
 }

@@ -1,5 +1,6 @@
 //! Parity with Monodepth2's `layers.py` and torch (`grid_sample`, `F.interpolate`): forward values
-//! and gradients on flex, forward values on ndarray. Fixtures: `tests/fixtures/losses/*.safetensors`
+//! and gradients on flex, forward values with burn's own ops on flex (`kernels::with_burn_ops`, the path
+//! other backends take). Fixtures: `tests/fixtures/losses/*.safetensors`
 //! from `tests/fixtures/make_loss_fixtures.py` (float64 reference maths, stored as float32).
 //! Tolerance: `|got − want| ≤ 1e-4 · (1 + |want|)` everywhere.
 
@@ -34,8 +35,8 @@ fn geometry_matches_monodepth2_flex() {
 }
 
 #[test]
-fn geometry_matches_monodepth2_ndarray() {
-    check_geometry(&common::ndarray());
+fn geometry_matches_monodepth2_burn_ops() {
+    kernels::with_burn_ops(|| check_geometry(&Device::flex()));
 }
 
 /// Back-projection, projection, sampling and pe of one warp, every intermediate checked.
@@ -82,8 +83,8 @@ fn warp_forward(f: &Fixture, dev: &Device) {
 }
 
 #[test]
-fn warp_forward_matches_monodepth2_ndarray() {
-    warp_forward(&Fixture::load("warp.safetensors"), &common::ndarray());
+fn warp_forward_matches_monodepth2_burn_ops() {
+    kernels::with_burn_ops(|| warp_forward(&Fixture::load("warp.safetensors"), &Device::flex()));
 }
 
 #[test]
@@ -177,8 +178,8 @@ fn grid_sample_border_matches_torch_flex() {
 }
 
 #[test]
-fn grid_sample_border_matches_torch_ndarray() {
-    check_grid_sample(&common::ndarray(), false);
+fn grid_sample_border_matches_torch_burn_ops() {
+    kernels::with_burn_ops(|| check_grid_sample(&Device::flex(), false));
 }
 
 fn check_ssim(dev: &Device, grads: bool) {
@@ -217,8 +218,8 @@ fn ssim_and_pe_match_monodepth2_flex() {
 }
 
 #[test]
-fn ssim_and_pe_match_monodepth2_ndarray() {
-    check_ssim(&common::ndarray(), false);
+fn ssim_and_pe_match_monodepth2_burn_ops() {
+    kernels::with_burn_ops(|| check_ssim(&Device::flex(), false));
 }
 
 fn check_smoothness(dev: &Device, grads: bool) {
@@ -249,12 +250,12 @@ fn smoothness_matches_monodepth2_flex() {
 }
 
 #[test]
-fn smoothness_matches_monodepth2_ndarray() {
-    check_smoothness(&common::ndarray(), false);
+fn smoothness_matches_monodepth2_burn_ops() {
+    kernels::with_burn_ops(|| check_smoothness(&Device::flex(), false));
 }
 
-/// Upsampling is differentiable on every backend (matrix products), so gradients are checked on
-/// ndarray too, where burn's own bilinear `interpolate` has no backward.
+/// Upsampling is differentiable on every backend (matrix products, the same ops everywhere);
+/// the wgpu test checks it on a second backend.
 fn check_upsample(dev: &Device) {
     let f = Fixture::load("upsample.safetensors");
     for name in ["x2", "x4", "odd"] {
@@ -275,9 +276,4 @@ fn check_upsample(dev: &Device) {
 #[test]
 fn upsample_matches_torch_interpolate_flex() {
     check_upsample(&flex_ad());
-}
-
-#[test]
-fn upsample_matches_torch_interpolate_ndarray_with_backward() {
-    check_upsample(&common::ndarray().autodiff());
 }

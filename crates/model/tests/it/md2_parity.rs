@@ -109,10 +109,10 @@ fn md2_networks_match_pytorch_on_flex() {
     check_depth_and_pose(&Device::flex());
 }
 
+/// burn's own ops (the path every backend but flex takes) on the CPU.
 #[test]
-#[allow(deprecated)] // ndarray is deprecated upstream but is the design card's CPU backend.
-fn md2_networks_match_pytorch_on_ndarray() {
-    check_depth_and_pose(&Device::ndarray());
+fn md2_networks_match_pytorch_with_burn_ops() {
+    kernels::with_burn_ops(|| check_depth_and_pose(&Device::flex()));
 }
 
 #[test]

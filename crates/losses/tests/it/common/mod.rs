@@ -71,12 +71,6 @@ impl Fixture {
     }
 }
 
-/// The deprecated ndarray backend, kept for forward parity as the project brief asks.
-#[allow(deprecated)]
-pub fn ndarray() -> Device {
-    Device::ndarray()
-}
-
 /// Values of a tensor on the host.
 pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
