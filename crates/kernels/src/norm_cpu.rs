@@ -239,10 +239,44 @@ pub fn elu(x: &[f32]) -> Vec<f32> {
         .zip(x.par_chunks(CHUNK))
         .for_each(|(d, s)| {
             for (o, &v) in d.iter_mut().zip(s) {
-                *o = if v > 0.0 { v } else { v.exp_m1() };
+                // `v <= 0` is false for NaN, which passes through as it does in PyTorch.
+                *o = if v <= 0.0 { expm1_nonpositive(v) } else { v };
             }
         });
     y
+}
+
+/// `e^x − 1` for `x ≤ 0` (ELU's negative side) in plain arithmetic, so that the ELU loop
+/// vectorises where a libm `expm1f` call per element would not (it was 4% of a forward pass).
+/// Near 0, where `e^x − 1` would cancel, the Taylor series to `x⁹/9!`; below −0.5,
+/// `2ⁿ·e^r − 1` with `x = n·ln 2 + r`, `|r| ≤ ln 2 / 2` and `e^r` to `r⁷/7!`. Relative error
+/// under 1e-6 against f64 (`expm1_matches_f64_everywhere`); below −87 the result is −1 in f32.
+#[inline(always)]
+fn expm1_nonpositive(x: f32) -> f32 {
+    let x = x.clamp(-87.0, 0.0);
+    let small = x
+        * (1.0
+            + x * (1.0 / 2.0
+                + x * (1.0 / 6.0
+                    + x * (1.0 / 24.0
+                        + x * (1.0 / 120.0
+                            + x * (1.0 / 720.0
+                                + x * (1.0 / 5040.0 + x * (1.0 / 40320.0 + x / 362_880.0))))))));
+    // n = round(x / ln 2) by adding 1.5·2²³, which leaves n in the low mantissa bits (SSE2, the
+    // baseline target, has no vector rounding instruction).
+    const ROUND: f32 = 12_582_912.0;
+    let t = x * std::f32::consts::LOG2_E + ROUND;
+    let n = t - ROUND;
+    // ln 2 in two parts (Cody and Waite) so that `n·ln 2` is exact enough for the remainder.
+    let r = (x - n * 0.693_359_4) - n * -2.121_944_4e-4;
+    let er = 1.0
+        + r * (1.0
+            + r * (1.0 / 2.0
+                + r * (1.0 / 6.0
+                    + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r / 5040.0))))));
+    let exponent = (t.to_bits() as i32 - 0x4B40_0000 + 127) << 23;
+    let large = er * f32::from_bits(exponent as u32) - 1.0;
+    if x > -0.5 { small } else { large }
 }
 
 /// Gradient of [`elu`] from its output: `dy` where `y > 0`, else `dy · (y + 1)`.
@@ -321,6 +355,24 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn expm1_matches_f64_everywhere() {
+        // Every 2⁻¹⁴ from −100 to 0, and tiny magnitudes down to 1e-30.
+        let grid = (0..=100 << 14).map(|i| -(i as f32) / (1 << 14) as f32);
+        let tiny = (0..=60).map(|e| -(10f32).powf(-(e as f32) / 2.0));
+        for x in grid.chain(tiny) {
+            let got = f64::from(expm1_nonpositive(x));
+            let want = f64::from(x).exp_m1();
+            let err = (got - want).abs() / want.abs().max(f64::MIN_POSITIVE);
+            assert!(
+                err < 1e-6,
+                "expm1({x}) = {got}, want {want} (relative error {err:e})"
+            );
+        }
+        assert_eq!(expm1_nonpositive(-1e4), -1.0);
+        assert!(elu(&[f32::NAN])[0].is_nan());
     }
 
     #[test]
