@@ -446,3 +446,26 @@ pub fn grid_sample_border(source: Tensor<4>, grid: Tensor<4>) -> Tensor<4> {
         .with_align_corners(true);
     source.grid_sample_2d(grid, options)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn with_burn_ops_switches_the_calling_thread_only() {
+        let x = Tensor::<1>::zeros([4], &Device::flex());
+        let before = fast_f32(&x);
+        let (inside, other_thread) = with_burn_ops(|| {
+            let y = x.clone();
+            let other = std::thread::spawn(move || fast_f32(&y));
+            (fast_f32(&x), other.join().expect("the other thread"))
+        });
+        assert!(!inside, "with_burn_ops left the kernels on");
+        assert_eq!(other_thread, before, "with_burn_ops reached another thread");
+        assert_eq!(
+            fast_f32(&x),
+            before,
+            "with_burn_ops did not restore the switch"
+        );
+    }
+}
