@@ -91,11 +91,7 @@ impl SynsScenes {
             let result = evaluate_syns_image(&id, &disp, &gt, gt_edges.as_ref(), protocol, None)?;
             if examples.len() < keep_examples {
                 // The prediction as the metrics scored it, at the input's size.
-                let factor = match protocol.scaling {
-                    eval::Scaling::Median => result.ratio.unwrap_or(1.0),
-                    eval::Scaling::Stereo => eval::scaling::STEREO_SCALE_FACTOR,
-                    eval::Scaling::None => 1.0,
-                };
+                let factor = protocol.scaling.factor(result.ratio);
                 let depth = eval::kitti::scaled_depth(
                     &disp,
                     g.width,

@@ -11,7 +11,7 @@ use crate::depth_map::DepthMap;
 use crate::error::{EvalError, Result};
 use crate::image_metrics::{EigenMetrics, eigen_metrics, median_f32};
 use crate::resize::resize_linear;
-use crate::scaling::{STEREO_SCALE_FACTOR, Scaling, apply_scaling, clamp_depth};
+use crate::scaling::{Scaling, apply_scaling, clamp_depth};
 use crate::table::{Cell, MetricsTable};
 
 /// Minimum evaluated depth (m).
@@ -341,11 +341,7 @@ impl KittiReport {
 impl KittiImageResult {
     /// The factor `scaling` (this image's protocol) multiplied its predicted depth by.
     pub fn scale_factor(&self, scaling: Scaling) -> f32 {
-        match scaling {
-            Scaling::Median => self.ratio.unwrap_or(1.0),
-            Scaling::Stereo => STEREO_SCALE_FACTOR,
-            Scaling::None => 1.0,
-        }
+        scaling.factor(self.ratio)
     }
 }
 

@@ -21,6 +21,16 @@ pub enum Scaling {
 }
 
 impl Scaling {
+    /// The factor a prediction's depth was multiplied by under this scaling, given the image's
+    /// median ratio (`None` where the scaling takes none).
+    pub fn factor(self, median_ratio: Option<f32>) -> f32 {
+        match self {
+            Scaling::Median => median_ratio.unwrap_or(1.0),
+            Scaling::Stereo => STEREO_SCALE_FACTOR,
+            Scaling::None => 1.0,
+        }
+    }
+
     /// The name used in tables and on the command line.
     pub fn name(self) -> &'static str {
         match self {
