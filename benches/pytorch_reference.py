@@ -9,8 +9,15 @@ as the machine the Rust side runs on.
     python benches/pytorch_reference.py train --sizes 192x640 --batches 1,4 --reps 5 --warmup 2
     python benches/pytorch_reference.py loss --reps 7 --warmup 2
     python benches/pytorch_reference.py layers --layers 64,64,3,1,1,0,48,160 --reps 7
+    python benches/pytorch_reference.py serve
 
 Each case prints one JSON line {"case": ..., "ms": median} on stdout; nothing else goes there.
+`serve` is how `baseboost bench` runs it: it reads `CASE REPS` lines on stdin and answers each
+with one JSON line {"case": ..., "ms": [one time per repetition], "phases": [...]}, keeping the
+networks of a case between requests, so the Rust side can alternate one repetition of PyTorch
+with one of its own and both meet the machine in the same state. Case names:
+`depth_fwd_HxW`, `depth_fwd_bwd_HxW`, `md2_train_bB_HxW`, `loss_fwd_192x640`,
+`loss_fwd_bwd_192x640`, `layer_fwd_bN_CIN,COUT,K,S,P,REFLECT,H,W` and `layer_fwd_bwd_...`.
 
 - forward: MD2's ResnetEncoder(18) + DepthDecoder at 1x3xHxW; eval forward (no grad), and
   train-mode forward + backward of the sum of the four disparity means.
@@ -25,31 +32,59 @@ Each case prints one JSON line {"case": ..., "ms": median} on stdout; nothing el
 
 import argparse
 import json
+import re
 import statistics
 import sys
 import time
 import types
+import warnings
 
 import torch
 import torch.nn.functional as F
 
 torch.set_num_threads(2)
+# torchvision's and Monodepth2's deprecation warnings say nothing about speed.
+warnings.simplefilter("ignore")
 torch.manual_seed(0)
-
-
-def median_ms(fn, warmup, reps):
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(max(reps, 1)):
-        t = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(times)
 
 
 def emit(case, ms):
     print(json.dumps({"case": case, "ms": round(ms, 3)}), flush=True)
+
+
+def timed(fn, reps):
+    """Times `reps` calls of `fn` (ms each) and collects what each returned (phase times)."""
+    times, phases = [], []
+    for _ in range(max(reps, 1)):
+        t = time.perf_counter()
+        phases.append(fn())
+        times.append((time.perf_counter() - t) * 1e3)
+    return times, phases
+
+
+def run_batch(names, args):
+    """The batch subcommands: each case warmed up, then its median (and its phases' medians)."""
+    for name in names:
+        fn = case_fn(name)
+        if args.warmup:
+            timed(fn, args.warmup)
+        times, phases = timed(fn, args.reps)
+        emit(name, statistics.median(times))
+        for k in phases[0] or {}:
+            emit(f"{name}.{k}", statistics.median(p[k] for p in phases))
+
+
+def serve():
+    """`CASE REPS` per stdin line -> one JSON line with every repetition's time."""
+    cache = {}
+    for line in sys.stdin:
+        if not line.strip():
+            continue
+        name, reps = line.split()
+        if name not in cache:
+            cache[name] = case_fn(name)
+        times, phases = timed(cache[name], int(reps))
+        print(json.dumps({"case": name, "ms": times, "phases": phases}), flush=True)
 
 
 def sizes(s):
@@ -64,10 +99,12 @@ def depth_net():
     return enc, dec
 
 
-def bench_forward(args):
-    for h, w in sizes(args.sizes):
-        enc, dec = depth_net()
-        x = torch.rand(1, 3, h, w)
+def depth_case(backward, h, w):
+    """MD2's depth network at 1x3xHxW: eval forward, or train-mode forward + backward of the sum
+    of the four disparity means."""
+    enc, dec = depth_net()
+    x = torch.rand(1, 3, h, w)
+    if not backward:
         enc.eval()
         dec.eval()
 
@@ -76,19 +113,19 @@ def bench_forward(args):
                 out = dec(enc(x))
                 sum(out[("disp", s)].sum() for s in range(4)).item()
 
-        emit(f"depth_fwd_{h}x{w}", median_ms(fwd, args.warmup, args.reps))
-        enc.train()
-        dec.train()
+        return fwd
+    enc.train()
+    dec.train()
 
-        def fwd_bwd():
-            out = dec(enc(x))
-            loss = sum(out[("disp", s)].mean() for s in range(4))
-            enc.zero_grad()
-            dec.zero_grad()
-            loss.backward()
-            enc.encoder.conv1.weight.grad.sum().item()
+    def fwd_bwd():
+        out = dec(enc(x))
+        loss = sum(out[("disp", s)].mean() for s in range(4))
+        enc.zero_grad()
+        dec.zero_grad()
+        loss.backward()
+        enc.encoder.conv1.weight.grad.sum().item()
 
-        emit(f"depth_fwd_bwd_{h}x{w}", median_ms(fwd_bwd, args.warmup, args.reps))
+    return fwd_bwd
 
 
 def md2_trainer(h, w, batch):
@@ -162,35 +199,27 @@ def md2_inputs(h, w, batch):
     return inputs
 
 
-def bench_train(args):
-    for h, w in sizes(args.sizes):
-        for batch in [int(b) for b in args.batches.split(",") if b]:
-            t = md2_trainer(h, w, batch)
-            inputs = md2_inputs(h, w, batch)
+def train_case(batch, h, w):
+    """One Monodepth2 training step; returns its phases (ms): depth + pose + loss forward,
+    backward (zero_grad included), Adam step."""
+    t = md2_trainer(h, w, batch)
+    inputs = md2_inputs(h, w, batch)
 
-            phases = {"forward": [], "backward": [], "optimizer": []}
+    def step():
+        t0 = time.perf_counter()
+        _, losses = t.process_batch(dict(inputs))
+        t1 = time.perf_counter()
+        t.model_optimizer.zero_grad()
+        losses["loss"].backward()
+        t2 = time.perf_counter()
+        t.model_optimizer.step()
+        t3 = time.perf_counter()
+        return {"forward": (t1 - t0) * 1e3, "backward": (t2 - t1) * 1e3, "optimizer": (t3 - t2) * 1e3}
 
-            def step():
-                t0 = time.perf_counter()
-                _, losses = t.process_batch(dict(inputs))
-                t1 = time.perf_counter()
-                t.model_optimizer.zero_grad()
-                losses["loss"].backward()
-                t2 = time.perf_counter()
-                t.model_optimizer.step()
-                t3 = time.perf_counter()
-                for k, a, b in (("forward", t0, t1), ("backward", t1, t2), ("optimizer", t2, t3)):
-                    phases[k].append((b - a) * 1e3)
-
-            case = f"md2_train_b{batch}_{h}x{w}"
-            emit(case, median_ms(step, args.warmup, args.reps))
-            # The timed steps' phases (the warm-up's are dropped): depth + pose + loss forward,
-            # backward (zero_grad included), Adam step.
-            for k, v in phases.items():
-                emit(f"{case}.{k}", statistics.median(v[args.warmup:]))
+    return step
 
 
-def bench_loss(args):
+def loss_case(backward):
     """The Rust `bench loss` case with MD2's layers: 6 sources, each warped with its pose and with
     the error-induced pose (translation / 5.5, detached), plus its identity term: 18 candidates."""
     from layers import SSIM, BackprojectDepth, Project3D, get_smooth_loss, transformation_from_parameters
@@ -240,51 +269,74 @@ def bench_loss(args):
         with torch.no_grad():
             loss(False)
 
-    emit("loss_fwd_192x640", median_ms(fwd, args.warmup, args.reps))
-    emit("loss_fwd_bwd_192x640", median_ms(lambda: loss(True), args.warmup, args.reps))
+    return (lambda: loss(True)) if backward else fwd
 
 
-def bench_layers(args):
-    """One convolution at a time: `--layers cin,cout,k,s,p,reflect,h,w;...` (as `baseboost bench layers`),
-    at the first of `--batches` images."""
-    n = int(args.batches.split(",")[0])
-    for i, spec in enumerate(l for l in args.layers.split(";") if l):
-        ci, co, k, s, p, reflect, h, w = (int(v) for v in spec.split(","))
-        x = torch.rand(n, ci, h, w) * 2 - 1
-        wt = torch.rand(co, ci, k, k) * 2 - 1
-        b = torch.zeros(co) if reflect else None
+def layer_case(backward, n, spec):
+    """One convolution `cin,cout,k,s,p,reflect,h,w` (as `baseboost bench layers`) on n images."""
+    ci, co, k, s, p, reflect, h, w = (int(v) for v in spec.split(","))
+    x = torch.rand(n, ci, h, w) * 2 - 1
+    wt = torch.rand(co, ci, k, k) * 2 - 1
+    b = torch.zeros(co) if reflect else None
 
-        def conv(x, wt):
-            if reflect:
-                return F.conv2d(F.pad(x, (p, p, p, p), mode="reflect"), wt, b, stride=s)
-            return F.conv2d(x, wt, b, stride=s, padding=p)
+    def conv(x, wt):
+        if reflect:
+            return F.conv2d(F.pad(x, (p, p, p, p), mode="reflect"), wt, b, stride=s)
+        return F.conv2d(x, wt, b, stride=s, padding=p)
 
-        def fwd():
-            with torch.no_grad():
-                conv(x, wt).sum().item()
+    def fwd():
+        with torch.no_grad():
+            conv(x, wt).sum().item()
 
-        xg, wg = x.clone().requires_grad_(), wt.clone().requires_grad_()
+    xg, wg = x.clone().requires_grad_(), wt.clone().requires_grad_()
 
-        def fwd_bwd():
-            gx, gw = torch.autograd.grad(conv(xg, wg).sum(), (xg, wg))
-            (gx.sum() + gw.sum()).item()
+    def fwd_bwd():
+        gx, gw = torch.autograd.grad(conv(xg, wg).sum(), (xg, wg))
+        (gx.sum() + gw.sum()).item()
 
-        emit(f"layer{i}_fwd", median_ms(fwd, args.warmup, args.reps))
-        emit(f"layer{i}_fwd_bwd", median_ms(fwd_bwd, args.warmup, args.reps))
+    return fwd_bwd if backward else fwd
+
+
+def case_fn(name):
+    """The callable of case `name`: one call is one repetition."""
+    if m := re.fullmatch(r"depth_(fwd|fwd_bwd)_(\d+)x(\d+)", name):
+        return depth_case(m[1] == "fwd_bwd", int(m[2]), int(m[3]))
+    if m := re.fullmatch(r"md2_train_b(\d+)_(\d+)x(\d+)", name):
+        return train_case(int(m[1]), int(m[2]), int(m[3]))
+    if m := re.fullmatch(r"loss_(fwd|fwd_bwd)_192x640", name):
+        return loss_case(m[1] == "fwd_bwd")
+    if m := re.fullmatch(r"layer_(fwd|fwd_bwd)_b(\d+)_([\d,]+)", name):
+        return layer_case(m[1] == "fwd_bwd", int(m[2]), m[3])
+    sys.exit(f"pytorch_reference.py: unknown case {name!r}")
+
+
+def case_names(args):
+    """The cases of a batch subcommand."""
+    szs = [f"{h}x{w}" for h, w in sizes(args.sizes)]
+    batches = [b for b in args.batches.split(",") if b]
+    if args.what == "forward":
+        return [f"depth_{m}_{s}" for s in szs for m in ("fwd", "fwd_bwd")]
+    if args.what == "train":
+        return [f"md2_train_b{b}_{s}" for s in szs for b in batches]
+    if args.what == "loss":
+        return ["loss_fwd_192x640", "loss_fwd_bwd_192x640"]
+    specs = [l for l in args.layers.split(";") if l]
+    return [f"layer_{m}_b{batches[0]}_{spec}" for spec in specs for m in ("fwd", "fwd_bwd")]
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("what", choices=["forward", "train", "loss", "layers"])
+    p.add_argument("what", choices=["forward", "train", "loss", "layers", "serve"])
     p.add_argument("--sizes", default="192x640,96x320")
     p.add_argument("--batches", default="1,4")
     p.add_argument("--layers", default="")
     p.add_argument("--reps", type=int, default=7)
     p.add_argument("--warmup", type=int, default=2)
     args = p.parse_args()
-    {"forward": bench_forward, "train": bench_train, "loss": bench_loss, "layers": bench_layers}[
-        args.what
-    ](args)
+    if args.what == "serve":
+        serve()
+    else:
+        run_batch(case_names(args), args)
 
 
 if __name__ == "__main__":

@@ -44,16 +44,18 @@ impl AdamKernels for Flex {
         v: FlexTensor,
         hyper: AdamHyper,
     ) -> (FlexTensor, FlexTensor, FlexTensor) {
-        let (mut param, mut m, mut v) = (whole(param), whole(m), whole(v));
-        let g = f32s(&grad);
-        adam_cpu::adam_step(
-            param.storage_mut::<f32>(),
-            &g,
-            m.storage_mut::<f32>(),
-            v.storage_mut::<f32>(),
-            &hyper,
-        );
-        (param, m, v)
+        crate::op_clock::timed("Adam step", || {
+            let (mut param, mut m, mut v) = (whole(param), whole(m), whole(v));
+            let g = f32s(&grad);
+            adam_cpu::adam_step(
+                param.storage_mut::<f32>(),
+                &g,
+                m.storage_mut::<f32>(),
+                v.storage_mut::<f32>(),
+                &hyper,
+            );
+            (param, m, v)
+        })
     }
 }
 

@@ -135,7 +135,9 @@ impl ConvKernels for Flex {
         options: ConvOptions<2>,
         reflect: bool,
     ) -> FlexTensor {
-        flex_forward(&x, &weight, None, &options, reflect)
+        crate::op_clock::timed("conv forward", || {
+            flex_forward(&x, &weight, None, &options, reflect)
+        })
     }
 
     fn kernel_conv2d_bias(
@@ -145,7 +147,9 @@ impl ConvKernels for Flex {
         options: ConvOptions<2>,
         reflect: bool,
     ) -> FlexTensor {
-        flex_forward(&x, &weight, Some(&bias), &options, reflect)
+        crate::op_clock::timed("conv forward", || {
+            flex_forward(&x, &weight, Some(&bias), &options, reflect)
+        })
     }
 
     fn kernel_conv2d_x_backward(
@@ -155,9 +159,11 @@ impl ConvKernels for Flex {
         options: ConvOptions<2>,
         reflect: bool,
     ) -> FlexTensor {
-        let g = flex_geometry(&x, &weight, &options, reflect);
-        let dx = conv_cpu::input_grad(&g, &f32s(&weight), &f32s(&grad));
-        flex_tensor(dx, [g.batch, g.c_in, g.in_hw[0], g.in_hw[1]])
+        crate::op_clock::timed("conv input gradient", || {
+            let g = flex_geometry(&x, &weight, &options, reflect);
+            let dx = conv_cpu::input_grad(&g, &f32s(&weight), &f32s(&grad));
+            flex_tensor(dx, [g.batch, g.c_in, g.in_hw[0], g.in_hw[1]])
+        })
     }
 
     fn kernel_conv2d_weight_backward(
@@ -167,9 +173,11 @@ impl ConvKernels for Flex {
         options: ConvOptions<2>,
         reflect: bool,
     ) -> FlexTensor {
-        let g = flex_geometry(&x, &weight, &options, reflect);
-        let dw = conv_cpu::weight_grad(&g, &f32s(&x), &f32s(&grad));
-        flex_tensor(dw, [g.c_out, g.c_in, g.kernel[0], g.kernel[1]])
+        crate::op_clock::timed("conv weight gradient", || {
+            let g = flex_geometry(&x, &weight, &options, reflect);
+            let dw = conv_cpu::weight_grad(&g, &f32s(&x), &f32s(&grad));
+            flex_tensor(dw, [g.c_out, g.c_in, g.kernel[0], g.kernel[1]])
+        })
     }
 }
 
@@ -195,9 +203,13 @@ impl<B: Backend + ConvKernels, const N: usize> Backward<B, N> for ConvBackward {
         let (node_x, node_w, node_b) = (next(), next(), next());
         if let Some(node) = node_b {
             // Sum of the output gradient over batch and positions: [B, c_out, h, w] -> [c_out].
-            let db = B::float_sum_dim(B::float_sum_dim(B::float_sum_dim(grad.clone(), 0), 2), 3);
-            let c_out = db.shape()[1];
-            grads.register::<B>(node.id, B::float_reshape(db, [c_out].into()));
+            let db = crate::op_clock::timed("conv bias gradient", || {
+                let db =
+                    B::float_sum_dim(B::float_sum_dim(B::float_sum_dim(grad.clone(), 0), 2), 3);
+                let c_out = db.shape()[1];
+                B::float_reshape(db, [c_out].into())
+            });
+            grads.register::<B>(node.id, db);
         }
         if let Some(node) = node_x {
             let dx = B::kernel_conv2d_x_backward(

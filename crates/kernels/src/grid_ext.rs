@@ -56,9 +56,11 @@ fn dims(source: &FlexTensor, grid: &FlexTensor) -> GridDims {
 
 impl GridKernels for Flex {
     fn kernel_grid_sample(source: FlexTensor, grid: FlexTensor) -> FlexTensor {
-        let d = dims(&source, &grid);
-        let out = grid_cpu::forward(&d, &f32s(&source), &f32s(&grid));
-        flex_tensor(out, [d.batch, d.channels, d.out_hw[0], d.out_hw[1]])
+        crate::op_clock::timed("grid sampling forward", || {
+            let d = dims(&source, &grid);
+            let out = grid_cpu::forward(&d, &f32s(&source), &f32s(&grid));
+            flex_tensor(out, [d.batch, d.channels, d.out_hw[0], d.out_hw[1]])
+        })
     }
 
     fn kernel_grid_sample_source_backward(
@@ -66,9 +68,11 @@ impl GridKernels for Flex {
         grid: FlexTensor,
         grad: FlexTensor,
     ) -> FlexTensor {
-        let d = dims(&source, &grid);
-        let ds = grid_cpu::source_grad(&d, &f32s(&grid), &f32s(&grad));
-        flex_tensor(ds, source.layout().shape().to_vec())
+        crate::op_clock::timed("grid sampling backward", || {
+            let d = dims(&source, &grid);
+            let ds = grid_cpu::source_grad(&d, &f32s(&grid), &f32s(&grad));
+            flex_tensor(ds, source.layout().shape().to_vec())
+        })
     }
 
     fn kernel_grid_sample_grid_backward(
@@ -76,9 +80,11 @@ impl GridKernels for Flex {
         grid: FlexTensor,
         grad: FlexTensor,
     ) -> FlexTensor {
-        let d = dims(&source, &grid);
-        let dg = grid_cpu::grid_grad(&d, &f32s(&source), &f32s(&grid), &f32s(&grad));
-        flex_tensor(dg, grid.layout().shape().to_vec())
+        crate::op_clock::timed("grid sampling backward", || {
+            let d = dims(&source, &grid);
+            let dg = grid_cpu::grid_grad(&d, &f32s(&source), &f32s(&grid), &f32s(&grad));
+            flex_tensor(dg, grid.layout().shape().to_vec())
+        })
     }
 }
 

@@ -41,6 +41,7 @@ pub mod grid_cpu;
 mod grid_ext;
 pub mod norm_cpu;
 mod norm_ext;
+pub mod op_clock;
 pub mod pool_cpu;
 mod pool_ext;
 pub mod ssim_cpu;

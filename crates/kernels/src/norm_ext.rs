@@ -85,15 +85,23 @@ impl NormKernels for Flex {
         epsilon: f64,
         relu: bool,
     ) -> (FlexTensor, FlexTensor, FlexTensor) {
-        let dims = bchw(&x);
-        let (y, stats) =
-            norm_cpu::batch_norm_train(&f32s(&x), dims, &f32s(&gamma), &f32s(&beta), epsilon, relu);
-        let c = dims[1];
-        (
-            flex_tensor(y, x.layout().shape().to_vec()),
-            flex_tensor(stats.mean, [c]),
-            flex_tensor(stats.var, [c]),
-        )
+        crate::op_clock::timed("batch norm + ReLU forward", || {
+            let dims = bchw(&x);
+            let (y, stats) = norm_cpu::batch_norm_train(
+                &f32s(&x),
+                dims,
+                &f32s(&gamma),
+                &f32s(&beta),
+                epsilon,
+                relu,
+            );
+            let c = dims[1];
+            (
+                flex_tensor(y, x.layout().shape().to_vec()),
+                flex_tensor(stats.mean, [c]),
+                flex_tensor(stats.var, [c]),
+            )
+        })
     }
 
     fn kernel_batch_norm_train_backward(
@@ -106,27 +114,29 @@ impl NormKernels for Flex {
         epsilon: f64,
         relu: bool,
     ) -> (FlexTensor, FlexTensor, FlexTensor) {
-        let dims = bchw(&x);
-        let stats = ChannelStats {
-            mean: f32s(&mean).into_owned(),
-            var: f32s(&variance).into_owned(),
-        };
-        let (dx, dg, db) = norm_cpu::batch_norm_train_backward(
-            &f32s(&x),
-            &f32s(&grad),
-            dims,
-            &f32s(&gamma),
-            &f32s(&beta),
-            &stats,
-            epsilon,
-            relu,
-        );
-        let c = dims[1];
-        (
-            flex_tensor(dx, x.layout().shape().to_vec()),
-            flex_tensor(dg, [c]),
-            flex_tensor(db, [c]),
-        )
+        crate::op_clock::timed("batch norm + ReLU backward", || {
+            let dims = bchw(&x);
+            let stats = ChannelStats {
+                mean: f32s(&mean).into_owned(),
+                var: f32s(&variance).into_owned(),
+            };
+            let (dx, dg, db) = norm_cpu::batch_norm_train_backward(
+                &f32s(&x),
+                &f32s(&grad),
+                dims,
+                &f32s(&gamma),
+                &f32s(&beta),
+                &stats,
+                epsilon,
+                relu,
+            );
+            let c = dims[1];
+            (
+                flex_tensor(dx, x.layout().shape().to_vec()),
+                flex_tensor(dg, [c]),
+                flex_tensor(db, [c]),
+            )
+        })
     }
 
     fn kernel_scale_shift(
@@ -135,19 +145,25 @@ impl NormKernels for Flex {
         shift: FlexTensor,
         relu: bool,
     ) -> FlexTensor {
-        let y = norm_cpu::scale_shift(&f32s(&x), bchw(&x), &f32s(&scale), &f32s(&shift), relu);
-        flex_tensor(y, x.layout().shape().to_vec())
+        crate::op_clock::timed("batch norm (eval) forward", || {
+            let y = norm_cpu::scale_shift(&f32s(&x), bchw(&x), &f32s(&scale), &f32s(&shift), relu);
+            flex_tensor(y, x.layout().shape().to_vec())
+        })
     }
 
     fn kernel_elu(x: FlexTensor) -> FlexTensor {
-        flex_tensor(norm_cpu::elu(&f32s(&x)), x.layout().shape().to_vec())
+        crate::op_clock::timed("ELU forward", || {
+            flex_tensor(norm_cpu::elu(&f32s(&x)), x.layout().shape().to_vec())
+        })
     }
 
     fn kernel_elu_backward(y: FlexTensor, grad: FlexTensor) -> FlexTensor {
-        flex_tensor(
-            norm_cpu::elu_backward(&f32s(&y), &f32s(&grad)),
-            y.layout().shape().to_vec(),
-        )
+        crate::op_clock::timed("ELU backward", || {
+            flex_tensor(
+                norm_cpu::elu_backward(&f32s(&y), &f32s(&grad)),
+                y.layout().shape().to_vec(),
+            )
+        })
     }
 }
 

@@ -65,12 +65,14 @@ fn dims4(t: &FlexTensor) -> [usize; 4] {
 
 impl PoolKernels for Flex {
     fn kernel_max_pool2d(x: FlexTensor, window: PoolWindow) -> FlexTensor {
-        let [b, c, h, w] = dims4(&x);
-        let [oh, ow] = window.out_hw([h, w]).expect("checked by the caller");
-        flex_tensor(
-            pool_cpu::max_pool(&window, &f32s(&x), [h, w]),
-            [b, c, oh, ow],
-        )
+        crate::op_clock::timed("max pool forward", || {
+            let [b, c, h, w] = dims4(&x);
+            let [oh, ow] = window.out_hw([h, w]).expect("checked by the caller");
+            flex_tensor(
+                pool_cpu::max_pool(&window, &f32s(&x), [h, w]),
+                [b, c, oh, ow],
+            )
+        })
     }
 
     fn kernel_max_pool2d_backward(
@@ -79,35 +81,43 @@ impl PoolKernels for Flex {
         grad: FlexTensor,
         window: PoolWindow,
     ) -> FlexTensor {
-        let dims = dims4(&x);
-        let hw = [dims[2], dims[3]];
-        let dx = pool_cpu::max_pool_backward(&window, &f32s(&x), hw, &f32s(&y), &f32s(&grad));
-        flex_tensor(dx, dims)
+        crate::op_clock::timed("max pool backward", || {
+            let dims = dims4(&x);
+            let hw = [dims[2], dims[3]];
+            let dx = pool_cpu::max_pool_backward(&window, &f32s(&x), hw, &f32s(&y), &f32s(&grad));
+            flex_tensor(dx, dims)
+        })
     }
 
     fn kernel_upsample_cat(x: FlexTensor, skip: FlexTensor) -> FlexTensor {
-        let [b, c, h, w] = dims4(&x);
-        let c_skip = dims4(&skip)[1];
-        let y = pool_cpu::upsample_cat(&f32s(&x), &f32s(&skip), [b, c, h, w], c_skip);
-        flex_tensor(y, [b, c + c_skip, 2 * h, 2 * w])
+        crate::op_clock::timed("upsample + concat forward", || {
+            let [b, c, h, w] = dims4(&x);
+            let c_skip = dims4(&skip)[1];
+            let y = pool_cpu::upsample_cat(&f32s(&x), &f32s(&skip), [b, c, h, w], c_skip);
+            flex_tensor(y, [b, c + c_skip, 2 * h, 2 * w])
+        })
     }
 
     fn kernel_upsample(x: FlexTensor) -> FlexTensor {
-        let [b, c, h, w] = dims4(&x);
-        flex_tensor(
-            pool_cpu::upsample_cat(&f32s(&x), &[], [b, c, h, w], 0),
-            [b, c, 2 * h, 2 * w],
-        )
+        crate::op_clock::timed("upsample + concat forward", || {
+            let [b, c, h, w] = dims4(&x);
+            flex_tensor(
+                pool_cpu::upsample_cat(&f32s(&x), &[], [b, c, h, w], 0),
+                [b, c, 2 * h, 2 * w],
+            )
+        })
     }
 
     fn kernel_upsample_cat_backward(grad: FlexTensor, c_x: usize) -> (FlexTensor, FlexTensor) {
-        let [b, c, h2, w2] = dims4(&grad);
-        let (h, w, c_skip) = (h2 / 2, w2 / 2, c - c_x);
-        let (dx, dskip) = pool_cpu::upsample_cat_backward(&f32s(&grad), [b, c_x, h, w], c_skip);
-        (
-            flex_tensor(dx, [b, c_x, h, w]),
-            flex_tensor(dskip, [b, c_skip, h2, w2]),
-        )
+        crate::op_clock::timed("upsample + concat backward", || {
+            let [b, c, h2, w2] = dims4(&grad);
+            let (h, w, c_skip) = (h2 / 2, w2 / 2, c - c_x);
+            let (dx, dskip) = pool_cpu::upsample_cat_backward(&f32s(&grad), [b, c_x, h, w], c_skip);
+            (
+                flex_tensor(dx, [b, c_x, h, w]),
+                flex_tensor(dskip, [b, c_skip, h2, w2]),
+            )
+        })
     }
 }
 

@@ -56,15 +56,17 @@ impl SsimKernels for Flex {
         mean_term: FlexTensor,
         var_term: FlexTensor,
     ) -> FlexTensor {
-        let (ys, mus, a, v) = (f32s(&y), f32s(&mu_y), f32s(&mean_term), f32s(&var_term));
-        let terms = SsimTargetTerms {
-            y: &ys,
-            mu_y: &mus,
-            mean_term: &a,
-            var_term: &v,
-        };
-        let out = ssim_cpu::ssim(&f32s(&x), terms, hw(&x));
-        flex_tensor(out, x.layout().shape().to_vec())
+        crate::op_clock::timed("SSIM forward", || {
+            let (ys, mus, a, v) = (f32s(&y), f32s(&mu_y), f32s(&mean_term), f32s(&var_term));
+            let terms = SsimTargetTerms {
+                y: &ys,
+                mu_y: &mus,
+                mean_term: &a,
+                var_term: &v,
+            };
+            let out = ssim_cpu::ssim(&f32s(&x), terms, hw(&x));
+            flex_tensor(out, x.layout().shape().to_vec())
+        })
     }
 
     fn kernel_ssim_backward(
@@ -75,15 +77,17 @@ impl SsimKernels for Flex {
         var_term: FlexTensor,
         grad: FlexTensor,
     ) -> FlexTensor {
-        let (ys, mus, a, v) = (f32s(&y), f32s(&mu_y), f32s(&mean_term), f32s(&var_term));
-        let terms = SsimTargetTerms {
-            y: &ys,
-            mu_y: &mus,
-            mean_term: &a,
-            var_term: &v,
-        };
-        let dx = ssim_cpu::ssim_backward(&f32s(&x), terms, hw(&x), &f32s(&grad));
-        flex_tensor(dx, x.layout().shape().to_vec())
+        crate::op_clock::timed("SSIM backward", || {
+            let (ys, mus, a, v) = (f32s(&y), f32s(&mu_y), f32s(&mean_term), f32s(&var_term));
+            let terms = SsimTargetTerms {
+                y: &ys,
+                mu_y: &mus,
+                mean_term: &a,
+                var_term: &v,
+            };
+            let dx = ssim_cpu::ssim_backward(&f32s(&x), terms, hw(&x), &f32s(&grad));
+            flex_tensor(dx, x.layout().shape().to_vec())
+        })
     }
 }
 

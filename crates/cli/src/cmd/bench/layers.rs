@@ -6,8 +6,8 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use kernels::{Conv2dSpec, Padding, conv2d};
 
-use super::reference::Reference;
-use super::{Args, median_ms, reference_reps, variants};
+use super::reference::{Paired, Reference};
+use super::{Args, variants};
 use crate::backend::Backend;
 
 /// One convolution: (name, c_in, c_out, kernel, stride, padding, reflect, H, W of its input).
@@ -70,20 +70,25 @@ fn layers(div: usize) -> Vec<Layer> {
         .collect()
 }
 
-/// The `--layers` argument of the reference script: `cin,cout,k,s,p,reflect,h,w;...`.
-fn layer_arg(layers: &[Layer]) -> String {
-    layers
-        .iter()
-        .map(|&(_, ci, co, k, s, p, r, h, w)| {
-            format!("{ci},{co},{k},{s},{p},{},{h},{w}", u8::from(r))
-        })
-        .collect::<Vec<_>>()
-        .join(";")
+/// The reference script's case of `layer` at batch `n` (`layer_fwd_bN_cin,cout,k,s,p,reflect,h,w`).
+fn layer_case(layer: &Layer, n: usize, backward: bool) -> String {
+    let &(_, ci, co, k, s, p, r, h, w) = layer;
+    let pass = if backward { "fwd_bwd" } else { "fwd" };
+    format!(
+        "layer_{pass}_b{n}_{ci},{co},{k},{s},{p},{},{h},{w}",
+        u8::from(r)
+    )
 }
 
 /// Forward and forward + backward medians (ms) of one layer at batch `n` on `device` (an
-/// autodiff device).
-fn time_layer(layer: &Layer, n: usize, device: &Device, args: &Args) -> (f64, f64) {
+/// autodiff device), each repetition beside one of the reference's.
+fn time_layer(
+    layer: &Layer,
+    n: usize,
+    device: &Device,
+    reference: &mut Reference,
+    args: &Args,
+) -> anyhow::Result<(Paired, Paired)> {
     let &(_, ci, co, k, s, p, reflect, h, w) = layer;
     let spec = Conv2dSpec {
         stride: [s, s],
@@ -102,20 +107,20 @@ fn time_layer(layer: &Layer, n: usize, device: &Device, args: &Args) -> (f64, f6
     let bias = |dev: &Device| reflect.then(|| Tensor::<1>::zeros([co], dev));
     let plain = device.clone().without_autodiff();
     let (x, wt) = (rand([n, ci, h, w], &plain), rand([co, ci, k, k], &plain));
-    let fwd = median_ms(args.warmup, args.reps, || {
+    let fwd = reference.paired(&layer_case(layer, n, false), args.warmup, args.reps, || {
         let y = conv2d(x.clone(), wt.clone(), bias(&plain), &spec);
         let _ = y.sum().into_scalar::<f32>();
-    });
+    })?;
     let x = rand([n, ci, h, w], device).require_grad();
     let wt = rand([co, ci, k, k], device).require_grad();
-    let fb = median_ms(args.warmup, args.reps, || {
+    let fb = reference.paired(&layer_case(layer, n, true), args.warmup, args.reps, || {
         let y = conv2d(x.clone(), wt.clone(), bias(device), &spec);
         let grads = y.sum().backward();
         let gx = x.grad(&grads).expect("input gradient");
         let gw = wt.grad(&grads).expect("weight gradient");
         let _ = (gx.sum() + gw.sum()).into_scalar::<f32>();
-    });
-    (fwd, fb)
+    })?;
+    Ok((fwd, fb))
 }
 
 /// Runs the per-layer benchmark.
@@ -127,17 +132,10 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     };
     let batch = args.batches.first().copied().unwrap_or(1).max(1);
     let layers = layers(div);
-    let mut ref_args = vec![
-        "--layers".to_string(),
-        layer_arg(&layers),
-        "--batches".to_string(),
-        batch.to_string(),
-    ];
-    ref_args.extend(reference_reps(args));
-    let reference = Reference::run("layers", &ref_args)?;
+    let mut reference = Reference::start()?;
     println!(
-        "depth-network convolutions at {batch}x3x{size}, median of {} after {} warm-up; \
-         ms per layer (a `(xN)` row is one of N identical layers)",
+        "depth-network convolutions at {batch}x3x{size}, median of {} after {} warm-up, each \
+         repetition beside one of PyTorch's; ms per layer (a `(xN)` row is one of N identical layers)",
         args.reps, args.warmup
     );
     println!(
@@ -149,26 +147,20 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
         for (label, on) in variants(b, args.compare_burn) {
             kernels::set_enabled(on);
             let mut totals = [0.0; 4];
-            for (i, layer) in layers.iter().enumerate() {
-                let (fwd, fb) = time_layer(layer, batch, &device, args);
-                let (pf, pfb) = (
-                    reference.ms(&format!("layer{i}_fwd")),
-                    reference.ms(&format!("layer{i}_fwd_bwd")),
-                );
+            for layer in &layers {
+                let (fwd, fb) = time_layer(layer, batch, &device, &mut reference, args)?;
                 let n = count(layer.0);
-                totals[0] += n * fwd;
-                totals[1] += n * fb;
-                totals[2] += n * pf.unwrap_or(f64::NAN);
-                totals[3] += n * pfb.unwrap_or(f64::NAN);
-                let cell = |ours: f64, pt: Option<f64>| match pt {
-                    Some(pt) => format!("{pt:.2} | {:.2}", ours / pt),
-                    None => "skipped | -".into(),
-                };
+                totals[0] += n * fwd.ours;
+                totals[1] += n * fb.ours;
+                totals[2] += n * fwd.pytorch.unwrap_or(f64::NAN);
+                totals[3] += n * fb.pytorch.unwrap_or(f64::NAN);
                 println!(
-                    "| {label} | {} | {fwd:.2} | {} | {fb:.2} | {} |",
+                    "| {label} | {} | {:.2} | {} | {:.2} | {} |",
                     layer.0,
-                    cell(fwd, pf),
-                    cell(fb, pfb)
+                    fwd.ours,
+                    fwd.cells(2),
+                    fb.ours,
+                    fb.cells(2)
                 );
             }
             let total = |ours: f64, pt: f64| {

@@ -12,12 +12,10 @@ mod loss;
 mod reference;
 mod train;
 
-use std::time::Instant;
-
 use burn::prelude::*;
 use model::{Backbone, DepthModel};
 
-use self::reference::Reference;
+use self::reference::{Paired, Reference};
 use crate::backend::Backend;
 
 /// What to measure.
@@ -68,22 +66,10 @@ pub struct Args {
     /// `layers` at a 96x320 network input (every layer at half the side) instead of 192x640.
     #[arg(long)]
     pub half: bool,
-}
-
-/// Runs `f` `warmup` times untimed, then `reps` times, and returns the median in milliseconds.
-pub fn median_ms(warmup: usize, reps: usize, mut f: impl FnMut()) -> f64 {
-    for _ in 0..warmup {
-        f();
-    }
-    let mut times: Vec<f64> = (0..reps.max(1))
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+    /// `train`: also print the time of each of the project's kernels per step (convolution
+    /// forward, input and weight gradients, batch norm, ...), the profile by operation.
+    #[arg(long)]
+    pub ops: bool,
 }
 
 /// Runs the command.
@@ -103,18 +89,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `--reps R --warmup W` for the reference script.
-pub fn reference_reps(args: &Args) -> Vec<String> {
-    vec![
-        "--reps".into(),
-        args.reps.to_string(),
-        "--warmup".into(),
-        args.warmup.to_string(),
-    ]
-}
-
 fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
-    let reference = Reference::run("loss", &reference_reps(args))?;
+    // The loss case times its repetitions itself (each with its own noise seed), so PyTorch's
+    // repetitions run as one block right before ours instead of alternating.
+    let mut reference = Reference::start()?;
+    let mut pytorch = |case: &str| -> anyhow::Result<Option<f64>> {
+        if reference.is_running() {
+            reference.run(case, args.warmup)?;
+        }
+        let samples = reference.run(case, args.reps)?;
+        Ok(samples.map(|s| reference::median(s.iter().map(|s| s.ms).collect())))
+    };
+    let cases = ["loss_fwd_192x640", "loss_fwd_bwd_192x640"];
+    let pt = [pytorch(cases[0])?, pytorch(cases[1])?];
     println!(
         "full loss of one 1x3x192x640 target, 6 sources, 18 candidates; median of {}",
         args.reps
@@ -123,12 +110,9 @@ fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     println!("|---|---|---|---|---|");
     for &b in backends {
         let (fwd, fb) = loss::run(&b.autodiff_device()?, args.reps)?;
-        for (case, ms) in [("loss_fwd_192x640", fwd), ("loss_fwd_bwd_192x640", fb)] {
-            println!(
-                "| {} | {case} | {ms:.0} | {} |",
-                b.name(),
-                reference.cells(case, ms)
-            );
+        for ((case, ours), pytorch) in cases.into_iter().zip([fwd, fb]).zip(pt) {
+            let p = Paired { ours, pytorch };
+            println!("| {} | {case} | {ours:.0} | {} |", b.name(), p.cells(0));
         }
     }
     if let Some(note) = reference.note() {
@@ -153,74 +137,72 @@ pub fn variants(b: Backend, compare_burn: bool) -> Vec<(String, bool)> {
 }
 
 fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
+    // The reference script has Monodepth2's networks only.
+    let mut reference = match args.backbone {
+        Backbone::Resnet18 => Reference::start()?,
+        Backbone::Monovit => Reference::skipped("MonoViT has no PyTorch case"),
+    };
     println!(
-        "depth network ({:?}), batch 1, median of {} after {} warm-up",
+        "depth network ({:?}), batch 1, median of {} after {} warm-up, each repetition beside one of PyTorch's",
         args.backbone, args.reps, args.warmup
     );
     println!("| backend | case | BaseBoost ms | PyTorch ms | ratio |");
     println!("|---|---|---|---|---|");
-    let mut skipped = None;
-    // Size by size, the reference right before ours: the machine's speed drifts over minutes.
     for (h, w) in FORWARD_SIZES {
-        let reference = match args.backbone {
-            Backbone::Resnet18 => {
-                let mut a = vec!["--sizes".to_string(), format!("{h}x{w}")];
-                a.extend(reference_reps(args));
-                Reference::run("forward", &a)?
-            }
-            // The reference script has Monodepth2's networks only.
-            Backbone::Monovit => Reference::default(),
-        };
-        skipped = skipped.or(reference.note());
         for &b in backends {
             for (label, on) in variants(b, args.compare_burn) {
                 kernels::set_enabled(on);
-                let (fwd, fb) = forward_depth_net(b, h, w, args)?;
-                for (case, ms) in [
-                    (format!("depth_fwd_{h}x{w}"), fwd),
-                    (format!("depth_fwd_bwd_{h}x{w}"), fb),
-                ] {
-                    println!(
-                        "| {label} | {case} | {ms:.0} | {} |",
-                        reference.cells(&case, ms)
-                    );
+                for backward in [false, true] {
+                    let case =
+                        format!("depth_{}_{h}x{w}", if backward { "fwd_bwd" } else { "fwd" });
+                    let p = depth_net_case(b, h, w, backward, &case, &mut reference, args)?;
+                    println!("| {label} | {case} | {:.0} | {} |", p.ours, p.cells(0));
                 }
             }
         }
     }
-    if let Some(note) = skipped {
+    if let Some(note) = reference.note() {
         println!("{note}");
     }
     Ok(())
 }
 
-/// Forward (eval) and forward + backward of the depth network on one backend.
-fn forward_depth_net(b: Backend, h: usize, w: usize, args: &Args) -> anyhow::Result<(f64, f64)> {
-    let device = b.device()?;
-    let net = DepthModel::init(args.backbone, 64, &device).valid();
-    let x = Tensor::<4>::random(
-        [1, 3, h, w],
-        burn::tensor::Distribution::Uniform(0.0, 1.0),
-        &device,
-    );
-    let fwd = median_ms(args.warmup, args.reps, || {
-        let disps = net.forward(x.clone());
-        let total = disps
-            .into_iter()
-            .map(|d| d.sum())
-            .reduce(|a, b| a + b)
-            .expect("four scales");
-        let _ = total.into_scalar::<f32>();
-    });
-
+/// The depth network on one backend, forward (eval) or forward + backward, beside `case` of the
+/// reference.
+fn depth_net_case(
+    b: Backend,
+    h: usize,
+    w: usize,
+    backward: bool,
+    case: &str,
+    reference: &mut Reference,
+    args: &Args,
+) -> anyhow::Result<Paired> {
+    let input = |device: &Device| {
+        Tensor::<4>::random(
+            [1, 3, h, w],
+            burn::tensor::Distribution::Uniform(0.0, 1.0),
+            device,
+        )
+    };
+    if !backward {
+        let device = b.device()?;
+        let net = DepthModel::init(args.backbone, 64, &device).valid();
+        let x = input(&device);
+        return reference.paired(case, args.warmup, args.reps, || {
+            let disps = net.forward(x.clone());
+            let total = disps
+                .into_iter()
+                .map(|d| d.sum())
+                .reduce(|a, b| a + b)
+                .expect("four scales");
+            let _ = total.into_scalar::<f32>();
+        });
+    }
     let ad = b.autodiff_device()?;
     let net = DepthModel::init(args.backbone, 64, &ad);
-    let x = Tensor::<4>::random(
-        [1, 3, h, w],
-        burn::tensor::Distribution::Uniform(0.0, 1.0),
-        &ad,
-    );
-    let fb = median_ms(args.warmup, args.reps, || {
+    let x = input(&ad);
+    reference.paired(case, args.warmup, args.reps, || {
         let disps = net.forward(x.clone());
         let loss = disps
             .into_iter()
@@ -235,6 +217,5 @@ fn forward_depth_net(b: Backend, h: usize, w: usize, args: &Args) -> anyhow::Res
         }
         .expect("gradient reaches the first layer");
         let _ = g.sum().into_scalar::<f32>();
-    });
-    Ok((fwd, fb))
+    })
 }

@@ -8,6 +8,10 @@
 //! reconstructions, partial incremental pose; scale 0) at 192x640. For the last, the split's
 //! baselines are set to 0.01 units so the curriculum reaches the largest offset; only steps
 //! whose sample got `k = 7` are timed.
+//!
+//! The trainer is stepped by hand so that each of our steps follows one of PyTorch's on the same
+//! shapes (the reference script keeps its trainer between steps): both meet the machine in the
+//! same state, which drifts by tens of percent within minutes.
 
 use std::path::{Path, PathBuf};
 
@@ -15,8 +19,8 @@ use anyhow::{Context as _, bail};
 use curriculum::SourcesName;
 use train::TrainConfig;
 
-use super::reference::Reference;
-use super::{Args, reference_reps, variants};
+use super::reference::{self, Paired, Reference, Sample};
+use super::{Args, variants};
 use crate::backend::Backend;
 use crate::run_setup::{DEFAULT_CONFIG, resolve_data};
 
@@ -31,8 +35,8 @@ struct Case {
     name: String,
     config: TrainConfig,
     only_k: Option<usize>,
-    /// The reference script's (case name, size, batch), where PyTorch has the same step.
-    reference: Option<(String, (usize, usize), usize)>,
+    /// The reference script's case, where PyTorch has the same step.
+    reference: Option<String>,
 }
 
 fn base_config(
@@ -139,9 +143,67 @@ fn step_times(
     Ok(out)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+/// Trains `steps` steps of `case`, each right after one step of the case's PyTorch reference
+/// (when it has one and the reference runs); returns the reference's steps in order. With
+/// `record_after`, the kernels' times are recorded from that step on.
+fn alternate(
+    case: &Case,
+    opts: &train::TrainOptions,
+    steps: usize,
+    record_after: Option<usize>,
+    reference: &mut Reference,
+) -> anyhow::Result<Vec<Sample>> {
+    let mut trainer = train::Trainer::new(&case.config, opts)
+        .with_context(|| format!("bench case {}", case.name))?;
+    let mut pytorch = Vec::new();
+    for i in 0..steps {
+        if Some(i) == record_after {
+            kernels::op_clock::set_recording(true);
+        }
+        if let Some(r) = &case.reference {
+            pytorch.extend(reference.run(r, 1)?.into_iter().flatten());
+        }
+        if trainer
+            .step()
+            .with_context(|| format!("bench case {}", case.name))?
+            .is_none()
+        {
+            bail!("{}: the epoch ended before {steps} steps", case.name);
+        }
+    }
+    kernels::op_clock::set_recording(false);
+    // Ends the run's log, so that every step is in `metrics.jsonl`.
+    drop(trainer.into_summary());
+    Ok(pytorch)
+}
+
+/// The profile by operation of one case: each kernel's recorded time per step beside the step's
+/// median, and what is left (burn's own ops: element-wise arithmetic, reductions, slices and
+/// concatenations, the autodiff graph; collation).
+fn op_table(label: &str, case: &str, steps: &[(f64, [f64; PHASES.len()])]) -> String {
+    let n = steps.len().max(1) as f64;
+    let step_ms = steps.iter().map(|s| s.0).sum::<f64>() / n;
+    let mut out = format!(
+        "time per operation, {label}, {case} (mean of {} steps, {step_ms:.0} ms each)\n\
+         | operation | calls per step | ms per step | share of the step |\n|---|---|---|---|\n",
+        steps.len()
+    );
+    let mut kernels_ms = 0.0;
+    for (op, calls, time) in kernels::op_clock::recorded() {
+        let ms = time.as_secs_f64() * 1e3 / n;
+        kernels_ms += ms;
+        out += &format!(
+            "| {op} | {:.0} | {ms:.1} | {:.1}% |\n",
+            calls as f64 / n,
+            100.0 * ms / step_ms
+        );
+    }
+    let rest = step_ms - kernels_ms;
+    out += &format!(
+        "| everything else (burn's own ops: element-wise, reductions, slices, cat, autodiff; data) | | {rest:.1} | {:.1}% |",
+        100.0 * rest / step_ms
+    );
+    out
 }
 
 /// Runs the training-step benchmark on each backend, beside the PyTorch reference.
@@ -157,7 +219,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 name: format!("MD2 mono step, {batch}x3x{h}x{w}"),
                 config: md2_mono(h, w, batch, data)?,
                 only_k: None,
-                reference: Some((format!("md2_train_b{batch}_{h}x{w}"), (h, w), batch)),
+                reference: Some(format!("md2_train_b{batch}_{h}x{w}")),
             });
         }
     }
@@ -176,24 +238,10 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     println!("training step, median after {warmup} warm-up steps");
     println!("| backend | case | steps timed | BaseBoost ms | PyTorch ms | ratio |");
     println!("|---|---|---|---|---|---|");
-    let mut skipped = None;
+    let mut reference = Reference::start()?;
     let mut phase_rows = Vec::new();
-    // Case by case, the reference right before ours: the machine's speed drifts over minutes.
+    let mut op_tables = Vec::new();
     for case in &cases {
-        let reference = match &case.reference {
-            Some((_, (h, w), batch)) => {
-                let mut a = vec![
-                    "--sizes".to_string(),
-                    format!("{h}x{w}"),
-                    "--batches".into(),
-                    batch.to_string(),
-                ];
-                a.extend(reference_reps(args));
-                Reference::run("train", &a)?
-            }
-            None => Reference::default(),
-        };
-        skipped = skipped.or(reference.note());
         for &b in backends {
             let device = b.autodiff_device()?;
             for (label, on) in variants(b, args.compare_burn) {
@@ -211,12 +259,12 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                     resume: false,
                     device: device.clone(),
                     start_from: None,
-                    stop_after_steps: Some(steps),
+                    stop_after_steps: None,
                     stop_after_epochs: None,
                     validate: false,
                 };
-                train::train(&case.config, &opts, &mut |_| {})
-                    .with_context(|| format!("bench case {}", case.name))?;
+                let record = args.ops.then_some(warmup);
+                let pytorch = alternate(case, &opts, steps, record, &mut reference)?;
                 let times = step_times(
                     &train::RunFolder::new(&run_dir).metrics_path(),
                     warmup,
@@ -225,38 +273,56 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 if times.is_empty() {
                     bail!("{}: no step qualified for timing", case.name);
                 }
-                let ms = median(times.iter().map(|t| t.0).collect());
+                let ms = reference::median(times.iter().map(|t| t.0).collect());
                 let phases: Vec<String> = (0..PHASES.len())
-                    .map(|i| format!("{:.0}", median(times.iter().map(|t| t.1[i]).collect())))
+                    .map(|i| {
+                        format!(
+                            "{:.0}",
+                            reference::median(times.iter().map(|t| t.1[i]).collect())
+                        )
+                    })
                     .collect();
                 phase_rows.push(format!(
                     "| {label} | {} | {} |",
                     case.name,
                     phases.join(" | ")
                 ));
-                if let Some((r, _, _)) = case
-                    .reference
-                    .as_ref()
-                    .filter(|(r, _, _)| reference.ms(&format!("{r}.forward")).is_some())
-                {
-                    let pt = |p: &str| {
-                        reference
-                            .ms(&format!("{r}.{p}"))
-                            .map_or("-".to_string(), |v| format!("{v:.0}"))
-                    };
+                if args.ops {
+                    // Every step after the warm-up is recorded, the k = 7 filter aside.
+                    let all = step_times(
+                        &train::RunFolder::new(&run_dir).metrics_path(),
+                        warmup,
+                        None,
+                    )?;
+                    op_tables.push(op_table(&label, &case.name, &all));
+                }
+                let timed = pytorch.get(warmup..).unwrap_or_default();
+                let pt = |p: Option<&str>| {
+                    let v: Vec<f64> = timed
+                        .iter()
+                        .filter_map(|s| p.map_or(Some(s.ms), |p| s.phases.get(p).copied()))
+                        .collect();
+                    (!v.is_empty()).then(|| reference::median(v))
+                };
+                if let Some(fwd) = pt(Some("forward")) {
+                    let cell = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0}"));
                     // PyTorch's process_batch is depth + pose + loss together.
                     phase_rows.push(format!(
-                        "| PyTorch | {} | - | - | {} (depth + pose + loss) | | | {} | {} |",
+                        "| PyTorch | {} | - | - | {fwd:.0} (depth + pose + loss) | | | {} | {} |",
                         case.name,
-                        pt("forward"),
-                        pt("backward"),
-                        pt("optimizer")
+                        cell(pt(Some("backward"))),
+                        cell(pt(Some("optimizer")))
                     ));
                 }
-                let cells = case
-                    .reference
-                    .as_ref()
-                    .map_or("- | -".into(), |(r, _, _)| reference.cells(r, ms));
+                let cells = if case.reference.is_some() {
+                    Paired {
+                        ours: ms,
+                        pytorch: pt(None),
+                    }
+                    .cells(0)
+                } else {
+                    "- | -".into()
+                };
                 println!(
                     "| {label} | {} | {} | {ms:.0} | {cells} |",
                     case.name,
@@ -265,7 +331,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    if let Some(note) = skipped {
+    if let Some(note) = reference.note() {
         println!("{note}");
     }
     println!("\nwhere the time goes (median ms per phase, `phase_ms` of metrics.jsonl)");
@@ -273,6 +339,9 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     println!("|---|---|{}", "---|".repeat(PHASES.len()));
     for row in phase_rows {
         println!("{row}");
+    }
+    for table in op_tables {
+        println!("\n{table}");
     }
     std::fs::remove_dir_all(&scratch).with_context(|| format!("removing {}", scratch.display()))?;
     Ok(())
