@@ -48,6 +48,23 @@ fn hw(t: &FlexTensor) -> [usize; 2] {
     [s[2], s[3]]
 }
 
+/// The target's terms as the CPU kernels take them.
+fn with_terms<R>(
+    y: &FlexTensor,
+    mu_y: &FlexTensor,
+    mean_term: &FlexTensor,
+    var_term: &FlexTensor,
+    f: impl FnOnce(SsimTargetTerms<'_>) -> R,
+) -> R {
+    let (ys, mus, a, v) = (f32s(y), f32s(mu_y), f32s(mean_term), f32s(var_term));
+    f(SsimTargetTerms {
+        y: &ys,
+        mu_y: &mus,
+        mean_term: &a,
+        var_term: &v,
+    })
+}
+
 impl SsimKernels for Flex {
     fn kernel_ssim(
         x: FlexTensor,
@@ -57,15 +74,10 @@ impl SsimKernels for Flex {
         var_term: FlexTensor,
     ) -> FlexTensor {
         crate::op_clock::timed("SSIM forward", || {
-            let (ys, mus, a, v) = (f32s(&y), f32s(&mu_y), f32s(&mean_term), f32s(&var_term));
-            let terms = SsimTargetTerms {
-                y: &ys,
-                mu_y: &mus,
-                mean_term: &a,
-                var_term: &v,
-            };
-            let out = ssim_cpu::ssim(&f32s(&x), terms, hw(&x));
-            flex_tensor(out, x.layout().shape().to_vec())
+            with_terms(&y, &mu_y, &mean_term, &var_term, |terms| {
+                let out = ssim_cpu::ssim(&f32s(&x), terms, hw(&x));
+                flex_tensor(out, x.layout().shape().to_vec())
+            })
         })
     }
 
@@ -78,15 +90,10 @@ impl SsimKernels for Flex {
         grad: FlexTensor,
     ) -> FlexTensor {
         crate::op_clock::timed("SSIM backward", || {
-            let (ys, mus, a, v) = (f32s(&y), f32s(&mu_y), f32s(&mean_term), f32s(&var_term));
-            let terms = SsimTargetTerms {
-                y: &ys,
-                mu_y: &mus,
-                mean_term: &a,
-                var_term: &v,
-            };
-            let dx = ssim_cpu::ssim_backward(&f32s(&x), terms, hw(&x), &f32s(&grad));
-            flex_tensor(dx, x.layout().shape().to_vec())
+            with_terms(&y, &mu_y, &mean_term, &var_term, |terms| {
+                let dx = ssim_cpu::ssim_backward(&f32s(&x), terms, hw(&x), &f32s(&grad));
+                flex_tensor(dx, x.layout().shape().to_vec())
+            })
         })
     }
 }
