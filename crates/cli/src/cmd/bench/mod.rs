@@ -94,10 +94,11 @@ fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     // repetitions run as one block right before ours instead of alternating.
     let mut reference = Reference::start()?;
     let mut pytorch = |case: &str| -> anyhow::Result<Option<f64>> {
-        if reference.is_running() {
+        // The script runs at least one repetition per request, so a zero warm-up asks nothing.
+        if args.warmup > 0 {
             reference.run(case, args.warmup)?;
         }
-        let samples = reference.run(case, args.reps)?;
+        let samples = reference.run(case, args.reps.max(1))?;
         Ok(samples.map(|s| reference::median(s.iter().map(|s| s.ms).collect())))
     };
     let cases = ["loss_fwd_192x640", "loss_fwd_bwd_192x640"];

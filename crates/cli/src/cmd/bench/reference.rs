@@ -122,11 +122,6 @@ impl Reference {
         }
     }
 
-    /// Whether PyTorch figures will come (the script is running).
-    pub fn is_running(&self) -> bool {
-        self.worker.is_some()
-    }
-
     /// Runs `reps` repetitions of `case` in the script; `None` when the reference is skipped.
     pub fn run(&mut self, case: &str, reps: usize) -> anyhow::Result<Option<Vec<Sample>>> {
         let script = self.script.display().to_string();
