@@ -4,6 +4,14 @@
 //! drifts by tens of percent within minutes, and only repetitions taken side by side meet it in
 //! the same state. Without that variable the reference is skipped and said so; no PyTorch figure
 //! is ever written into the code.
+//!
+//! The script runs with `OMP_WAIT_POLICY=PASSIVE` (unless the caller set the variable): by
+//! default PyTorch's OpenMP threads (libgomp) keep spinning for about 10 ms after each parallel
+//! region, which on a 2-core machine takes one of the two cores from the repetition of ours that
+//! follows. Measured with `bench layers` (2026-12-21, two rounds): all convolutions forward, ours
+//! 253 / 224 ms beside spinning threads against 161 / 140 ms beside passive ones, PyTorch's own
+//! 147 / 135 against 157 / 139 ms. A pause between the two sides instead would leave the cores
+//! idle, and on this machine the work after an idle gap runs markedly slower on both sides.
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader, Write};
@@ -86,12 +94,18 @@ impl Reference {
 
     /// Starts `python script serve`.
     pub fn start_with(python: &std::ffi::OsStr, script: &std::path::Path) -> anyhow::Result<Self> {
+        let mut command = Command::new(python);
+        if std::env::var_os("OMP_WAIT_POLICY").is_none() {
+            command.env("OMP_WAIT_POLICY", "PASSIVE");
+        }
         eprintln!(
-            "PyTorch reference: {} {} serve (one repetition of each case beside each of ours)",
+            "PyTorch reference: {} {} serve (one repetition of each case beside each of ours; \
+             OMP_WAIT_POLICY={})",
             python.to_string_lossy(),
-            script.display()
+            script.display(),
+            std::env::var("OMP_WAIT_POLICY").unwrap_or_else(|_| "PASSIVE".into())
         );
-        let mut child = Command::new(python)
+        let mut child = command
             .arg(script)
             .arg("serve")
             .stdin(Stdio::piped())
