@@ -147,35 +147,44 @@ fn rows_per_task(d: &GridDims) -> usize {
     (8192 / d.out_hw[1].max(1)).clamp(1, d.out_hw[0].max(1))
 }
 
-/// Samples `source` at `grid`.
+/// Samples `source` at `grid`. Each task owns a range of output pixels of one image in all its
+/// channels, so a pixel's taps are found once and used right away (a taps array of the whole
+/// batch was 40 bytes per pixel, 20 MB at 4x192x640, read once per channel: the forward at
+/// batch 4 took 5x its batch-1 time).
 ///
 /// # Shapes
 /// `source` `[B, C, Hs, Ws]`, `grid` `[B, H, W, 2]` (x, y in `[-1, 1]`) -> `[B, C, H, W]`.
 pub fn forward(d: &GridDims, source: &[f32], grid: &[f32]) -> Vec<f32> {
-    let (hw, shw, ow) = (d.out_plane(), d.src_plane(), d.out_hw[1]);
-    assert_eq!(
-        source.len(),
-        d.batch * d.channels * shw,
-        "source is [B, C, Hs, Ws]"
-    );
-    let taps = taps(d, grid);
-    let mut out = vec![0.0f32; d.batch * d.channels * hw];
-    let chunk = rows_per_task(d) * ow;
-    out.par_chunks_mut(hw.max(1))
-        .enumerate()
-        .for_each(|(plane, out)| {
-            let src = &source[plane * shw..(plane + 1) * shw];
-            let taps = &taps[(plane / d.channels) * hw..][..hw];
-            out.par_chunks_mut(chunk.max(1))
-                .zip(taps.par_chunks(chunk.max(1)))
-                .for_each(|(out, taps)| {
-                    for (o, t) in out.iter_mut().zip(taps) {
-                        let [a, b, c, e] = t.corners(src);
-                        let [wa, wb, wc, we] = t.weights();
-                        *o = wa * a + wb * b + wc * c + we * e;
-                    }
-                });
-        });
+    let (hw, shw, c) = (d.out_plane(), d.src_plane(), d.channels);
+    assert_eq!(source.len(), d.batch * c * shw, "source is [B, C, Hs, Ws]");
+    assert_eq!(grid.len(), 2 * d.batch * hw, "grid is [B, H, W, 2]");
+    let mut out = vec![0.0f32; d.batch * c * hw];
+    if out.is_empty() {
+        return out;
+    }
+    let chunk = (rows_per_task(d) * d.out_hw[1]).max(1);
+    let mut tasks = Vec::new();
+    for (b, out_b) in out.chunks_mut(c * hw).enumerate() {
+        let mut parts: Vec<Vec<&mut [f32]>> = (0..hw.div_ceil(chunk)).map(|_| Vec::new()).collect();
+        for plane in out_b.chunks_mut(hw) {
+            for (part, dst) in parts.iter_mut().zip(plane.chunks_mut(chunk)) {
+                part.push(dst);
+            }
+        }
+        tasks.extend(parts.into_iter().enumerate().map(|(i, part)| (b, i, part)));
+    }
+    tasks.into_par_iter().for_each(|(b, i, mut planes)| {
+        let src = &source[b * c * shw..][..c * shw];
+        let grid = &grid[2 * (b * hw + i * chunk)..][..2 * planes[0].len()];
+        for (p, g) in grid.chunks_exact(2).enumerate() {
+            let t = tap(g[0], g[1], d.src_hw);
+            let [wa, wb, wc, we] = t.weights();
+            for (dst, plane) in planes.iter_mut().zip(src.chunks_exact(shw)) {
+                let [a, r, l, e] = t.corners(plane);
+                dst[p] = wa * a + wb * r + wc * l + we * e;
+            }
+        }
+    });
     out
 }
 

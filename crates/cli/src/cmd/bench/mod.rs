@@ -66,8 +66,9 @@ pub struct Args {
     /// `layers` at a 96x320 network input (every layer at half the side) instead of 192x640.
     #[arg(long)]
     pub half: bool,
-    /// `train`: also print the time of each of the project's kernels per step (convolution
-    /// forward, input and weight gradients, batch norm, ...), the profile by operation.
+    /// `train` and `forward`: also print the time of each of the project's kernels per step or
+    /// repetition (convolution forward, input and weight gradients, batch norm, ...), the
+    /// profile by operation.
     #[arg(long)]
     pub ops: bool,
 }
@@ -122,6 +123,35 @@ fn loss(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The profile by operation of one case: each kernel's recorded time per `unit` (a training
+/// step, a repetition) beside the mean of `unit_ms`, and what is left (burn's own ops:
+/// element-wise arithmetic, reductions, slices and concatenations, the autodiff graph; data).
+fn op_table(label: &str, case: &str, unit: &str, unit_ms: &[f64]) -> String {
+    let n = unit_ms.len().max(1) as f64;
+    let mean = unit_ms.iter().sum::<f64>() / n;
+    let mut out = format!(
+        "time per operation, {label}, {case} (mean of {} {unit}s, {mean:.0} ms each)\n\
+         | operation | calls per {unit} | ms per {unit} | share of the {unit} |\n|---|---|---|---|\n",
+        unit_ms.len()
+    );
+    let mut kernels_ms = 0.0;
+    for (op, calls, time) in kernels::op_clock::recorded() {
+        let ms = time.as_secs_f64() * 1e3 / n;
+        kernels_ms += ms;
+        out += &format!(
+            "| {op} | {:.0} | {ms:.1} | {:.1}% |\n",
+            calls as f64 / n,
+            100.0 * ms / mean
+        );
+    }
+    let rest = mean - kernels_ms;
+    out += &format!(
+        "| everything else (burn's own ops: element-wise, reductions, slices, cat, autodiff; data) | | {rest:.1} | {:.1}% |",
+        100.0 * rest / mean
+    );
+    out
+}
+
 /// Sizes of the forward cases.
 const FORWARD_SIZES: [(usize, usize); 2] = [(192, 640), (96, 320)];
 
@@ -149,6 +179,7 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     );
     println!("| backend | case | BaseBoost ms | PyTorch ms | ratio |");
     println!("|---|---|---|---|---|");
+    let mut op_tables = Vec::new();
     for (h, w) in FORWARD_SIZES {
         for &b in backends {
             for (label, on) in variants(b, args.compare_burn) {
@@ -156,8 +187,9 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 for backward in [false, true] {
                     let case =
                         format!("depth_{}_{h}x{w}", if backward { "fwd_bwd" } else { "fwd" });
-                    let p = depth_net_case(b, h, w, backward, &case, &mut reference, args)?;
+                    let (p, ops) = depth_net_case(b, h, w, backward, &case, &mut reference, args)?;
                     println!("| {label} | {case} | {:.0} | {} |", p.ours, p.cells(0));
+                    op_tables.extend(ops.map(|ms| op_table(&label, &case, "repetition", &ms)));
                 }
             }
         }
@@ -165,11 +197,29 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     if let Some(note) = reference.note() {
         println!("{note}");
     }
+    for table in op_tables {
+        println!("\n{table}");
+    }
     Ok(())
 }
 
+/// `reps` more repetitions of `ours` alone with the kernels' clock on (after the paired ones):
+/// their times (ms), for [`op_table`].
+fn recorded_reps(reps: usize, ours: &mut impl FnMut()) -> Vec<f64> {
+    kernels::op_clock::set_recording(true);
+    let times = (0..reps.max(1))
+        .map(|_| {
+            let t = std::time::Instant::now();
+            ours();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    kernels::op_clock::set_recording(false);
+    times
+}
+
 /// The depth network on one backend, forward (eval) or forward + backward, beside `case` of the
-/// reference.
+/// reference; with `--ops`, also the times of as many repetitions again with the kernels' clock on.
 fn depth_net_case(
     b: Backend,
     h: usize,
@@ -178,7 +228,7 @@ fn depth_net_case(
     case: &str,
     reference: &mut Reference,
     args: &Args,
-) -> anyhow::Result<Paired> {
+) -> anyhow::Result<(Paired, Option<Vec<f64>>)> {
     let input = |device: &Device| {
         Tensor::<4>::random(
             [1, 3, h, w],
@@ -190,7 +240,7 @@ fn depth_net_case(
         let device = b.device()?;
         let net = DepthModel::init(args.backbone, 64, &device).valid();
         let x = input(&device);
-        return reference.paired(case, args.warmup, args.reps, || {
+        let mut ours = || {
             let disps = net.forward(x.clone());
             let total = disps
                 .into_iter()
@@ -198,12 +248,14 @@ fn depth_net_case(
                 .reduce(|a, b| a + b)
                 .expect("four scales");
             let _ = total.into_scalar::<f32>();
-        });
+        };
+        let p = reference.paired(case, args.warmup, args.reps, &mut ours)?;
+        return Ok((p, args.ops.then(|| recorded_reps(args.reps, &mut ours))));
     }
     let ad = b.autodiff_device()?;
     let net = DepthModel::init(args.backbone, 64, &ad);
     let x = input(&ad);
-    reference.paired(case, args.warmup, args.reps, || {
+    let mut ours = || {
         let disps = net.forward(x.clone());
         let loss = disps
             .into_iter()
@@ -218,5 +270,7 @@ fn depth_net_case(
         }
         .expect("gradient reaches the first layer");
         let _ = g.sum().into_scalar::<f32>();
-    })
+    };
+    let p = reference.paired(case, args.warmup, args.reps, &mut ours)?;
+    Ok((p, args.ops.then(|| recorded_reps(args.reps, &mut ours))))
 }

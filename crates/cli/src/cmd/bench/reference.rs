@@ -235,14 +235,16 @@ mod tests {
     use super::*;
 
     /// A stand-in for the reference script that speaks the same protocol: each repetition of
-    /// case `slow` "takes" 30 ms, of `fast` 10 ms; `die` ends the process.
+    /// case `slow` "takes" 30 ms, of `fast` 10 ms; `die` ends the process; `omp` answers 1 ms
+    /// when its `OMP_WAIT_POLICY` is `PASSIVE`, else 2 ms.
     const FAKE: &str = r#"
-import json, sys
+import json, os, sys
 for line in sys.stdin:
     name, reps = line.split()
     if name == "die":
         sys.exit(3)
-    ms = {"slow": 30.0, "fast": 10.0}[name]
+    passive = os.environ.get("OMP_WAIT_POLICY") == "PASSIVE"
+    ms = {"slow": 30.0, "fast": 10.0, "omp": 1.0 if passive else 2.0}[name]
     phases = [{"forward": ms / 2}] * int(reps)
     print(json.dumps({"case": name, "ms": [ms] * int(reps), "phases": phases}), flush=True)
 "#;
@@ -273,6 +275,18 @@ for line in sys.stdin:
         assert_eq!(samples.len(), 2);
         assert_eq!(samples[1].ms, 10.0);
         assert_eq!(samples[0].phases.get("forward"), Some(&5.0));
+    }
+
+    #[test]
+    fn the_reference_runs_with_passive_openmp_threads_unless_told_otherwise() {
+        let (_dir, mut r) = fake();
+        let samples = r.run("omp", 1).expect("run").expect("reference runs");
+        // A caller's own setting is passed through unchanged.
+        let expected = match std::env::var("OMP_WAIT_POLICY") {
+            Ok(v) if v != "PASSIVE" => 2.0,
+            _ => 1.0,
+        };
+        assert_eq!(samples[0].ms, expected);
     }
 
     #[test]

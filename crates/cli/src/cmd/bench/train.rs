@@ -177,35 +177,6 @@ fn alternate(
     Ok(pytorch)
 }
 
-/// The profile by operation of one case: each kernel's recorded time per step beside the step's
-/// median, and what is left (burn's own ops: element-wise arithmetic, reductions, slices and
-/// concatenations, the autodiff graph; collation).
-fn op_table(label: &str, case: &str, steps: &[(f64, [f64; PHASES.len()])]) -> String {
-    let n = steps.len().max(1) as f64;
-    let step_ms = steps.iter().map(|s| s.0).sum::<f64>() / n;
-    let mut out = format!(
-        "time per operation, {label}, {case} (mean of {} steps, {step_ms:.0} ms each)\n\
-         | operation | calls per step | ms per step | share of the step |\n|---|---|---|---|\n",
-        steps.len()
-    );
-    let mut kernels_ms = 0.0;
-    for (op, calls, time) in kernels::op_clock::recorded() {
-        let ms = time.as_secs_f64() * 1e3 / n;
-        kernels_ms += ms;
-        out += &format!(
-            "| {op} | {:.0} | {ms:.1} | {:.1}% |\n",
-            calls as f64 / n,
-            100.0 * ms / step_ms
-        );
-    }
-    let rest = step_ms - kernels_ms;
-    out += &format!(
-        "| everything else (burn's own ops: element-wise, reductions, slices, cat, autodiff; data) | | {rest:.1} | {:.1}% |",
-        100.0 * rest / step_ms
-    );
-    out
-}
-
 /// Runs the training-step benchmark on each backend, beside the PyTorch reference.
 pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     let (warmup, reps, data) = (args.warmup, args.reps, args.data.as_deref());
@@ -294,7 +265,8 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                         warmup,
                         None,
                     )?;
-                    op_tables.push(op_table(&label, &case.name, &all));
+                    let step_ms: Vec<f64> = all.iter().map(|s| s.0).collect();
+                    op_tables.push(super::op_table(&label, &case.name, "step", &step_ms));
                 }
                 let timed = pytorch.get(warmup..).unwrap_or_default();
                 let pt = |p: Option<&str>| {
