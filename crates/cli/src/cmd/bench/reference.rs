@@ -94,18 +94,15 @@ impl Reference {
 
     /// Starts `python script serve`.
     pub fn start_with(python: &std::ffi::OsStr, script: &std::path::Path) -> anyhow::Result<Self> {
-        let mut command = Command::new(python);
-        if std::env::var_os("OMP_WAIT_POLICY").is_none() {
-            command.env("OMP_WAIT_POLICY", "PASSIVE");
-        }
+        let policy = std::env::var("OMP_WAIT_POLICY").unwrap_or_else(|_| "PASSIVE".into());
         eprintln!(
             "PyTorch reference: {} {} serve (one repetition of each case beside each of ours; \
-             OMP_WAIT_POLICY={})",
+             OMP_WAIT_POLICY={policy})",
             python.to_string_lossy(),
             script.display(),
-            std::env::var("OMP_WAIT_POLICY").unwrap_or_else(|_| "PASSIVE".into())
         );
-        let mut child = command
+        let mut child = Command::new(python)
+            .env("OMP_WAIT_POLICY", &policy)
             .arg(script)
             .arg("serve")
             .stdin(Stdio::piped())
