@@ -216,61 +216,77 @@ fn tiles(g: &Geometry, t: &Tables) -> Vec<Tile> {
 fn im2col(g: &Geometry, t: &Tables, x: &[f32], tile: Tile, col: &mut [f32]) {
     let [h, w] = g.in_hw;
     let [kh, kw] = g.kernel;
+    let p = tile.len(t.out_hw[1]);
+    for (plane, rows) in x.chunks(h * w).zip(col.chunks_mut(kh * kw * p)) {
+        im2col_channel(g, t, plane, tile, rows, p);
+    }
+}
+
+/// Fills the `kh·kw` col rows of one input channel `plane` `[H, W]`: row `i·kw + j` at
+/// `rows[(i·kw + j)·ld..]`, `tile.len` values each.
+fn im2col_channel(
+    g: &Geometry,
+    t: &Tables,
+    plane: &[f32],
+    tile: Tile,
+    rows: &mut [f32],
+    ld: usize,
+) {
+    let w = g.in_hw[1];
+    let [kh, kw] = g.kernel;
     let ow = t.out_hw[1];
     let sw = g.stride[1];
     let p = tile.len(ow);
-    for (ci, plane) in x.chunks(h * w).enumerate() {
-        for i in 0..kh {
-            for j in 0..kw {
-                let row = (ci * kh + i) * kw + j;
-                let dst_tap = &mut col[row * p..(row + 1) * p];
-                let (lo, hi, offset) = t.cols.interior[j];
-                for (o_r, dst) in (tile.r0..tile.r1).zip(dst_tap.chunks_mut(ow)) {
-                    let r = t.rows.at(o_r, i);
-                    if r < 0 {
-                        dst.fill(0.0);
-                        continue;
-                    }
-                    let src = &plane[r as usize * w..(r as usize + 1) * w];
-                    for (o_c, d) in dst.iter_mut().enumerate().take(lo) {
-                        let c = t.cols.at(o_c, j);
-                        *d = if c < 0 { 0.0 } else { src[c as usize] };
-                    }
-                    if hi > lo {
-                        let start = ((lo * sw) as isize + offset) as usize;
-                        if sw == 1 {
-                            dst[lo..hi].copy_from_slice(&src[start..start + (hi - lo)]);
-                        } else {
-                            for (k, d) in dst[lo..hi].iter_mut().enumerate() {
-                                *d = src[start + k * sw];
-                            }
+    for i in 0..kh {
+        for j in 0..kw {
+            let row = i * kw + j;
+            let dst_tap = &mut rows[row * ld..row * ld + p];
+            let (lo, hi, offset) = t.cols.interior[j];
+            for (o_r, dst) in (tile.r0..tile.r1).zip(dst_tap.chunks_mut(ow)) {
+                let r = t.rows.at(o_r, i);
+                if r < 0 {
+                    dst.fill(0.0);
+                    continue;
+                }
+                let src = &plane[r as usize * w..(r as usize + 1) * w];
+                for (o_c, d) in dst.iter_mut().enumerate().take(lo) {
+                    let c = t.cols.at(o_c, j);
+                    *d = if c < 0 { 0.0 } else { src[c as usize] };
+                }
+                if hi > lo {
+                    let start = ((lo * sw) as isize + offset) as usize;
+                    if sw == 1 {
+                        dst[lo..hi].copy_from_slice(&src[start..start + (hi - lo)]);
+                    } else {
+                        for (k, d) in dst[lo..hi].iter_mut().enumerate() {
+                            *d = src[start + k * sw];
                         }
                     }
-                    for (o_c, d) in dst.iter_mut().enumerate().skip(hi.max(lo)) {
-                        let c = t.cols.at(o_c, j);
-                        *d = if c < 0 { 0.0 } else { src[c as usize] };
-                    }
+                }
+                for (o_c, d) in dst.iter_mut().enumerate().skip(hi.max(lo)) {
+                    let c = t.cols.at(o_c, j);
+                    *d = if c < 0 { 0.0 } else { src[c as usize] };
                 }
             }
         }
     }
 }
 
-/// Adds `dcol` `[K, tile]` into one image's gradient `dx` `[c_in, H, W]` (the transpose of
-/// [`im2col`]; reflected taps add into the positions they read). Parallel over input channels,
-/// which own disjoint planes of `dx`.
-fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], tile: Tile, dx: &mut [f32]) {
+/// Adds `dcol` `[K, tile]` (row stride `ld`) into one image's gradient `dx` `[c_in, H, W]`
+/// (the transpose of [`im2col`]; reflected taps add into the positions they read). Parallel
+/// over input channels, which own disjoint planes of `dx`.
+fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], ld: usize, tile: Tile, dx: &mut [f32]) {
     let [h, w] = g.in_hw;
     let [kh, kw] = g.kernel;
     let ow = t.out_hw[1];
     let sw = g.stride[1];
     let p = tile.len(ow);
     dx.par_chunks_mut(h * w)
-        .zip(dcol.par_chunks(kh * kw * p))
+        .zip(dcol.par_chunks(kh * kw * ld))
         .for_each(|(plane, dcol_c)| {
             for i in 0..kh {
                 for j in 0..kw {
-                    let src_tap = &dcol_c[(i * kw + j) * p..(i * kw + j + 1) * p];
+                    let src_tap = &dcol_c[(i * kw + j) * ld..(i * kw + j) * ld + p];
                     let (lo, hi, offset) = t.cols.interior[j];
                     for (o_r, src) in (tile.r0..tile.r1).zip(src_tap.chunks(ow)) {
                         let r = t.rows.at(o_r, i);
@@ -308,6 +324,93 @@ fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], tile: Tile, dx: &mut [f32]) {
                 }
             }
         });
+}
+
+/// Output positions per image below which the weight gradient is one gemm over the whole
+/// batch, the images' columns side by side ([`Merged`]): per image, the deep layers of small
+/// inputs give an inner dimension too short to run well (the pose network at 64x192 ends at
+/// 2x6 = 12 positions, and the boosting stage runs it up to 19 times a step). Measured on the
+/// boosting step of default.toml at full width (`bench train --ops`): weight gradient 954 and
+/// 874 ms per step per image, 807 and 742 merged; the forward and the input gradient, merged
+/// the same way, did not move (766 / 762 vs 816 / 751 ms), so they stay per image.
+const MERGE_POSITIONS: usize = 256;
+
+/// The batch as one col matrix `[K, B·P]`: image `b`'s columns at `[b·P, (b + 1)·P)`.
+struct Merged<'a> {
+    g: &'a Geometry,
+    tables: Tables,
+}
+
+impl<'a> Merged<'a> {
+    /// `Some` for geometries that take the merged path.
+    fn new(g: &'a Geometry) -> Option<Self> {
+        (g.batch > 1 && g.p() < MERGE_POSITIONS).then(|| Self {
+            g,
+            tables: Tables::new(g),
+        })
+    }
+
+    fn n(&self) -> usize {
+        self.g.batch * self.g.p()
+    }
+
+    fn whole(&self) -> Tile {
+        Tile {
+            r0: 0,
+            r1: self.tables.out_hw[0],
+        }
+    }
+
+    /// `[K, B·P]` from `x` `[B, c_in, H, W]`, parallel over input channels (each owns its rows).
+    fn col(&self, x: &[f32]) -> Vec<f32> {
+        let g = self.g;
+        let (n, p) = (self.n(), g.p());
+        let plane = g.in_hw[0] * g.in_hw[1];
+        let image = g.c_in * plane;
+        let mut col = vec![0.0f32; g.k() * n];
+        col.par_chunks_mut(g.kernel[0] * g.kernel[1] * n)
+            .enumerate()
+            .for_each(|(ci, rows)| {
+                for b in 0..g.batch {
+                    let src = &x[b * image + ci * plane..b * image + (ci + 1) * plane];
+                    im2col_channel(g, &self.tables, src, self.whole(), &mut rows[b * p..], n);
+                }
+            });
+        col
+    }
+
+    /// `[B, C, P]` -> `[C, B·P]`.
+    fn gather(&self, t: &[f32], c: usize) -> Vec<f32> {
+        let p = self.g.p();
+        let mut out = vec![0.0f32; c * self.n()];
+        for (b, t_b) in t.chunks(c * p).enumerate() {
+            for (ch, row) in t_b.chunks(p).enumerate() {
+                out[ch * self.n() + b * p..][..p].copy_from_slice(row);
+            }
+        }
+        out
+    }
+
+    /// [`weight_grad`] as `dy · colᵀ` `[c_out, K]` with inner dimension `B·P`.
+    fn weight_grad(&self, x: &[f32], dy: &[f32]) -> Vec<f32> {
+        let (g, n) = (self.g, self.n());
+        let (k, c_out) = (g.k(), g.c_out);
+        let col = self.col(x);
+        let dy = self.gather(dy, c_out);
+        let mut dw = vec![0.0f32; c_out * k];
+        matmul(
+            c_out,
+            k,
+            n,
+            &mut dw,
+            k,
+            false,
+            View::rows(&dy, n),
+            View::transposed(&col, n),
+            parallelism(c_out, k, n),
+        );
+        dw
+    }
 }
 
 /// Work (m·n·k) below which gemm runs on one thread: threads cost more than they save.
@@ -579,7 +682,7 @@ pub fn input_grad(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
                 },
                 parallelism(k, n, c_out),
             );
-            col2im(g, &tables, &dcol[..k * n], tile, dx_b);
+            col2im(g, &tables, &dcol[..k * n], n, tile, dx_b);
         }
     }
     dx
@@ -664,7 +767,8 @@ fn fold_reflection(g: &Geometry, padded: &[f32]) -> Vec<f32> {
     dx
 }
 
-/// Gradient of the loss with respect to the weight. Tiles run in parallel, each thread summing
+/// Gradient of the loss with respect to the weight: one gemm over the batch for small outputs
+/// ([`Merged`]), otherwise tiles in parallel, each thread summing
 /// `dy[:, tile] · col_tileᵀ` into its own `[c_out, K]`; the parts are added at the end. (The
 /// gemm's inner dimension is P, up to 10^5, while `c_out x K` can be as small as 16 x 144,
 /// which gemm alone would not spread over threads.)
@@ -672,6 +776,14 @@ fn fold_reflection(g: &Geometry, padded: &[f32]) -> Vec<f32> {
 /// # Shapes
 /// `x` `[B, c_in, H, W]`, `dy` `[B, c_out, out_h, out_w]` -> `[c_out, c_in, kh, kw]`.
 pub fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    match Merged::new(g) {
+        Some(m) => m.weight_grad(x, dy),
+        None => weight_grad_tiled(g, x, dy),
+    }
+}
+
+/// [`weight_grad`] image by image, tile by tile.
+fn weight_grad_tiled(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let (k, p, c_out) = (g.k(), g.p(), g.c_out);
     let image = g.c_in * g.in_hw[0] * g.in_hw[1];
     let tables = Tables::new(g);
@@ -919,6 +1031,28 @@ mod tests {
                 "c_out {c_out} {mode:?}"
             );
         }
+    }
+
+    /// The small cases take the merged weight gradient; it agrees with the tiled one.
+    #[test]
+    fn the_merged_weight_gradient_matches_the_tiled_one() {
+        let mut merged = 0;
+        for (k, s, p, mode, hw) in CASES {
+            let g = geometry(k, s, p, mode, hw);
+            let Some(m) = Merged::new(&g) else { continue };
+            merged += 1;
+            let x = values(2 * 3 * hw[0] * hw[1], 9);
+            let dy = values(2 * 4 * g.p(), 10);
+            let (a, b) = (m.weight_grad(&x, &dy), weight_grad_tiled(&g, &x, &dy));
+            assert_eq!(a.len(), b.len());
+            for (u, v) in a.iter().zip(&b) {
+                assert!(
+                    (u - v).abs() <= 1e-5 * v.abs().max(1.0),
+                    "{k}x{k} s{s} {mode:?}: {u} vs {v}"
+                );
+            }
+        }
+        assert!(merged >= 6, "only {merged} cases took the merged path");
     }
 
     #[test]

@@ -5,9 +5,10 @@
 //! Cases: the Monodepth2 monocular step (frames −1, +1; four scales) at 192x640 and 96x320, at
 //! each `--batch` (default 1 and 4), beside Monodepth2's own trainer step in PyTorch, and a
 //! BaseBoost boosting step with `k = 7` (tri-minimisation over ±7, ±6, ±5, error-induced
-//! reconstructions, partial incremental pose; scale 0) at 192x640. For the last, the split's
-//! baselines are set to 0.01 units so the curriculum reaches the largest offset; only steps
-//! whose sample got `k = 7` are timed.
+//! reconstructions, partial incremental pose; scale 0) at 192x640, and the same step with
+//! default.toml's method at its image size and batch (what the default run's boosting epochs pay,
+//! at full width). For the last two, the split's baselines are set to 0.01 units so the
+//! curriculum reaches the largest offset; only steps whose samples all got `k = 7` are timed.
 //!
 //! The trainer is stepped by hand so that each of our steps follows one of PyTorch's on the same
 //! shapes (the reference script keeps its trainer between steps): both meet the machine in the
@@ -72,16 +73,19 @@ fn md2_mono(h: usize, w: usize, batch: usize, data: Option<&Path>) -> anyhow::Re
     Ok(c)
 }
 
+/// The boosting step at `batch x 3 x h x w`; `full` adds the error-induced reconstructions that
+/// default.toml leaves off.
 fn boosting(
     h: usize,
     w: usize,
+    batch: usize,
+    full: bool,
     data: Option<&Path>,
     scratch: &Path,
 ) -> anyhow::Result<TrainConfig> {
-    let mut c = base_config(h, w, 1, data)?;
-    c.name = format!("bench-bbd-boost-k{BOOST_K}-{h}x{w}");
-    // The full method (default.toml leaves the error-induced reconstructions off).
-    c.method.error_induced = true;
+    let mut c = base_config(h, w, batch, data)?;
+    c.name = format!("bench-bbd-boost-k{BOOST_K}-b{batch}-{h}x{w}-{full}");
+    c.method.error_induced = full;
     c.method.random_cap = false;
     c.schedule.epochs = 1;
     c.schedule.warmup_epochs = 0;
@@ -127,7 +131,8 @@ fn step_times(
             let hist = v["k_histogram"]
                 .as_array()
                 .context("step without k_histogram")?;
-            if hist.get(k).and_then(serde_json::Value::as_u64) != Some(1) {
+            let samples: u64 = hist.iter().filter_map(serde_json::Value::as_u64).sum();
+            if hist.get(k).and_then(serde_json::Value::as_u64) != Some(samples) {
                 continue;
             }
         }
@@ -196,7 +201,16 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     }
     cases.push(Case {
         name: format!("BBD boosting step k={BOOST_K} (tri-min + error-induced), 1x3x192x640"),
-        config: boosting(192, 640, data, &scratch)?,
+        config: boosting(192, 640, 1, true, data, &scratch)?,
+        only_k: Some(BOOST_K),
+        reference: None,
+    });
+    // What the default run's boosting epochs pay per step, at full width.
+    let d = TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?;
+    let (h, w, b) = (d.data.height, d.data.width, d.run.batch_size);
+    cases.push(Case {
+        name: format!("BBD boosting step k={BOOST_K} (default.toml's method), {b}x3x{h}x{w}"),
+        config: boosting(h, w, b, d.method.error_induced, data, &scratch)?,
         only_k: Some(BOOST_K),
         reference: None,
     });
