@@ -44,6 +44,7 @@ mod norm_ext;
 pub mod op_clock;
 pub mod pool_cpu;
 mod pool_ext;
+mod simd;
 pub mod ssim_cpu;
 mod ssim_ext;
 

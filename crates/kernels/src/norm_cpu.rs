@@ -14,6 +14,8 @@
 
 use rayon::prelude::*;
 
+use crate::simd::with_avx2;
+
 /// Per-channel statistics of one batch-norm call.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChannelStats {
@@ -24,6 +26,7 @@ pub struct ChannelStats {
 }
 
 /// The `[B, C, HW]` planes of channel `c`: `x[b·C·HW + c·HW ..][..HW]` for every b.
+#[inline(always)]
 fn planes(x: &[f32], c: usize, channels: usize, hw: usize) -> impl Iterator<Item = &[f32]> {
     x.chunks(channels * hw)
         .map(move |img| &img[c * hw..(c + 1) * hw])
@@ -31,6 +34,7 @@ fn planes(x: &[f32], c: usize, channels: usize, hw: usize) -> impl Iterator<Item
 
 /// `Σ f(v)` over a slice with eight independent f32 lanes (which the compiler vectorises; one
 /// sequential f32 accumulator would not be), added up in f64.
+#[inline(always)]
 fn lane_sum(p: &[f32], f: impl Fn(f32) -> f32) -> f64 {
     let mut acc = [0.0f32; 8];
     let chunks = p.chunks_exact(8);
@@ -44,6 +48,7 @@ fn lane_sum(p: &[f32], f: impl Fn(f32) -> f32) -> f64 {
 }
 
 /// `(Σ g, Σ g·x̂)` over paired slices with eight f32 lanes each, added up in f64.
+#[inline(always)]
 fn lane_sum2(x: &[f32], d: &[f32], f: impl Fn(f32, f32) -> (f32, f32)) -> (f64, f64) {
     let (mut a, mut b) = ([0.0f32; 8], [0.0f32; 8]);
     let (xc, dc) = (x.chunks_exact(8), d.chunks_exact(8));
@@ -100,17 +105,25 @@ pub fn scale_shift(
         .enumerate()
         .for_each(|(i, (dst, src))| {
             let (a, b) = (scale[i % channels], shift[i % channels]);
-            if relu {
-                for (d, &v) in dst.iter_mut().zip(src) {
-                    *d = (v * a + b).max(0.0);
-                }
-            } else {
-                for (d, &v) in dst.iter_mut().zip(src) {
-                    *d = v * a + b;
-                }
-            }
+            affine_simd(dst, src, a, b, relu);
         });
     y
+}
+
+with_avx2!(fn affine_simd(dst: &mut [f32], src: &[f32], a: f32, b: f32, relu: bool) = affine);
+
+/// `dst = src·a + b`, then ReLU when `relu`.
+#[inline(always)]
+fn affine(dst: &mut [f32], src: &[f32], a: f32, b: f32, relu: bool) {
+    if relu {
+        for (d, &v) in dst.iter_mut().zip(src) {
+            *d = (v * a + b).max(0.0);
+        }
+    } else {
+        for (d, &v) in dst.iter_mut().zip(src) {
+            *d = v * a + b;
+        }
+    }
 }
 
 /// Batch norm with batch statistics, optionally followed by ReLU.
@@ -119,49 +132,71 @@ pub fn scale_shift(
 /// `x` `[B, C, HW]` (flat), `gamma`, `beta` `[C]` -> (`y` `[B, C, HW]`, statistics `[C]`).
 pub fn batch_norm_train(
     x: &[f32],
-    [batch, channels, hw]: [usize; 3],
+    dims: [usize; 3],
     gamma: &[f32],
     beta: &[f32],
     epsilon: f64,
     relu: bool,
 ) -> (Vec<f32>, ChannelStats) {
-    let n = (batch * hw) as f64;
+    let channels = dims[1];
     let mut y = vec![0.0f32; x.len()];
     let out = Planes(y.as_mut_ptr());
     let stats: Vec<(f32, f32)> = (0..channels)
         .into_par_iter()
-        .map(|c| {
-            // Two passes (mean, then centred squares): no cancellation when |mean| >> std.
-            let mean = planes(x, c, channels, hw)
-                .map(|p| lane_sum(p, |v| v))
-                .sum::<f64>()
-                / n;
-            let m = mean as f32;
-            let var = planes(x, c, channels, hw)
-                .map(|p| lane_sum(p, |v| (v - m) * (v - m)))
-                .sum::<f64>()
-                / n;
-            let scale = f64::from(gamma[c]) / (var + epsilon).sqrt();
-            let (scale, shift) = (scale as f32, (f64::from(beta[c]) - mean * scale) as f32);
-            for (b, p) in planes(x, c, channels, hw).enumerate() {
-                // SAFETY: this task alone writes channel c.
-                let dst = unsafe { out.plane(b, c, channels, hw) };
-                if relu {
-                    for (d, &v) in dst.iter_mut().zip(p) {
-                        *d = (v * scale + shift).max(0.0);
-                    }
-                } else {
-                    for (d, &v) in dst.iter_mut().zip(p) {
-                        *d = v * scale + shift;
-                    }
-                }
-            }
-            (mean as f32, var as f32)
-        })
+        .map(|c| bn_channel_simd(x, c, dims, gamma[c], beta[c], epsilon, relu, out))
         .collect();
     let (mean, var) = stats.into_iter().unzip();
     (y, ChannelStats { mean, var })
 }
+
+/// One channel `c` of [`batch_norm_train`]: its mean and variance, and its planes of `y`
+/// written through `out`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn bn_channel(
+    x: &[f32],
+    c: usize,
+    [batch, channels, hw]: [usize; 3],
+    gamma: f32,
+    beta: f32,
+    epsilon: f64,
+    relu: bool,
+    out: Planes,
+) -> (f32, f32) {
+    let n = (batch * hw) as f64;
+    // Two passes (mean, then centred squares): no cancellation when |mean| >> std.
+    // Plain loops rather than `map(..).sum()`, whose fold stayed out of line (baseline code).
+    let mut sum = 0.0f64;
+    for p in planes(x, c, channels, hw) {
+        sum += lane_sum(p, |v| v);
+    }
+    let mean = sum / n;
+    let m = mean as f32;
+    let mut squares = 0.0f64;
+    for p in planes(x, c, channels, hw) {
+        squares += lane_sum(p, |v| (v - m) * (v - m));
+    }
+    let var = squares / n;
+    let scale = f64::from(gamma) / (var + epsilon).sqrt();
+    let (scale, shift) = (scale as f32, (f64::from(beta) - mean * scale) as f32);
+    for (b, p) in planes(x, c, channels, hw).enumerate() {
+        // SAFETY: this task alone writes channel c.
+        let dst = unsafe { out.plane(b, c, channels, hw) };
+        affine(dst, p, scale, shift, relu);
+    }
+    (mean as f32, var as f32)
+}
+
+with_avx2!(fn bn_channel_simd(
+    x: &[f32],
+    c: usize,
+    dims: [usize; 3],
+    gamma: f32,
+    beta: f32,
+    epsilon: f64,
+    relu: bool,
+    out: Planes,
+) -> (f32, f32) = bn_channel);
 
 /// Gradients of [`batch_norm_train`] with respect to `x`, `gamma` and `beta`.
 ///
@@ -172,59 +207,99 @@ pub fn batch_norm_train(
 pub fn batch_norm_train_backward(
     x: &[f32],
     dy: &[f32],
-    [batch, channels, hw]: [usize; 3],
+    dims: [usize; 3],
     gamma: &[f32],
     beta: &[f32],
     stats: &ChannelStats,
     epsilon: f64,
     relu: bool,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
-    let n = (batch * hw) as f32;
+    let channels = dims[1];
     let mut dx = vec![0.0f32; x.len()];
     let out = Planes(dx.as_mut_ptr());
     let grads: Vec<(f32, f32)> = (0..channels)
         .into_par_iter()
         .map(|c| {
-            let mean = stats.mean[c];
-            let inv_std = (1.0 / (f64::from(stats.var[c]) + epsilon).sqrt()) as f32;
-            let (g_c, b_c) = (gamma[c], beta[c]);
-            // The ReLU mask is recomputed from x (y > 0 <=> x̂·γ + β > 0), so y is not kept.
-            let gate = |xh: f32, d: f32| {
-                if relu && xh * g_c + b_c <= 0.0 {
-                    0.0
-                } else {
-                    d
-                }
-            };
-            let (mut sum_g, mut sum_gx) = (0.0f64, 0.0f64);
-            for (px, pd) in planes(x, c, channels, hw).zip(planes(dy, c, channels, hw)) {
-                let (a, b) = lane_sum2(px, pd, |v, d| {
-                    let xh = (v - mean) * inv_std;
-                    let g = gate(xh, d);
-                    (g, g * xh)
-                });
-                sum_g += a;
-                sum_gx += b;
-            }
-            let (dbeta, dgamma) = (sum_g as f32, sum_gx as f32);
-            let k = g_c * inv_std / n;
-            for (b, (px, pd)) in planes(x, c, channels, hw)
-                .zip(planes(dy, c, channels, hw))
-                .enumerate()
-            {
-                // SAFETY: this task alone writes channel c.
-                let dst = unsafe { out.plane(b, c, channels, hw) };
-                for ((o, &v), &d) in dst.iter_mut().zip(px).zip(pd) {
-                    let xh = (v - mean) * inv_std;
-                    *o = k * (n * gate(xh, d) - dbeta - xh * dgamma);
-                }
-            }
-            (dgamma, dbeta)
+            let (mean, var) = (stats.mean[c], stats.var[c]);
+            bn_backward_channel_simd(
+                x,
+                dy,
+                c,
+                dims,
+                (gamma[c], beta[c]),
+                (mean, var),
+                epsilon,
+                relu,
+                out,
+            )
         })
         .collect();
     let (dgamma, dbeta) = grads.into_iter().unzip();
     (dx, dgamma, dbeta)
 }
+
+/// One channel `c` of [`batch_norm_train_backward`]: `(dγ, dβ)`, and its planes of `dx`
+/// written through `out`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn bn_backward_channel(
+    x: &[f32],
+    dy: &[f32],
+    c: usize,
+    [batch, channels, hw]: [usize; 3],
+    (g_c, b_c): (f32, f32),
+    (mean, var): (f32, f32),
+    epsilon: f64,
+    relu: bool,
+    out: Planes,
+) -> (f32, f32) {
+    let n = (batch * hw) as f32;
+    let inv_std = (1.0 / (f64::from(var) + epsilon).sqrt()) as f32;
+    // The ReLU mask is recomputed from x (y > 0 <=> x̂·γ + β > 0), so y is not kept.
+    let gate = |xh: f32, d: f32| {
+        if relu && xh * g_c + b_c <= 0.0 {
+            0.0
+        } else {
+            d
+        }
+    };
+    let (mut sum_g, mut sum_gx) = (0.0f64, 0.0f64);
+    for (px, pd) in planes(x, c, channels, hw).zip(planes(dy, c, channels, hw)) {
+        let (a, b) = lane_sum2(px, pd, |v, d| {
+            let xh = (v - mean) * inv_std;
+            let g = gate(xh, d);
+            (g, g * xh)
+        });
+        sum_g += a;
+        sum_gx += b;
+    }
+    let (dbeta, dgamma) = (sum_g as f32, sum_gx as f32);
+    let k = g_c * inv_std / n;
+    for (b, (px, pd)) in planes(x, c, channels, hw)
+        .zip(planes(dy, c, channels, hw))
+        .enumerate()
+    {
+        // SAFETY: this task alone writes channel c.
+        let dst = unsafe { out.plane(b, c, channels, hw) };
+        for ((o, &v), &d) in dst.iter_mut().zip(px).zip(pd) {
+            let xh = (v - mean) * inv_std;
+            *o = k * (n * gate(xh, d) - dbeta - xh * dgamma);
+        }
+    }
+    (dgamma, dbeta)
+}
+
+with_avx2!(fn bn_backward_channel_simd(
+    x: &[f32],
+    dy: &[f32],
+    c: usize,
+    dims: [usize; 3],
+    affine: (f32, f32),
+    stats: (f32, f32),
+    epsilon: f64,
+    relu: bool,
+    out: Planes,
+) -> (f32, f32) = bn_backward_channel);
 
 /// Elements per parallel chunk of the element-wise ops.
 const CHUNK: usize = 1 << 15;
@@ -237,13 +312,18 @@ pub fn elu(x: &[f32]) -> Vec<f32> {
     let mut y = vec![0.0f32; x.len()];
     y.par_chunks_mut(CHUNK)
         .zip(x.par_chunks(CHUNK))
-        .for_each(|(d, s)| {
-            for (o, &v) in d.iter_mut().zip(s) {
-                // `v <= 0` is false for NaN, which passes through as it does in PyTorch.
-                *o = if v <= 0.0 { expm1_nonpositive(v) } else { v };
-            }
-        });
+        .for_each(|(d, s)| elu_chunk_simd(d, s));
     y
+}
+
+with_avx2!(fn elu_chunk_simd(d: &mut [f32], s: &[f32]) = elu_chunk);
+
+#[inline(always)]
+fn elu_chunk(d: &mut [f32], s: &[f32]) {
+    for (o, &v) in d.iter_mut().zip(s) {
+        // `v <= 0` is false for NaN, which passes through as it does in PyTorch.
+        *o = if v <= 0.0 { expm1_nonpositive(v) } else { v };
+    }
 }
 
 /// `e^x − 1` for `x ≤ 0` (ELU's negative side) in plain arithmetic, so that the ELU loop
@@ -263,7 +343,8 @@ fn expm1_nonpositive(x: f32) -> f32 {
                             + x * (1.0 / 720.0
                                 + x * (1.0 / 5040.0 + x * (1.0 / 40320.0 + x / 362_880.0))))))));
     // n = round(x / ln 2) by adding 1.5·2²³, which leaves n in the low mantissa bits (SSE2, the
-    // baseline target, has no vector rounding instruction).
+    // baseline target, has no vector rounding instruction; the AVX2 version keeps the trick so
+    // that both give the same bits).
     const ROUND: f32 = 12_582_912.0;
     let t = x * std::f32::consts::LOG2_E + ROUND;
     let n = t - ROUND;
@@ -287,12 +368,17 @@ pub fn elu_backward(y: &[f32], dy: &[f32]) -> Vec<f32> {
     let mut dx = vec![0.0f32; y.len()];
     dx.par_chunks_mut(CHUNK)
         .zip(y.par_chunks(CHUNK).zip(dy.par_chunks(CHUNK)))
-        .for_each(|(d, (ys, ds))| {
-            for ((o, &v), &g) in d.iter_mut().zip(ys).zip(ds) {
-                *o = if v > 0.0 { g } else { g * (v + 1.0) };
-            }
-        });
+        .for_each(|(d, (ys, ds))| elu_backward_chunk_simd(d, ys, ds));
     dx
+}
+
+with_avx2!(fn elu_backward_chunk_simd(d: &mut [f32], ys: &[f32], ds: &[f32]) = elu_backward_chunk);
+
+#[inline(always)]
+fn elu_backward_chunk(d: &mut [f32], ys: &[f32], ds: &[f32]) {
+    for ((o, &v), &g) in d.iter_mut().zip(ys).zip(ds) {
+        *o = if v > 0.0 { g } else { g * (v + 1.0) };
+    }
 }
 
 #[cfg(test)]
@@ -307,6 +393,32 @@ mod tests {
                 (s >> 8) as f32 / (1u32 << 24) as f32 * 4.0 - 1.5
             })
             .collect()
+    }
+
+    /// The AVX2 and the baseline (SSE2) versions give the same bits (on a CPU without AVX2
+    /// both runs take the baseline).
+    #[test]
+    fn both_versions_give_the_same_bits() {
+        use crate::simd::tests::{baseline, bits};
+        // Odd plane: vector body and scalar tail; values across both ELU branches, and NaN.
+        let dims = [2, 3, 683];
+        let mut x = values(2 * 3 * 683, 3);
+        let d = values(x.len(), 4);
+        let (gamma, beta) = (vec![0.7, 1.3, -0.9], vec![0.1, -0.2, 0.3]);
+        for relu in [false, true] {
+            let run = || {
+                let (y, stats) = batch_norm_train(&x, dims, &gamma, &beta, 1e-5, relu);
+                let (dx, dg, db) =
+                    batch_norm_train_backward(&x, &d, dims, &gamma, &beta, &stats, 1e-5, relu);
+                let s = scale_shift(&x, dims, &gamma, &beta, relu);
+                [y, stats.mean, stats.var, dx, dg, db, s].map(|v| bits(&v))
+            };
+            assert_eq!(run(), baseline(run), "batch norm, relu {relu}");
+        }
+        x[17] = f32::NAN;
+        x[18] = -90.0;
+        let run = || [elu(&x), elu_backward(&x, &d)].map(|v| bits(&v));
+        assert_eq!(run(), baseline(run), "elu");
     }
 
     /// Central differences of `sum(y · w)` against the analytic gradients, with and without ReLU.

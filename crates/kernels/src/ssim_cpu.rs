@@ -14,6 +14,8 @@
 
 use rayon::prelude::*;
 
+use crate::simd::with_avx2;
+
 /// SSIM stabiliser of the means, `(0.01 · L)²` with dynamic range `L = 1` (the one home of
 /// this constant: `losses::ssim` uses it too).
 pub const C1: f32 = 0.01 * 0.01;
@@ -34,7 +36,7 @@ pub struct SsimTargetTerms<'a> {
 }
 
 /// Reflected index of `i ∈ [-1, n]` (`nn.ReflectionPad2d(1)`); needs `n ≥ 2`.
-#[inline]
+#[inline(always)]
 fn reflect(i: isize, n: usize) -> usize {
     if i < 0 {
         1
@@ -47,6 +49,7 @@ fn reflect(i: isize, n: usize) -> usize {
 
 /// Sums of three along each row with reflection at both ends (`w ≥ 2`):
 /// `dst[c] = src[c − 1] + src[c] + src[c + 1]`, `src[−1] = src[1]`, `src[w] = src[w − 2]`.
+#[inline(always)]
 fn row_sums(src: &[f32], w: usize, dst: &mut [f32]) {
     for (s, d) in src.chunks_exact(w).zip(dst.chunks_exact_mut(w)) {
         d[0] = 2.0 * s[1] + s[0];
@@ -62,6 +65,7 @@ fn row_sums(src: &[f32], w: usize, dst: &mut [f32]) {
 }
 
 /// Sums of three rows with reflection at the top and bottom (`h ≥ 2`), times `scale`.
+#[inline(always)]
 fn col_sums(src: &[f32], [h, w]: [usize; 2], scale: f32, dst: &mut [f32]) {
     for (r, d) in dst.chunks_exact_mut(w).enumerate() {
         let (a, c) = (reflect(r as isize - 1, h), reflect(r as isize + 1, h));
@@ -73,6 +77,7 @@ fn col_sums(src: &[f32], [h, w]: [usize; 2], scale: f32, dst: &mut [f32]) {
 }
 
 /// The adjoint of [`row_sums`]: what each input element receives from the sums that read it.
+#[inline(always)]
 fn row_sums_adjoint(g: &[f32], w: usize, dst: &mut [f32]) {
     for (g, d) in g.chunks_exact(w).zip(dst.chunks_exact_mut(w)) {
         if w == 2 {
@@ -96,6 +101,7 @@ fn row_sums_adjoint(g: &[f32], w: usize, dst: &mut [f32]) {
 }
 
 /// The adjoint of [`col_sums`] (with `scale`).
+#[inline(always)]
 fn col_sums_adjoint(g: &[f32], [h, w]: [usize; 2], scale: f32, dst: &mut [f32]) {
     dst.fill(0.0);
     for r in 0..h {
@@ -109,6 +115,7 @@ fn col_sums_adjoint(g: &[f32], [h, w]: [usize; 2], scale: f32, dst: &mut [f32]) 
 }
 
 /// The three 3x3 reflected means of one plane: `μ_x`, mean of `x²`, mean of `x·y`.
+#[inline(always)]
 fn moments(x: &[f32], y: &[f32], hw: [usize; 2]) -> [Vec<f32>; 3] {
     let n = hw[0] * hw[1];
     let mut rows = vec![0.0f32; n];
@@ -130,6 +137,28 @@ fn moments(x: &[f32], y: &[f32], hw: [usize; 2]) -> [Vec<f32>; 3] {
     means
 }
 
+/// Plane `p` of [`ssim`] into `dst`.
+#[inline(always)]
+fn ssim_plane(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], p: usize, dst: &mut [f32]) {
+    let plane = hw[0] * hw[1];
+    let r = p * plane..(p + 1) * plane;
+    let [m, mxx, mxy] = moments(&x[r.clone()], &t.y[r.clone()], hw);
+    let (mu_y, a, v) = (&t.mu_y[r.clone()], &t.mean_term[r.clone()], &t.var_term[r]);
+    for i in 0..plane {
+        let n = (2.0 * m[i] * mu_y[i] + C1) * (2.0 * (mxy[i] - m[i] * mu_y[i]) + C2);
+        let d = (m[i] * m[i] + a[i]) * (mxx[i] - m[i] * m[i] + v[i]);
+        dst[i] = ((1.0 - n / d) / 2.0).clamp(0.0, 1.0);
+    }
+}
+
+with_avx2!(fn ssim_plane_simd(
+    x: &[f32],
+    t: SsimTargetTerms<'_>,
+    hw: [usize; 2],
+    p: usize,
+    dst: &mut [f32],
+) = ssim_plane);
+
 /// SSIM dissimilarity of `x` against the target.
 ///
 /// # Shapes
@@ -137,18 +166,83 @@ fn moments(x: &[f32], y: &[f32], hw: [usize; 2]) -> [Vec<f32>; 3] {
 pub fn ssim(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2]) -> Vec<f32> {
     let plane = hw[0] * hw[1];
     let mut out = vec![0.0f32; x.len()];
-    out.par_chunks_mut(plane).enumerate().for_each(|(p, dst)| {
-        let r = p * plane..(p + 1) * plane;
-        let [m, mxx, mxy] = moments(&x[r.clone()], &t.y[r.clone()], hw);
-        let (mu_y, a, v) = (&t.mu_y[r.clone()], &t.mean_term[r.clone()], &t.var_term[r]);
-        for i in 0..plane {
-            let n = (2.0 * m[i] * mu_y[i] + C1) * (2.0 * (mxy[i] - m[i] * mu_y[i]) + C2);
-            let d = (m[i] * m[i] + a[i]) * (mxx[i] - m[i] * m[i] + v[i]);
-            dst[i] = ((1.0 - n / d) / 2.0).clamp(0.0, 1.0);
-        }
-    });
+    out.par_chunks_mut(plane)
+        .enumerate()
+        .for_each(|(p, dst)| ssim_plane_simd(x, t, hw, p, dst));
     out
 }
+
+/// Plane `p` of [`ssim_backward`] into `dst`.
+#[inline(always)]
+fn ssim_backward_plane(
+    x: &[f32],
+    t: SsimTargetTerms<'_>,
+    hw: [usize; 2],
+    grad: &[f32],
+    p: usize,
+    dst: &mut [f32],
+) {
+    let [h, w] = hw;
+    let plane = h * w;
+    let r = p * plane..(p + 1) * plane;
+    let (xs, ys) = (&x[r.clone()], &t.y[r.clone()]);
+    let [m, mxx, mxy] = moments(xs, ys, hw);
+    let (mu_y, a, v, g) = (
+        &t.mu_y[r.clone()],
+        &t.mean_term[r.clone()],
+        &t.var_term[r.clone()],
+        &grad[r],
+    );
+    // Gradients of the three moment maps, already divided by the window size 9.
+    let mut gm = [
+        vec![0.0f32; plane],
+        vec![0.0f32; plane],
+        vec![0.0f32; plane],
+    ];
+    for i in 0..plane {
+        let pp = 2.0 * m[i] * mu_y[i] + C1;
+        let q = 2.0 * (mxy[i] - m[i] * mu_y[i]) + C2;
+        let rr = m[i] * m[i] + a[i];
+        let s = mxx[i] - m[i] * m[i] + v[i];
+        let (n, d) = (pp * q, rr * s);
+        let out = (1.0 - n / d) / 2.0;
+        if !(0.0..=1.0).contains(&out) {
+            continue;
+        }
+        // out = (1 − n/d)/2: d out/dn = −1/(2d), d out/dd = n/(2d²).
+        let dn = -g[i] / (2.0 * d);
+        let dd = g[i] * n / (2.0 * d * d);
+        let (dp, dq, dr, ds) = (dn * q, dn * pp, dd * s, dd * rr);
+        gm[0][i] =
+            (dp * 2.0 * mu_y[i] - dq * 2.0 * mu_y[i] + dr * 2.0 * m[i] - ds * 2.0 * m[i]) / 9.0;
+        gm[1][i] = ds / 9.0;
+        gm[2][i] = dq * 2.0 / 9.0;
+    }
+    // Adjoint of the reflected 3x3 window, separably (columns, then rows), for each moment
+    // map; then the chain rule through x, x² and x·y: dx = S(g0) + 2x·S(g1) + y·S(g2).
+    let mut cols = vec![0.0f32; plane];
+    let mut spread = [
+        vec![0.0f32; plane],
+        vec![0.0f32; plane],
+        vec![0.0f32; plane],
+    ];
+    for (g, out) in gm.iter().zip(spread.iter_mut()) {
+        col_sums_adjoint(g, hw, 1.0, &mut cols);
+        row_sums_adjoint(&cols, w, out);
+    }
+    for (j, d) in dst.iter_mut().enumerate() {
+        *d = spread[0][j] + 2.0 * xs[j] * spread[1][j] + ys[j] * spread[2][j];
+    }
+}
+
+with_avx2!(fn ssim_backward_plane_simd(
+    x: &[f32],
+    t: SsimTargetTerms<'_>,
+    hw: [usize; 2],
+    grad: &[f32],
+    p: usize,
+    dst: &mut [f32],
+) = ssim_backward_plane);
 
 /// Gradient of [`ssim`] with respect to `x` given the output gradient `grad` (zero where the
 /// clamp is active, as burn's and PyTorch's clamp pass it only inside `[0, 1]`).
@@ -159,57 +253,9 @@ pub fn ssim_backward(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], grad: &[
     let [h, w] = hw;
     let plane = h * w;
     let mut dx = vec![0.0f32; x.len()];
-    dx.par_chunks_mut(plane).enumerate().for_each(|(p, dst)| {
-        let r = p * plane..(p + 1) * plane;
-        let (xs, ys) = (&x[r.clone()], &t.y[r.clone()]);
-        let [m, mxx, mxy] = moments(xs, ys, hw);
-        let (mu_y, a, v, g) = (
-            &t.mu_y[r.clone()],
-            &t.mean_term[r.clone()],
-            &t.var_term[r.clone()],
-            &grad[r],
-        );
-        // Gradients of the three moment maps, already divided by the window size 9.
-        let mut gm = [
-            vec![0.0f32; plane],
-            vec![0.0f32; plane],
-            vec![0.0f32; plane],
-        ];
-        for i in 0..plane {
-            let pp = 2.0 * m[i] * mu_y[i] + C1;
-            let q = 2.0 * (mxy[i] - m[i] * mu_y[i]) + C2;
-            let rr = m[i] * m[i] + a[i];
-            let s = mxx[i] - m[i] * m[i] + v[i];
-            let (n, d) = (pp * q, rr * s);
-            let out = (1.0 - n / d) / 2.0;
-            if !(0.0..=1.0).contains(&out) {
-                continue;
-            }
-            // out = (1 − n/d)/2: d out/dn = −1/(2d), d out/dd = n/(2d²).
-            let dn = -g[i] / (2.0 * d);
-            let dd = g[i] * n / (2.0 * d * d);
-            let (dp, dq, dr, ds) = (dn * q, dn * pp, dd * s, dd * rr);
-            gm[0][i] =
-                (dp * 2.0 * mu_y[i] - dq * 2.0 * mu_y[i] + dr * 2.0 * m[i] - ds * 2.0 * m[i]) / 9.0;
-            gm[1][i] = ds / 9.0;
-            gm[2][i] = dq * 2.0 / 9.0;
-        }
-        // Adjoint of the reflected 3x3 window, separably (columns, then rows), for each moment
-        // map; then the chain rule through x, x² and x·y: dx = S(g0) + 2x·S(g1) + y·S(g2).
-        let mut cols = vec![0.0f32; plane];
-        let mut spread = [
-            vec![0.0f32; plane],
-            vec![0.0f32; plane],
-            vec![0.0f32; plane],
-        ];
-        for (g, out) in gm.iter().zip(spread.iter_mut()) {
-            col_sums_adjoint(g, hw, 1.0, &mut cols);
-            row_sums_adjoint(&cols, w, out);
-        }
-        for (j, d) in dst.iter_mut().enumerate() {
-            *d = spread[0][j] + 2.0 * xs[j] * spread[1][j] + ys[j] * spread[2][j];
-        }
-    });
+    dx.par_chunks_mut(plane)
+        .enumerate()
+        .for_each(|(p, dst)| ssim_backward_plane_simd(x, t, hw, grad, p, dst));
     dx
 }
 
@@ -283,5 +329,23 @@ mod tests {
                 dx[j]
             );
         }
+    }
+
+    /// The AVX2 and the baseline versions give the same bits (both baseline without AVX2).
+    #[test]
+    fn both_versions_give_the_same_bits() {
+        use crate::simd::tests::{baseline, bits};
+        let hw = [9, 37];
+        let n = 9 * 37;
+        let (y, x, g) = (values(n, 0.3), values(n, 1.7), values(n, 4.1));
+        let (mu, a, v) = terms(&y, hw);
+        let t = SsimTargetTerms {
+            y: &y,
+            mu_y: &mu,
+            mean_term: &a,
+            var_term: &v,
+        };
+        let run = || [ssim(&x, t, hw), ssim_backward(&x, t, hw, &g)].map(|v| bits(&v));
+        assert_eq!(run(), baseline(run));
     }
 }
