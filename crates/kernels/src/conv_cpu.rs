@@ -12,8 +12,10 @@
 //! | input gradient | `dcol = Wᵀ · dy`, then col2im | `K x P x c_out` |
 //! | weight gradient | `dW += dy · colᵀ` | `c_out x K x P` |
 //!
-//! with `K = c_in·kh·kw` and `P = out_h·out_w`. The col matrix is `[K, P]` row-major, its row
-//! `(ci·kh + i)·kw + j`, so the weight `[c_out, c_in, kh, kw]` is already `W` `[c_out, K]`.
+//! with `K = c_in·kh·kw` and `P = out_h·out_w`; the weight gradient of a small output (under
+//! [`MERGE_POSITIONS`] per image) is one gemm over the batch, inner dimension `B·P`. The col
+//! matrix is `[K, P]` row-major, its row `(ci·kh + i)·kw + j`, so the weight
+//! `[c_out, c_in, kh, kw]` is already `W` `[c_out, K]`.
 //! Padding (zeros or reflection) lives in per-axis index tables, so a reflection-padded
 //! convolution needs no padded copy of its input and no gradient of one.
 
