@@ -105,23 +105,22 @@ pub fn scale_shift(
         .enumerate()
         .for_each(|(i, (dst, src))| {
             let (a, b) = (scale[i % channels], shift[i % channels]);
-            affine_simd(dst, src, a, b, relu);
+            affine(dst, src, a, b, relu);
         });
     y
 }
 
-with_avx2!(fn affine_simd(dst: &mut [f32], src: &[f32], a: f32, b: f32, relu: bool) = affine);
-
-/// `dst = src·a + b`, then ReLU when `relu`.
-#[inline(always)]
-fn affine(dst: &mut [f32], src: &[f32], a: f32, b: f32, relu: bool) {
-    if relu {
-        for (d, &v) in dst.iter_mut().zip(src) {
-            *d = (v * a + b).max(0.0);
-        }
-    } else {
-        for (d, &v) in dst.iter_mut().zip(src) {
-            *d = v * a + b;
+with_avx2! {
+    /// `dst = src·a + b`, then ReLU when `relu`.
+    fn affine(dst: &mut [f32], src: &[f32], a: f32, b: f32, relu: bool) {
+        if relu {
+            for (d, &v) in dst.iter_mut().zip(src) {
+                *d = (v * a + b).max(0.0);
+            }
+        } else {
+            for (d, &v) in dst.iter_mut().zip(src) {
+                *d = v * a + b;
+            }
         }
     }
 }
@@ -143,60 +142,50 @@ pub fn batch_norm_train(
     let out = Planes(y.as_mut_ptr());
     let stats: Vec<(f32, f32)> = (0..channels)
         .into_par_iter()
-        .map(|c| bn_channel_simd(x, c, dims, gamma[c], beta[c], epsilon, relu, out))
+        .map(|c| bn_channel(x, c, dims, gamma[c], beta[c], epsilon, relu, out))
         .collect();
     let (mean, var) = stats.into_iter().unzip();
     (y, ChannelStats { mean, var })
 }
 
-/// One channel `c` of [`batch_norm_train`]: its mean and variance, and its planes of `y`
-/// written through `out`.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn bn_channel(
-    x: &[f32],
-    c: usize,
-    [batch, channels, hw]: [usize; 3],
-    gamma: f32,
-    beta: f32,
-    epsilon: f64,
-    relu: bool,
-    out: Planes,
-) -> (f32, f32) {
-    let n = (batch * hw) as f64;
-    // Two passes (mean, then centred squares): no cancellation when |mean| >> std.
-    // Plain loops rather than `map(..).sum()`, whose fold stayed out of line (baseline code).
-    let mut sum = 0.0f64;
-    for p in planes(x, c, channels, hw) {
-        sum += lane_sum(p, |v| v);
+with_avx2! {
+    /// One channel `c` of [`batch_norm_train`]: its mean and variance, and its planes of `y`
+    /// written through `out`.
+    fn bn_channel(
+        x: &[f32],
+        c: usize,
+        dims: [usize; 3],
+        gamma: f32,
+        beta: f32,
+        epsilon: f64,
+        relu: bool,
+        out: Planes,
+    ) -> (f32, f32) {
+        let [batch, channels, hw] = dims;
+        let n = (batch * hw) as f64;
+        // Two passes (mean, then centred squares): no cancellation when |mean| >> std.
+        // Plain loops rather than `map(..).sum()`, whose fold stayed out of line (baseline code).
+        let mut sum = 0.0f64;
+        for p in planes(x, c, channels, hw) {
+            sum += lane_sum(p, |v| v);
+        }
+        let mean = sum / n;
+        let m = mean as f32;
+        let mut squares = 0.0f64;
+        for p in planes(x, c, channels, hw) {
+            squares += lane_sum(p, |v| (v - m) * (v - m));
+        }
+        let var = squares / n;
+        let scale = f64::from(gamma) / (var + epsilon).sqrt();
+        let (scale, shift) = (scale as f32, (f64::from(beta) - mean * scale) as f32);
+        for (b, p) in planes(x, c, channels, hw).enumerate() {
+            // SAFETY: this task alone writes channel c.
+            let dst = unsafe { out.plane(b, c, channels, hw) };
+            affine(dst, p, scale, shift, relu);
+        }
+        (mean as f32, var as f32)
     }
-    let mean = sum / n;
-    let m = mean as f32;
-    let mut squares = 0.0f64;
-    for p in planes(x, c, channels, hw) {
-        squares += lane_sum(p, |v| (v - m) * (v - m));
-    }
-    let var = squares / n;
-    let scale = f64::from(gamma) / (var + epsilon).sqrt();
-    let (scale, shift) = (scale as f32, (f64::from(beta) - mean * scale) as f32);
-    for (b, p) in planes(x, c, channels, hw).enumerate() {
-        // SAFETY: this task alone writes channel c.
-        let dst = unsafe { out.plane(b, c, channels, hw) };
-        affine(dst, p, scale, shift, relu);
-    }
-    (mean as f32, var as f32)
 }
-
-with_avx2!(fn bn_channel_simd(
-    x: &[f32],
-    c: usize,
-    dims: [usize; 3],
-    gamma: f32,
-    beta: f32,
-    epsilon: f64,
-    relu: bool,
-    out: Planes,
-) -> (f32, f32) = bn_channel);
 
 /// Gradients of [`batch_norm_train`] with respect to `x`, `gamma` and `beta`.
 ///
@@ -221,7 +210,7 @@ pub fn batch_norm_train_backward(
         .into_par_iter()
         .map(|c| {
             let (mean, var) = (stats.mean[c], stats.var[c]);
-            bn_backward_channel_simd(
+            bn_backward_channel(
                 x,
                 dy,
                 c,
@@ -238,68 +227,58 @@ pub fn batch_norm_train_backward(
     (dx, dgamma, dbeta)
 }
 
-/// One channel `c` of [`batch_norm_train_backward`]: `(dγ, dβ)`, and its planes of `dx`
-/// written through `out`.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn bn_backward_channel(
-    x: &[f32],
-    dy: &[f32],
-    c: usize,
-    [batch, channels, hw]: [usize; 3],
-    (g_c, b_c): (f32, f32),
-    (mean, var): (f32, f32),
-    epsilon: f64,
-    relu: bool,
-    out: Planes,
-) -> (f32, f32) {
-    let n = (batch * hw) as f32;
-    let inv_std = (1.0 / (f64::from(var) + epsilon).sqrt()) as f32;
-    // The ReLU mask is recomputed from x (y > 0 <=> x̂·γ + β > 0), so y is not kept.
-    let gate = |xh: f32, d: f32| {
-        if relu && xh * g_c + b_c <= 0.0 {
-            0.0
-        } else {
-            d
+with_avx2! {
+    /// One channel `c` of [`batch_norm_train_backward`]: `(dγ, dβ)`, and its planes of `dx`
+    /// written through `out`.
+    fn bn_backward_channel(
+        x: &[f32],
+        dy: &[f32],
+        c: usize,
+        dims: [usize; 3],
+        gamma_beta: (f32, f32),
+        mean_var: (f32, f32),
+        epsilon: f64,
+        relu: bool,
+        out: Planes,
+    ) -> (f32, f32) {
+        let [batch, channels, hw] = dims;
+        let ((g_c, b_c), (mean, var)) = (gamma_beta, mean_var);
+        let n = (batch * hw) as f32;
+        let inv_std = (1.0 / (f64::from(var) + epsilon).sqrt()) as f32;
+        // The ReLU mask is recomputed from x (y > 0 <=> x̂·γ + β > 0), so y is not kept.
+        let gate = |xh: f32, d: f32| {
+            if relu && xh * g_c + b_c <= 0.0 {
+                0.0
+            } else {
+                d
+            }
+        };
+        let (mut sum_g, mut sum_gx) = (0.0f64, 0.0f64);
+        for (px, pd) in planes(x, c, channels, hw).zip(planes(dy, c, channels, hw)) {
+            let (a, b) = lane_sum2(px, pd, |v, d| {
+                let xh = (v - mean) * inv_std;
+                let g = gate(xh, d);
+                (g, g * xh)
+            });
+            sum_g += a;
+            sum_gx += b;
         }
-    };
-    let (mut sum_g, mut sum_gx) = (0.0f64, 0.0f64);
-    for (px, pd) in planes(x, c, channels, hw).zip(planes(dy, c, channels, hw)) {
-        let (a, b) = lane_sum2(px, pd, |v, d| {
-            let xh = (v - mean) * inv_std;
-            let g = gate(xh, d);
-            (g, g * xh)
-        });
-        sum_g += a;
-        sum_gx += b;
-    }
-    let (dbeta, dgamma) = (sum_g as f32, sum_gx as f32);
-    let k = g_c * inv_std / n;
-    for (b, (px, pd)) in planes(x, c, channels, hw)
-        .zip(planes(dy, c, channels, hw))
-        .enumerate()
-    {
-        // SAFETY: this task alone writes channel c.
-        let dst = unsafe { out.plane(b, c, channels, hw) };
-        for ((o, &v), &d) in dst.iter_mut().zip(px).zip(pd) {
-            let xh = (v - mean) * inv_std;
-            *o = k * (n * gate(xh, d) - dbeta - xh * dgamma);
+        let (dbeta, dgamma) = (sum_g as f32, sum_gx as f32);
+        let k = g_c * inv_std / n;
+        for (b, (px, pd)) in planes(x, c, channels, hw)
+            .zip(planes(dy, c, channels, hw))
+            .enumerate()
+        {
+            // SAFETY: this task alone writes channel c.
+            let dst = unsafe { out.plane(b, c, channels, hw) };
+            for ((o, &v), &d) in dst.iter_mut().zip(px).zip(pd) {
+                let xh = (v - mean) * inv_std;
+                *o = k * (n * gate(xh, d) - dbeta - xh * dgamma);
+            }
         }
+        (dgamma, dbeta)
     }
-    (dgamma, dbeta)
 }
-
-with_avx2!(fn bn_backward_channel_simd(
-    x: &[f32],
-    dy: &[f32],
-    c: usize,
-    dims: [usize; 3],
-    affine: (f32, f32),
-    stats: (f32, f32),
-    epsilon: f64,
-    relu: bool,
-    out: Planes,
-) -> (f32, f32) = bn_backward_channel);
 
 /// Elements per parallel chunk of the element-wise ops.
 const CHUNK: usize = 1 << 15;
@@ -312,17 +291,16 @@ pub fn elu(x: &[f32]) -> Vec<f32> {
     let mut y = vec![0.0f32; x.len()];
     y.par_chunks_mut(CHUNK)
         .zip(x.par_chunks(CHUNK))
-        .for_each(|(d, s)| elu_chunk_simd(d, s));
+        .for_each(|(d, s)| elu_chunk(d, s));
     y
 }
 
-with_avx2!(fn elu_chunk_simd(d: &mut [f32], s: &[f32]) = elu_chunk);
-
-#[inline(always)]
-fn elu_chunk(d: &mut [f32], s: &[f32]) {
-    for (o, &v) in d.iter_mut().zip(s) {
-        // `v <= 0` is false for NaN, which passes through as it does in PyTorch.
-        *o = if v <= 0.0 { expm1_nonpositive(v) } else { v };
+with_avx2! {
+    fn elu_chunk(d: &mut [f32], s: &[f32]) {
+        for (o, &v) in d.iter_mut().zip(s) {
+            // `v <= 0` is false for NaN, which passes through as it does in PyTorch.
+            *o = if v <= 0.0 { expm1_nonpositive(v) } else { v };
+        }
     }
 }
 
@@ -368,16 +346,15 @@ pub fn elu_backward(y: &[f32], dy: &[f32]) -> Vec<f32> {
     let mut dx = vec![0.0f32; y.len()];
     dx.par_chunks_mut(CHUNK)
         .zip(y.par_chunks(CHUNK).zip(dy.par_chunks(CHUNK)))
-        .for_each(|(d, (ys, ds))| elu_backward_chunk_simd(d, ys, ds));
+        .for_each(|(d, (ys, ds))| elu_backward_chunk(d, ys, ds));
     dx
 }
 
-with_avx2!(fn elu_backward_chunk_simd(d: &mut [f32], ys: &[f32], ds: &[f32]) = elu_backward_chunk);
-
-#[inline(always)]
-fn elu_backward_chunk(d: &mut [f32], ys: &[f32], ds: &[f32]) {
-    for ((o, &v), &g) in d.iter_mut().zip(ys).zip(ds) {
-        *o = if v > 0.0 { g } else { g * (v + 1.0) };
+with_avx2! {
+    fn elu_backward_chunk(d: &mut [f32], ys: &[f32], ds: &[f32]) {
+        for ((o, &v), &g) in d.iter_mut().zip(ys).zip(ds) {
+            *o = if v > 0.0 { g } else { g * (v + 1.0) };
+        }
     }
 }
 

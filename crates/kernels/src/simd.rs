@@ -6,29 +6,34 @@
 //! compiles such a loop a second time inside a `#[target_feature(enable = "avx2")]` function and
 //! takes that one when the CPU has AVX2, so it runs 8 lanes wide. (A closure handed to a
 //! target-feature function is not reliably inlined into it: the large ones stayed baseline code,
-//! seen in the disassembly; a named `#[inline(always)]` function always is.) FMA is not enabled: Rust never contracts
-//! `a * b + c` into one rounding, so both versions give the same bits (checked per loop in
+//! seen in the disassembly; a named `#[inline(always)]` function always is.) FMA is not
+//! enabled: Rust never contracts `a * b + c` into one rounding, so both versions give the same
+//! bits (checked per kernel in
 //! `norm_cpu`'s and `ssim_cpu`'s tests).
 
-/// `with_avx2!(fn name(args) -> R = inner);` defines `name`, which calls the
-/// `#[inline(always)]` function `inner` compiled inside a `#[target_feature(enable = "avx2")]`
-/// function when the CPU has AVX2, and the baseline `inner` otherwise. `inner` must be
-/// `#[inline(always)]` (so that all of it is compiled for AVX2) and safe to call.
+/// `with_avx2! { fn name(args) -> R { body } }` defines `name`, which runs `body` compiled inside
+/// a `#[target_feature(enable = "avx2")]` function when the CPU has AVX2, and the baseline
+/// `body` otherwise. The body becomes an `#[inline(always)]` function, so all of it (and the
+/// `#[inline(always)]` helpers it calls) is compiled for AVX2; it must be safe to call.
 macro_rules! with_avx2 {
-    ($vis:vis fn $name:ident($($a:ident: $t:ty),* $(,)?) $(-> $r:ty)? = $inner:path) => {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($a:ident: $t:ty),* $(,)?) $(-> $r:ty)? $body:block) => {
+        $(#[$m])*
         #[allow(clippy::too_many_arguments)]
         $vis fn $name($($a: $t),*) $(-> $r)? {
+            #[allow(clippy::too_many_arguments)]
+            #[inline(always)]
+            fn body($($a: $t),*) $(-> $r)? $body
             #[cfg(target_arch = "x86_64")]
             if $crate::simd::has_avx2() {
                 #[allow(clippy::too_many_arguments)]
                 #[target_feature(enable = "avx2")]
                 unsafe fn wide($($a: $t),*) $(-> $r)? {
-                    $inner($($a),*)
+                    body($($a),*)
                 }
                 // SAFETY: the CPU has AVX2 (checked just above).
                 return unsafe { wide($($a),*) };
             }
-            $inner($($a),*)
+            body($($a),*)
         }
     };
 }

@@ -137,27 +137,20 @@ fn moments(x: &[f32], y: &[f32], hw: [usize; 2]) -> [Vec<f32>; 3] {
     means
 }
 
-/// Plane `p` of [`ssim`] into `dst`.
-#[inline(always)]
-fn ssim_plane(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], p: usize, dst: &mut [f32]) {
-    let plane = hw[0] * hw[1];
-    let r = p * plane..(p + 1) * plane;
-    let [m, mxx, mxy] = moments(&x[r.clone()], &t.y[r.clone()], hw);
-    let (mu_y, a, v) = (&t.mu_y[r.clone()], &t.mean_term[r.clone()], &t.var_term[r]);
-    for i in 0..plane {
-        let n = (2.0 * m[i] * mu_y[i] + C1) * (2.0 * (mxy[i] - m[i] * mu_y[i]) + C2);
-        let d = (m[i] * m[i] + a[i]) * (mxx[i] - m[i] * m[i] + v[i]);
-        dst[i] = ((1.0 - n / d) / 2.0).clamp(0.0, 1.0);
+with_avx2! {
+    /// Plane `p` of [`ssim`] into `dst`.
+    fn ssim_plane(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], p: usize, dst: &mut [f32]) {
+        let plane = hw[0] * hw[1];
+        let r = p * plane..(p + 1) * plane;
+        let [m, mxx, mxy] = moments(&x[r.clone()], &t.y[r.clone()], hw);
+        let (mu_y, a, v) = (&t.mu_y[r.clone()], &t.mean_term[r.clone()], &t.var_term[r]);
+        for i in 0..plane {
+            let n = (2.0 * m[i] * mu_y[i] + C1) * (2.0 * (mxy[i] - m[i] * mu_y[i]) + C2);
+            let d = (m[i] * m[i] + a[i]) * (mxx[i] - m[i] * m[i] + v[i]);
+            dst[i] = ((1.0 - n / d) / 2.0).clamp(0.0, 1.0);
+        }
     }
 }
-
-with_avx2!(fn ssim_plane_simd(
-    x: &[f32],
-    t: SsimTargetTerms<'_>,
-    hw: [usize; 2],
-    p: usize,
-    dst: &mut [f32],
-) = ssim_plane);
 
 /// SSIM dissimilarity of `x` against the target.
 ///
@@ -168,81 +161,73 @@ pub fn ssim(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2]) -> Vec<f32> {
     let mut out = vec![0.0f32; x.len()];
     out.par_chunks_mut(plane)
         .enumerate()
-        .for_each(|(p, dst)| ssim_plane_simd(x, t, hw, p, dst));
+        .for_each(|(p, dst)| ssim_plane(x, t, hw, p, dst));
     out
 }
 
-/// Plane `p` of [`ssim_backward`] into `dst`.
-#[inline(always)]
-fn ssim_backward_plane(
-    x: &[f32],
-    t: SsimTargetTerms<'_>,
-    hw: [usize; 2],
-    grad: &[f32],
-    p: usize,
-    dst: &mut [f32],
-) {
-    let [h, w] = hw;
-    let plane = h * w;
-    let r = p * plane..(p + 1) * plane;
-    let (xs, ys) = (&x[r.clone()], &t.y[r.clone()]);
-    let [m, mxx, mxy] = moments(xs, ys, hw);
-    let (mu_y, a, v, g) = (
-        &t.mu_y[r.clone()],
-        &t.mean_term[r.clone()],
-        &t.var_term[r.clone()],
-        &grad[r],
-    );
-    // Gradients of the three moment maps, already divided by the window size 9.
-    let mut gm = [
-        vec![0.0f32; plane],
-        vec![0.0f32; plane],
-        vec![0.0f32; plane],
-    ];
-    for i in 0..plane {
-        let pp = 2.0 * m[i] * mu_y[i] + C1;
-        let q = 2.0 * (mxy[i] - m[i] * mu_y[i]) + C2;
-        let rr = m[i] * m[i] + a[i];
-        let s = mxx[i] - m[i] * m[i] + v[i];
-        let (n, d) = (pp * q, rr * s);
-        let out = (1.0 - n / d) / 2.0;
-        if !(0.0..=1.0).contains(&out) {
-            continue;
+with_avx2! {
+    /// Plane `p` of [`ssim_backward`] into `dst`.
+    fn ssim_backward_plane(
+        x: &[f32],
+        t: SsimTargetTerms<'_>,
+        hw: [usize; 2],
+        grad: &[f32],
+        p: usize,
+        dst: &mut [f32],
+    ) {
+        let [h, w] = hw;
+        let plane = h * w;
+        let r = p * plane..(p + 1) * plane;
+        let (xs, ys) = (&x[r.clone()], &t.y[r.clone()]);
+        let [m, mxx, mxy] = moments(xs, ys, hw);
+        let (mu_y, a, v, g) = (
+            &t.mu_y[r.clone()],
+            &t.mean_term[r.clone()],
+            &t.var_term[r.clone()],
+            &grad[r],
+        );
+        // Gradients of the three moment maps, already divided by the window size 9.
+        let mut gm = [
+            vec![0.0f32; plane],
+            vec![0.0f32; plane],
+            vec![0.0f32; plane],
+        ];
+        for i in 0..plane {
+            let pp = 2.0 * m[i] * mu_y[i] + C1;
+            let q = 2.0 * (mxy[i] - m[i] * mu_y[i]) + C2;
+            let rr = m[i] * m[i] + a[i];
+            let s = mxx[i] - m[i] * m[i] + v[i];
+            let (n, d) = (pp * q, rr * s);
+            let out = (1.0 - n / d) / 2.0;
+            if !(0.0..=1.0).contains(&out) {
+                continue;
+            }
+            // out = (1 − n/d)/2: d out/dn = −1/(2d), d out/dd = n/(2d²).
+            let dn = -g[i] / (2.0 * d);
+            let dd = g[i] * n / (2.0 * d * d);
+            let (dp, dq, dr, ds) = (dn * q, dn * pp, dd * s, dd * rr);
+            gm[0][i] =
+                (dp * 2.0 * mu_y[i] - dq * 2.0 * mu_y[i] + dr * 2.0 * m[i] - ds * 2.0 * m[i]) / 9.0;
+            gm[1][i] = ds / 9.0;
+            gm[2][i] = dq * 2.0 / 9.0;
         }
-        // out = (1 − n/d)/2: d out/dn = −1/(2d), d out/dd = n/(2d²).
-        let dn = -g[i] / (2.0 * d);
-        let dd = g[i] * n / (2.0 * d * d);
-        let (dp, dq, dr, ds) = (dn * q, dn * pp, dd * s, dd * rr);
-        gm[0][i] =
-            (dp * 2.0 * mu_y[i] - dq * 2.0 * mu_y[i] + dr * 2.0 * m[i] - ds * 2.0 * m[i]) / 9.0;
-        gm[1][i] = ds / 9.0;
-        gm[2][i] = dq * 2.0 / 9.0;
-    }
-    // Adjoint of the reflected 3x3 window, separably (columns, then rows), for each moment
-    // map; then the chain rule through x, x² and x·y: dx = S(g0) + 2x·S(g1) + y·S(g2).
-    let mut cols = vec![0.0f32; plane];
-    let mut spread = [
-        vec![0.0f32; plane],
-        vec![0.0f32; plane],
-        vec![0.0f32; plane],
-    ];
-    for (g, out) in gm.iter().zip(spread.iter_mut()) {
-        col_sums_adjoint(g, hw, 1.0, &mut cols);
-        row_sums_adjoint(&cols, w, out);
-    }
-    for (j, d) in dst.iter_mut().enumerate() {
-        *d = spread[0][j] + 2.0 * xs[j] * spread[1][j] + ys[j] * spread[2][j];
+        // Adjoint of the reflected 3x3 window, separably (columns, then rows), for each moment
+        // map; then the chain rule through x, x² and x·y: dx = S(g0) + 2x·S(g1) + y·S(g2).
+        let mut cols = vec![0.0f32; plane];
+        let mut spread = [
+            vec![0.0f32; plane],
+            vec![0.0f32; plane],
+            vec![0.0f32; plane],
+        ];
+        for (g, out) in gm.iter().zip(spread.iter_mut()) {
+            col_sums_adjoint(g, hw, 1.0, &mut cols);
+            row_sums_adjoint(&cols, w, out);
+        }
+        for (j, d) in dst.iter_mut().enumerate() {
+            *d = spread[0][j] + 2.0 * xs[j] * spread[1][j] + ys[j] * spread[2][j];
+        }
     }
 }
-
-with_avx2!(fn ssim_backward_plane_simd(
-    x: &[f32],
-    t: SsimTargetTerms<'_>,
-    hw: [usize; 2],
-    grad: &[f32],
-    p: usize,
-    dst: &mut [f32],
-) = ssim_backward_plane);
 
 /// Gradient of [`ssim`] with respect to `x` given the output gradient `grad` (zero where the
 /// clamp is active, as burn's and PyTorch's clamp pass it only inside `[0, 1]`).
@@ -255,7 +240,7 @@ pub fn ssim_backward(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], grad: &[
     let mut dx = vec![0.0f32; x.len()];
     dx.par_chunks_mut(plane)
         .enumerate()
-        .for_each(|(p, dst)| ssim_backward_plane_simd(x, t, hw, grad, p, dst));
+        .for_each(|(p, dst)| ssim_backward_plane(x, t, hw, grad, p, dst));
     dx
 }
 
