@@ -274,21 +274,21 @@ fn im2col_channel(
     }
 }
 
-/// Adds `dcol` `[K, tile]` (row stride `ld`) into one image's gradient `dx` `[c_in, H, W]`
-/// (the transpose of [`im2col`]; reflected taps add into the positions they read). Parallel
-/// over input channels, which own disjoint planes of `dx`.
-fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], ld: usize, tile: Tile, dx: &mut [f32]) {
+/// Adds `dcol` `[K, tile]` into one image's gradient `dx` `[c_in, H, W]` (the transpose of
+/// [`im2col`]; reflected taps add into the positions they read). Parallel over input channels,
+/// which own disjoint planes of `dx`.
+fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], tile: Tile, dx: &mut [f32]) {
     let [h, w] = g.in_hw;
     let [kh, kw] = g.kernel;
     let ow = t.out_hw[1];
     let sw = g.stride[1];
     let p = tile.len(ow);
     dx.par_chunks_mut(h * w)
-        .zip(dcol.par_chunks(kh * kw * ld))
+        .zip(dcol.par_chunks(kh * kw * p))
         .for_each(|(plane, dcol_c)| {
             for i in 0..kh {
                 for j in 0..kw {
-                    let src_tap = &dcol_c[(i * kw + j) * ld..(i * kw + j) * ld + p];
+                    let src_tap = &dcol_c[(i * kw + j) * p..(i * kw + j + 1) * p];
                     let (lo, hi, offset) = t.cols.interior[j];
                     for (o_r, src) in (tile.r0..tile.r1).zip(src_tap.chunks(ow)) {
                         let r = t.rows.at(o_r, i);
@@ -332,9 +332,10 @@ fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], ld: usize, tile: Tile, dx: &mu
 /// batch, the images' columns side by side ([`Merged`]): per image, the deep layers of small
 /// inputs give an inner dimension too short to run well (the pose network at 64x192 ends at
 /// 2x6 = 12 positions, and the boosting stage runs it up to 19 times a step). Measured on the
-/// boosting step of default.toml at full width (`bench train --ops`): weight gradient 954 and
-/// 874 ms per step per image, 807 and 742 merged; the forward and the input gradient, merged
-/// the same way, did not move (766 / 762 vs 816 / 751 ms), so they stay per image.
+/// boosting step of default.toml at full width (`bench train --ops`, two alternating rounds):
+/// weight gradient 954 and 874 ms per step image by image, 807 and 742 merged; the forward and
+/// the input gradient, merged the same way, did not move (766 / 762 vs 816 / 751 ms), so they
+/// stay image by image.
 const MERGE_POSITIONS: usize = 256;
 
 /// The batch as one col matrix `[K, B·P]`: image `b`'s columns at `[b·P, (b + 1)·P)`.
@@ -684,7 +685,7 @@ pub fn input_grad(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
                 },
                 parallelism(k, n, c_out),
             );
-            col2im(g, &tables, &dcol[..k * n], n, tile, dx_b);
+            col2im(g, &tables, &dcol[..k * n], tile, dx_b);
         }
     }
     dx

@@ -6,9 +6,9 @@
 //! each `--batch` (default 1 and 4), beside Monodepth2's own trainer step in PyTorch, and a
 //! BaseBoost boosting step with `k = 7` (tri-minimisation over ±7, ±6, ±5, error-induced
 //! reconstructions, partial incremental pose; scale 0) at 192x640, and the same step with
-//! default.toml's method at its image size and batch (what the default run's boosting epochs pay,
-//! at full width). For the last two, the split's baselines are set to 0.01 units so the
-//! curriculum reaches the largest offset; only steps whose samples all got `k = 7` are timed.
+//! default.toml's method at its image size and batch (what the default run's boosting epochs pay).
+//! For the last two, the split's baselines are set to 0.01 units so the curriculum reaches the
+//! largest offset; only steps whose samples all got `k = 7` are timed.
 //!
 //! The trainer is stepped by hand so that each of our steps follows one of PyTorch's on the same
 //! shapes (the reference script keeps its trainer between steps): both meet the machine in the
@@ -205,7 +205,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
         only_k: Some(BOOST_K),
         reference: None,
     });
-    // What the default run's boosting epochs pay per step, at full width.
+    // What the default run's boosting epochs pay per step.
     let d = TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?;
     let (h, w, b) = (d.data.height, d.data.width, d.run.batch_size);
     cases.push(Case {
