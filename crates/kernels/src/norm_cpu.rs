@@ -376,7 +376,7 @@ mod tests {
     /// both runs take the baseline).
     #[test]
     fn both_versions_give_the_same_bits() {
-        use crate::simd::tests::{baseline, bits};
+        use crate::simd::tests::{baseline, bits, dispatched};
         // Odd plane: vector body and scalar tail; values across both ELU branches, and NaN.
         let dims = [2, 3, 683];
         let mut x = values(2 * 3 * 683, 3);
@@ -390,12 +390,12 @@ mod tests {
                 let s = scale_shift(&x, dims, &gamma, &beta, relu);
                 [y, stats.mean, stats.var, dx, dg, db, s].map(|v| bits(&v))
             };
-            assert_eq!(run(), baseline(run), "batch norm, relu {relu}");
+            assert_eq!(dispatched(run), baseline(run), "batch norm, relu {relu}");
         }
         x[17] = f32::NAN;
         x[18] = -90.0;
         let run = || [elu(&x), elu_backward(&x, &d)].map(|v| bits(&v));
-        assert_eq!(run(), baseline(run), "elu");
+        assert_eq!(dispatched(run), baseline(run), "elu");
     }
 
     /// Central differences of `sum(y · w)` against the analytic gradients, with and without ReLU.

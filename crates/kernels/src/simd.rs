@@ -75,6 +75,13 @@ pub(crate) mod tests {
         out
     }
 
+    /// Runs `f` with the run-time choice (AVX2 where the CPU has it), never during a
+    /// [`baseline`] run: the other side of a comparison with it.
+    pub(crate) fn dispatched<R>(f: impl FnOnce() -> R) -> R {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+        f()
+    }
+
     /// The bits of a float slice, for exact comparisons.
     pub(crate) fn bits(v: &[f32]) -> Vec<u32> {
         v.iter().map(|f| f.to_bits()).collect()

@@ -319,7 +319,7 @@ mod tests {
     /// The AVX2 and the baseline versions give the same bits (both baseline without AVX2).
     #[test]
     fn both_versions_give_the_same_bits() {
-        use crate::simd::tests::{baseline, bits};
+        use crate::simd::tests::{baseline, bits, dispatched};
         let hw = [9, 37];
         let n = 9 * 37;
         let (y, x, g) = (values(n, 0.3), values(n, 1.7), values(n, 4.1));
@@ -331,6 +331,6 @@ mod tests {
             var_term: &v,
         };
         let run = || [ssim(&x, t, hw), ssim_backward(&x, t, hw, &g)].map(|v| bits(&v));
-        assert_eq!(run(), baseline(run));
+        assert_eq!(dispatched(run), baseline(run));
     }
 }
