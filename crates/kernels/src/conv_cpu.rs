@@ -331,7 +331,7 @@ fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], tile: Tile, dx: &mut [f32]) {
 /// Output positions per image below which the weight gradient is one gemm over the whole
 /// batch, the images' columns side by side ([`Merged`]): per image, the deep layers of small
 /// inputs give an inner dimension too short to run well (the pose network at 64x192 ends at
-/// 2x6 = 12 positions, and the boosting stage runs it up to 19 times a step). Measured on the
+/// 2x6 = 12 positions, and the boosting stage runs it up to 18 times a step). Measured on the
 /// boosting step of default.toml at full width (`bench train --ops`, two alternating rounds):
 /// weight gradient 954 and 874 ms per step image by image, 807 and 742 merged; the forward and
 /// the input gradient, merged the same way, did not move (766 / 762 vs 816 / 751 ms), so they

@@ -262,6 +262,19 @@ mod tests {
         (mu, a, v)
     }
 
+    /// The borrowed target of `y` and its [`terms`].
+    fn target<'a>(
+        y: &'a [f32],
+        (mu, a, v): &'a (Vec<f32>, Vec<f32>, Vec<f32>),
+    ) -> SsimTargetTerms<'a> {
+        SsimTargetTerms {
+            y,
+            mu_y: mu,
+            mean_term: a,
+            var_term: v,
+        }
+    }
+
     #[test]
     fn the_window_adjoints_are_adjoint() {
         // <S a, b> = <a, Sᵀ b> for every plane size down to the smallest (2).
@@ -284,13 +297,8 @@ mod tests {
     fn identical_images_are_zero_and_the_gradient_matches_finite_differences() {
         let hw = [5, 7];
         let y = values(35, 0.3);
-        let (mu, a, v) = terms(&y, hw);
-        let t = SsimTargetTerms {
-            y: &y,
-            mu_y: &mu,
-            mean_term: &a,
-            var_term: &v,
-        };
+        let owned = terms(&y, hw);
+        let t = target(&y, &owned);
         assert!(ssim(&y, t, hw).iter().all(|&s| s.abs() < 1e-5));
         let x = values(35, 1.7);
         let g = values(35, 4.1);
@@ -323,13 +331,8 @@ mod tests {
         let hw = [9, 37];
         let n = 9 * 37;
         let (y, x, g) = (values(n, 0.3), values(n, 1.7), values(n, 4.1));
-        let (mu, a, v) = terms(&y, hw);
-        let t = SsimTargetTerms {
-            y: &y,
-            mu_y: &mu,
-            mean_term: &a,
-            var_term: &v,
-        };
+        let owned = terms(&y, hw);
+        let t = target(&y, &owned);
         let run = || [ssim(&x, t, hw), ssim_backward(&x, t, hw, &g)].map(|v| bits(&v));
         assert_eq!(dispatched(run), baseline(run));
     }
