@@ -762,6 +762,23 @@ mod tests {
         assert!(small.schedule.tau_per_step);
     }
 
+    /// The Monodepth2 baseline of the default run's report is trained like the default: same
+    /// networks, data, loss, batch, seed and checkpoint policy, and the same learning rates.
+    #[test]
+    fn default_md2_skip1_trains_like_the_default() {
+        let (bbd, md2) = (load("default"), load("default_md2_skip1"));
+        assert_eq!(md2.model, bbd.model);
+        assert_eq!(md2.data, bbd.data);
+        assert_eq!(md2.loss, bbd.loss);
+        assert_eq!(md2.run, bbd.run);
+        let (a, b) = (&md2.schedule, &bbd.schedule);
+        assert_eq!(
+            (a.epochs, a.learning_rate, a.lr_gamma),
+            (b.epochs, b.learning_rate, b.lr_gamma)
+        );
+        assert_eq!(a.lr_milestones, b.lr_milestones);
+    }
+
     #[test]
     fn default_struct_is_bbd_full_on_synthetic_data() {
         let d = TrainConfig::default();
