@@ -66,7 +66,22 @@ impl TrainBar {
         let pb = self.bar.get_or_init(|| bar(p.total_steps, "train"));
         pb.set_position(p.step as u64);
         if let Some(loss) = p.loss {
-            pb.set_message(format!("train: epoch {}, loss {loss:.4}", p.epoch));
+            let mut msg = format!("train: epoch {}, loss {loss:.4}", p.epoch);
+            if let Some(lr) = p.lr {
+                msg += &format!(", lr {lr:.1e}");
+            }
+            if let Some(m) = p.automask_share {
+                msg += &format!(", automask {:.0}%", 100.0 * m);
+            }
+            // The collapse signals (train::collapse): pixels at a depth limit, disparity spread.
+            if let Some(s) = p.signals {
+                msg += &format!(
+                    ", at depth limit {:.0}%, disp spread {:.2}",
+                    100.0 * s.depth_limit_share,
+                    s.disp_spread
+                );
+            }
+            pb.set_message(msg);
         }
     }
 

@@ -672,6 +672,14 @@ batch_size = 2
         "{stdout}"
     );
     assert!(stdout.contains("Paired difference to row 1"), "{stdout}");
+    assert!(stdout.contains("| row | method | collapsed |"), "{stdout}");
+    let paired_row7 = stdout
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("| 7 |"))
+        .expect("row 7's paired line");
+    // Two seeds: mean ± std and the t interval (t(1) = 12.706) of every metric.
+    assert!(paired_row7.matches(" [").count() >= 4, "{paired_row7}");
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("ablation.json")).expect("json"))
             .expect("valid json");
@@ -722,6 +730,138 @@ batch_size = 2
     assert!(ok, "resume failed: {err}");
     assert_eq!(mtime(weights), before);
     assert_eq!(stdout_again, stdout);
+}
+
+/// `baseboost ablation --probe` on a tiny world: two seeds trained from scratch for three steps
+/// each, scored on the validation split against the constant floor, counted; `--resume` keeps
+/// the finished seeds.
+#[test]
+fn the_collapse_probe_counts_seeds_at_the_floor_and_resumes() {
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("probe_world");
+    let (ok, _, err) = cli(&[
+        "synth",
+        "--out",
+        &s(dir.clone()),
+        "--drives",
+        "3",
+        "--frames",
+        "12",
+        "--size",
+        "320x96",
+        "--no-lidar",
+        "--odometry-drives",
+        "0",
+        "--syns-scenes",
+        "1",
+        "--syns-patches",
+        "2",
+        "--syns-size",
+        "414x125",
+    ]);
+    assert!(ok, "synth failed: {err}");
+    let config = dir.join("probe.toml");
+    std::fs::write(
+        &config,
+        r#"name = "probe_base"
+[method]
+sources = "md2_skip1"
+trimin = false
+incremental = false
+partial_incremental = false
+[model]
+base_width = 8
+[data]
+dataset = "synthetic"
+root = "unused: --data names the world"
+train_split = "unused"
+val_split = "unused"
+width = 128
+height = 64
+[schedule]
+epochs = 1
+warmup_epochs = 1
+lr_milestones = []
+lr_ramp_steps = 2
+[run]
+batch_size = 2
+val_images = 3
+"#,
+    )
+    .expect("config written");
+    let out = dir.join("probe_out");
+    let _ = std::fs::remove_dir_all(&out);
+    let args: Vec<String> = [
+        "ablation",
+        "--probe",
+        "--config",
+        &s(config.clone()),
+        "--data",
+        &s(dir.clone()),
+        "--seeds",
+        "1,2",
+        "--probe-steps",
+        "3",
+        "--out",
+        &s(out.clone()),
+        "--quiet",
+    ]
+    .iter()
+    .map(|x| x.to_string())
+    .collect();
+    let run = || cli(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let (ok, stdout, err) = run();
+    assert!(ok, "probe failed: {err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("probe.json")).expect("json"))
+            .expect("valid json");
+    let results = v["results"].as_array().expect("results");
+    assert_eq!(results.len(), 2);
+    let mut collapsed = 0;
+    for r in results {
+        assert_eq!(
+            (r["steps"].as_u64(), r["val_images"].as_u64()),
+            (Some(3), Some(3)),
+            "{r}"
+        );
+        let (model, floor) = (
+            r["val_abs_rel"].as_f64().unwrap(),
+            r["floor_abs_rel"].as_f64().unwrap(),
+        );
+        assert!(model.is_finite() && floor > 0.0, "{r}");
+        assert_eq!(r["collapsed"].as_bool(), Some(model >= 0.99 * floor), "{r}");
+        collapsed += usize::from(model >= 0.99 * floor);
+        let share = r["depth_limit_share"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&share), "{r}");
+    }
+    assert_eq!(v["collapsed"].as_u64(), Some(collapsed as u64));
+    assert!(
+        stdout.contains(&format!("Collapsed: {collapsed} of 2 seeds")),
+        "{stdout}"
+    );
+    // The ramp is in the steps' learning rates: 1/2, then the full rate.
+    let lrs: Vec<f64> = step_records(&out.join("seed-1"))
+        .iter()
+        .map(|r| r["lr"].as_f64().expect("lr"))
+        .collect();
+    assert_eq!(lrs.len(), 3);
+    assert!(
+        (lrs[0] * 2.0 - lrs[1]).abs() < 1e-15 && lrs[1] == lrs[2],
+        "{lrs:?}"
+    );
+    // The collapse signals are in every step record.
+    let log = std::fs::read_to_string(out.join("seed-1/metrics.jsonl")).expect("log");
+    assert!(
+        log.lines()
+            .all(|l| l.contains("\"depth_limit_share\"") && l.contains("\"disp_spread\""))
+    );
+    let (ok, again, err) = run();
+    assert!(!ok && err.contains("not empty"), "{err}");
+    let mut resumed = args.clone();
+    resumed.push("--resume".into());
+    let (ok, again_out, err) = cli(&resumed.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(ok, "resume failed: {err} {again}");
+    assert_eq!(again_out, stdout);
 }
 
 /// Every tensor of a safetensors file (parameters and BatchNorm buffers), by name.

@@ -205,6 +205,12 @@ impl Curriculum {
         }
     }
 
+    /// The factor of the learning-rate ramp at 0-based global step `step` (1 without a ramp):
+    /// [`EpochPlan::lr`] times this is the step's rate.
+    pub fn lr_ramp(&self, step: usize) -> f64 {
+        self.c.lr.ramp(step)
+    }
+
     /// Plans one sample. Draws from `rng` only in the curriculum mode with the random cap on
     /// (see [`crate::source_selection`]); call it for the samples of a batch in batch order.
     pub fn plan_sample<R: Rng + ?Sized>(

@@ -154,12 +154,15 @@ impl EpochMap {
     }
 }
 
-/// MultiStepLR stepped at the start of each epoch (docs/reference.md §1.7).
+/// MultiStepLR stepped at the start of each epoch (docs/reference.md §1.7), optionally with a
+/// linear ramp over the run's first steps (a BaseBoost addition for training from scratch,
+/// docs/decisions.md D24; none in the paper's configurations).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LrSchedule {
     base: f64,
     milestones: Vec<usize>,
     gamma: f64,
+    ramp_steps: usize,
 }
 
 impl LrSchedule {
@@ -169,7 +172,15 @@ impl LrSchedule {
             base,
             milestones,
             gamma,
+            ramp_steps: 0,
         }
+    }
+
+    /// The same schedule with its rate ramped linearly over the first `steps` global steps:
+    /// step `i` (0-based) trains at `(i + 1) / steps` of [`LrSchedule::lr`]. 0 is no ramp.
+    pub fn with_ramp(mut self, steps: usize) -> Self {
+        self.ramp_steps = steps;
+        self
     }
 
     /// The paper's schedule: 1e-4, ×0.4 at [11, 13, 15, 16, 17, 18, 19].
@@ -193,6 +204,15 @@ impl LrSchedule {
         let decays = self.milestones.iter().filter(|&&m| m <= epoch + 1).count();
         self.base * self.gamma.powi(decays as i32)
     }
+
+    /// The factor of the ramp at 0-based global step `step`: `min(1, (step + 1) / ramp_steps)`,
+    /// 1 without a ramp.
+    pub fn ramp(&self, step: usize) -> f64 {
+        if self.ramp_steps == 0 {
+            return 1.0;
+        }
+        ((step + 1) as f64 / self.ramp_steps as f64).min(1.0)
+    }
 }
 
 #[cfg(test)]
@@ -201,6 +221,15 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * b.abs().max(1e-300)
+    }
+
+    #[test]
+    fn the_ramp_climbs_linearly_to_the_schedule_and_stays() {
+        let s = LrSchedule::new(5e-4, vec![], 0.1).with_ramp(4);
+        let f: Vec<f64> = (0..6).map(|i| s.ramp(i)).collect();
+        assert_eq!(f, vec![0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
+        assert_eq!(LrSchedule::paper().ramp(0), 1.0);
+        assert_eq!(LrSchedule::paper().with_ramp(0), LrSchedule::paper());
     }
 
     #[test]

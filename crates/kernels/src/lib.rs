@@ -224,10 +224,11 @@ fn fast_f32<const D: usize>(x: &Tensor<D>) -> bool {
     enabled() && x.dtype() == DType::F32 && on_flex(&x.device())
 }
 
-/// `relu(bn.forward(x))` if `relu`, else `bn.forward(x)`, with burn's semantics: batch
-/// statistics and a running-average update (momentum, biased variance) when `x` is on an
-/// autodiff device and the layer is training; the running statistics otherwise (on flex without
-/// autodiff as one fused multiply-add pass).
+/// `relu(bn.forward(x))` if `relu`, else `bn.forward(x)`: batch statistics when `x` is on an
+/// autodiff device and the layer is training, the running statistics otherwise (on flex without
+/// autodiff as one fused multiply-add pass). The running averages are updated as PyTorch does
+/// (momentum, and the *unbiased* batch variance `n / (n − 1)` times the biased one that
+/// normalises the batch, `n = B·H·W`); burn's own `BatchNorm::forward` stores the biased one.
 ///
 /// # Shapes
 /// `[B, C, H, W]` -> `[B, C, H, W]`.
@@ -253,36 +254,51 @@ pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
             relu,
         ));
     }
-    if !(training && fast_f32(&x)) {
+    if !training {
         let y = bn.forward(x);
         return if relu { activation::relu(y) } else { y };
     }
     let device = x.device();
-    let (y, mean, var) = <Dispatch as NormKernels>::kernel_batch_norm_train(
-        x.into_dispatch(),
-        bn.gamma.val().into_dispatch(),
-        bn.beta.val().into_dispatch(),
-        bn.epsilon,
-        relu,
-    );
-    let (mean, var) = (
-        Tensor::<1>::from_dispatch(mean),
-        Tensor::<1>::from_dispatch(var),
-    );
-    // The running averages exactly as burn's BatchNorm::forward updates them.
+    let [b, _, h, w] = x.dims();
+    let (y, mean, var) = if fast_f32(&x) {
+        let (y, mean, var) = <Dispatch as NormKernels>::kernel_batch_norm_train(
+            x.into_dispatch(),
+            bn.gamma.val().into_dispatch(),
+            bn.beta.val().into_dispatch(),
+            bn.epsilon,
+            relu,
+        );
+        (
+            Tensor::<4>::from_dispatch(y),
+            Tensor::<1>::from_dispatch(mean),
+            Tensor::<1>::from_dispatch(var),
+        )
+    } else {
+        let r =
+            burn::tensor::module::batch_norm_train(x, bn.gamma.val(), bn.beta.val(), bn.epsilon);
+        let y = if relu {
+            activation::relu(r.output)
+        } else {
+            r.output
+        };
+        (y, r.mean, r.variance)
+    };
+    let n = (b * h * w) as f64;
+    // PyTorch refuses one value per channel in training; the biased variance (0) is kept then.
+    let unbiased = if n > 1.0 { n / (n - 1.0) } else { 1.0 };
     let m = bn.momentum;
-    let running = |state: Tensor<1>, batch: Tensor<1>| {
+    let running = |state: Tensor<1>, batch: Tensor<1>, factor: f64| {
         state
             .to_device(&device)
             .mul_scalar(1.0 - m)
-            .add(batch.detach().mul_scalar(m))
+            .add(batch.detach().mul_scalar(m * factor))
             .detach()
     };
     bn.running_mean
-        .update(running(bn.running_mean.value_sync(), mean));
+        .update(running(bn.running_mean.value_sync(), mean, 1.0));
     bn.running_var
-        .update(running(bn.running_var.value_sync(), var));
-    Tensor::from_dispatch(y)
+        .update(running(bn.running_var.value_sync(), var, unbiased));
+    y
 }
 
 /// ELU with α = 1 (`nn.ELU()`), as burn's `elu(x, 1.0)`.

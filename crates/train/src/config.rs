@@ -236,6 +236,10 @@ pub struct ScheduleConfig {
     pub lr_milestones: Vec<usize>,
     /// LR factor at each milestone.
     pub lr_gamma: f64,
+    /// Ramp the learning rate linearly from `1/n` of its value to all of it over the run's first
+    /// `n` global steps (0: no ramp, as the paper). Training from scratch, this keeps the first
+    /// Adam steps from saturating the depth sigmoid (docs/decisions.md D24).
+    pub lr_ramp_steps: usize,
     /// Scales of warm-up (and of every epoch in the Monodepth2 modes).
     pub scales: Vec<usize>,
     /// Scales of boosting.
@@ -258,6 +262,7 @@ impl Default for ScheduleConfig {
             adam_epsilon: 1e-8,
             lr_milestones: PAPER_LR_MILESTONES.to_vec(),
             lr_gamma: PAPER_LR_GAMMA,
+            lr_ramp_steps: 0,
             scales: vec![0, 1, 2, 3],
             boosting_scales: vec![0],
             max_steps_per_epoch: None,
@@ -303,6 +308,9 @@ pub struct RunConfig {
     /// Keep only this many checkpoints, the latest ones (none: keep every one). At least 2, so
     /// a resume can fall back past a torn latest checkpoint.
     pub keep_checkpoints: Option<usize>,
+    /// Images of the validation split scored after each epoch, the first ones in split order
+    /// (none: the whole split, the default).
+    pub val_images: Option<usize>,
 }
 
 impl Default for RunConfig {
@@ -312,6 +320,7 @@ impl Default for RunConfig {
             seed: 42,
             checkpoint_every_steps: Some(1700),
             keep_checkpoints: None,
+            val_images: None,
         }
     }
 }
@@ -578,6 +587,7 @@ impl TrainConfig {
     pub fn lr_schedule(&self) -> LrSchedule {
         let s = &self.schedule;
         LrSchedule::new(s.learning_rate, s.lr_milestones.clone(), s.lr_gamma)
+            .with_ramp(s.lr_ramp_steps)
     }
 
     /// The error-induced rule.

@@ -12,11 +12,13 @@
 //! | the run folder's layout, for writing and reading | `run_folder.rs` |
 //! | metrics file and loss curve | `metrics.rs` |
 //! | validation / test scoring and the constant-prediction floor | `validate.rs` |
+//! | collapse signals: pixels at the depth limits, disparity spread, the floor test | `collapse.rs` |
 //! | the steppable [`Trainer`] and the loop [`train`] | `trainer.rs` |
 
 pub mod adam;
 pub mod batch;
 pub mod checkpoint;
+pub mod collapse;
 pub mod config;
 mod error;
 pub mod loss;
@@ -27,6 +29,7 @@ pub mod run_folder;
 pub mod trainer;
 pub mod validate;
 
+pub use collapse::{DispSignals, at_floor, collapse_warning};
 pub use config::TrainConfig;
 pub use error::{Result, TrainError};
 pub use networks::Networks;

@@ -10,6 +10,7 @@ use eval::plot::{Figure, Legend, Mark, PALETTE, Panel, Series};
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::Position;
+use crate::collapse::{DispSignals, at_floor, collapse_warning};
 use crate::error::{Result, TrainError};
 
 /// One training step, as logged.
@@ -33,6 +34,10 @@ pub struct StepRecord {
     pub k_histogram: Vec<usize>,
     /// Share of scale-0 pixels won by an identity term.
     pub automask_share: f32,
+    /// Share of scale-0 pixels at a depth limit, and the disparity spread
+    /// ([`crate::collapse`]).
+    #[serde(flatten)]
+    pub signals: DispSignals,
     /// Wall time of the step in milliseconds.
     pub step_ms: f64,
     /// Where the step's time went (milliseconds).
@@ -146,6 +151,10 @@ pub struct LoggedStep {
     pub k_histogram: Vec<usize>,
     /// Share of scale-0 pixels won by an identity term.
     pub automask_share: f64,
+    /// Share of scale-0 pixels at a depth limit (NaN in logs from before it was logged).
+    pub depth_limit_share: f64,
+    /// Disparity spread (NaN in older logs).
+    pub disp_spread: f64,
 }
 
 impl Default for LoggedStep {
@@ -158,6 +167,8 @@ impl Default for LoggedStep {
             tau: f64::NAN,
             k_histogram: Vec::new(),
             automask_share: f64::NAN,
+            depth_limit_share: f64::NAN,
+            disp_spread: f64::NAN,
         }
     }
 }
@@ -172,6 +183,13 @@ pub struct LoggedValidation {
     pub model: EigenMetrics,
     /// The constant prediction's scores.
     pub constant_floor: EigenMetrics,
+}
+
+impl LoggedValidation {
+    /// Whether the network's AbsRel sits at the constant floor ([`crate::collapse::at_floor`]).
+    pub fn at_floor(&self) -> bool {
+        at_floor(self.model.abs_rel, self.constant_floor.abs_rel)
+    }
 }
 
 /// The step and validation records of a run's `metrics.jsonl`, in file order.
@@ -218,6 +236,16 @@ impl RunLog {
         Ok(log)
     }
 
+    /// The collapse warning of the run's validations ([`crate::collapse::collapse_warning`]).
+    pub fn collapse_warning(&self) -> Option<String> {
+        let v: Vec<(usize, bool)> = self
+            .validations
+            .iter()
+            .map(|v| (v.epoch, v.at_floor()))
+            .collect();
+        collapse_warning(&v)
+    }
+
     /// Global steps at which a new epoch starts (the grey lines of the per-step panels).
     fn epoch_starts(&self) -> Vec<f64> {
         self.steps
@@ -235,7 +263,7 @@ impl RunLog {
     }
 
     /// The training curves, 2x2 panels: total and per-scale loss per step; the automask share
-    /// per step; validation AbsRel and δ < 1.25 per epoch (network and constant floor).
+    /// and the share of pixels at a depth limit per step; validation AbsRel and δ < 1.25 per epoch (network and constant floor).
     pub fn training_figure(&self) -> Figure {
         let mut loss = self.per_step("Training loss", "loss");
         loss.series.push(Series::line(
@@ -262,15 +290,23 @@ impl RunLog {
                 PALETTE[k % PALETTE.len()],
             ));
         }
-        let mut automask = self.per_step("Automask", "identity-won pixels, scale 0 (%)");
-        automask.legend = Legend::Hidden;
-        automask.series.push(Series::line(
-            "",
+        let mut automask = self.per_step("Automask and collapse signals", "scale-0 pixels (%)");
+        automask.legend = Legend::UpperRight;
+        let pct = |f: fn(&LoggedStep) -> f64| -> Vec<(f64, f64)> {
             self.steps
                 .iter()
-                .map(|s| (s.step as f64, 100.0 * s.automask_share))
-                .collect(),
+                .map(|s| (s.step as f64, 100.0 * f(s)))
+                .collect()
+        };
+        automask.series.push(Series::line(
+            "won by an identity term",
+            pct(|s| s.automask_share),
             PALETTE[2],
+        ));
+        automask.series.push(Series::line(
+            "at a depth limit",
+            pct(|s| s.depth_limit_share),
+            PALETTE[3],
         ));
         let val = |title: &str, y: &str, f: fn(&EigenMetrics) -> f64, legend| {
             let mut p = Panel::new(title, "epoch", y);
@@ -424,7 +460,7 @@ mod tests {
                 "kind": "step", "epoch": epoch, "step": step, "loss": 1.0 / step as f64,
                 "loss_per_scale": [0.9 / step as f64, 1.1 / step as f64], "lr": 1e-4,
                 "tau": 0.5 + 0.1 * epoch as f64, "k_histogram": [1, 2 - epoch.min(2), epoch.min(2), 0],
-                "automask_share": 0.2, "step_ms": 10.0, "phase_ms": {}
+                "automask_share": 0.2, "depth_limit_share": 0.1, "disp_spread": 0.3, "step_ms": 10.0, "phase_ms": {}
             })
             .to_string();
             text.push('\n');
@@ -460,7 +496,8 @@ mod tests {
             "total",
             "scale 0",
             "scale 1",
-            "Automask",
+            "Automask and collapse signals",
+            "at a depth limit",
             "Validation AbsRel",
             "network",
             "constant floor",

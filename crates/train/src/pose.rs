@@ -1,12 +1,13 @@
 //! Poses of every (sample, slot): the pose network runs on the pairs the batch's plans need, one
-//! forward per pair position (the j-th pair of every sample, `[B_j, 6, H, W]`), then each sample's
-//! [`curriculum::PoseProgram`]s compose them (direct, incremental in both directions, partial,
-//! error-induced) with `[1, 4, 4]` tensors.
+//! forward per frame pair (that pair of every sample that needs it, `[B_p, 6, H, W]`), then each
+//! sample's [`curriculum::PoseProgram`]s compose them (direct, incremental in both directions,
+//! partial, error-induced) with `[1, 4, 4]` tensors.
 //!
-//! One forward per pair position, not one over all pairs: the pose encoder's training-mode batch
+//! One forward per frame pair, not one over all pairs: the pose encoder's training-mode batch
 //! norm takes its statistics over the forward's batch, and Monodepth2 and the official code run
-//! the pose network once per frame pair on a batch of B. For a Monodepth2 plan the positions are
-//! exactly its pairs (-1, 0) and (0, 1).
+//! the pose network once per frame pair on the (sub-)batch of samples that have it
+//! (docs/decisions.md D11). For a Monodepth2 plan these are its pairs (-1, 0) and (0, 1) on the
+//! batch of B.
 
 use std::collections::HashMap;
 
@@ -77,28 +78,34 @@ fn identity(device: &Device) -> Tensor<3> {
     Tensor::<2>::eye(4, device).reshape([1, 4, 4])
 }
 
-/// The pose network's forwards: group `j` holds the j-th pair of every sample that has one, as
-/// `(sample, pair)` in sample order. Every pair appears once.
+/// The pose network's forwards: one group per distinct frame pair, holding every sample that
+/// needs it as `(sample, pair)` in sample order; groups in the order their pair first appears
+/// (sample by sample, each sample's pairs in plan order). Every (sample, pair) appears once.
 ///
 /// # Shapes
-/// per sample its pairs -> per pair position the `(sample, pair)` entries.
+/// per sample its pairs -> per frame pair the `(sample, pair)` entries.
 pub fn pair_groups<I>(pairs_per_sample: impl IntoIterator<Item = I>) -> Vec<Vec<(usize, PosePair)>>
 where
     I: IntoIterator<Item = PosePair>,
 {
     let mut groups: Vec<Vec<(usize, PosePair)>> = Vec::new();
+    let mut group_of: HashMap<PosePair, usize> = HashMap::new();
     for (b, pairs) in pairs_per_sample.into_iter().enumerate() {
-        for (j, pair) in pairs.into_iter().enumerate() {
-            if groups.len() <= j {
+        for pair in pairs {
+            let g = *group_of.entry(pair).or_insert_with(|| {
                 groups.push(Vec::new());
+                groups.len() - 1
+            });
+            // A plan lists a pair once; a repeat would be the same forward twice.
+            if groups[g].last() != Some(&(b, pair)) {
+                groups[g].push((b, pair));
             }
-            groups[j].push((b, pair));
         }
     }
     groups
 }
 
-/// Runs the pose network once per pair position (see [`pair_groups`]) and composes each slot's
+/// Runs the pose network once per frame pair (see [`pair_groups`]) and composes each slot's
 /// poses.
 ///
 /// # Shapes
@@ -207,16 +214,26 @@ mod tests {
     }
 
     #[test]
-    fn samples_with_more_pairs_fill_later_forwards() {
+    fn each_forward_holds_one_frame_pair_of_the_samples_that_need_it() {
         // Curriculum batches differ per sample (k = 1 vs an incremental k = 3).
         let groups = pair_groups(vec![
             vec![pair(-1, 0), pair(0, 1)],
             vec![pair(-3, -2), pair(-2, -1), pair(-1, 0), pair(0, 1)],
+            vec![pair(0, 1), pair(1, 2)],
         ]);
-        let sizes: Vec<usize> = groups.iter().map(Vec::len).collect();
-        assert_eq!(sizes, [2, 2, 1, 1]);
-        let total: usize = sizes.iter().sum();
-        assert_eq!(total, 6, "every pair once");
-        assert_eq!(groups[3], [(1, pair(0, 1))]);
+        assert_eq!(
+            groups,
+            vec![
+                vec![(0, pair(-1, 0)), (1, pair(-1, 0))],
+                vec![(0, pair(0, 1)), (1, pair(0, 1)), (2, pair(0, 1))],
+                vec![(1, pair(-3, -2))],
+                vec![(1, pair(-2, -1))],
+                vec![(2, pair(1, 2))],
+            ]
+        );
+        // No forward mixes two different frame pairs.
+        for g in &groups {
+            assert!(g.iter().all(|e| e.1 == g[0].1), "{g:?}");
+        }
     }
 }

@@ -25,10 +25,13 @@ use rand::rngs::Xoshiro256PlusPlus;
 use crate::adam::Adam;
 use crate::batch::collate;
 use crate::checkpoint::{Checkpoints, Position};
+use crate::collapse::{DispSignals, disp_signals};
 use crate::config::{Optimizer, TrainConfig};
 use crate::error::{Result, TrainError};
 use crate::loss::{LossSettings, batch_loss};
-use crate::metrics::{MetricsLog, PhaseTimes, StepRecord, plot_curriculum, plot_loss_curve};
+use crate::metrics::{
+    MetricsLog, PhaseTimes, RunLog, StepRecord, plot_curriculum, plot_loss_curve,
+};
 use crate::networks::Networks;
 use crate::pose::slot_poses;
 use crate::run_folder::RunFolder;
@@ -36,8 +39,6 @@ use crate::validate::{ScoreRules, SplitScore, score_split};
 
 /// Largest offset the histogram of selected `k` tracks.
 const MAX_K: usize = 7;
-/// Validation images per epoch (the whole val split is scored at the end).
-const VAL_IMAGES_PER_EPOCH: usize = 64;
 
 /// How to run (not part of the method's configuration).
 #[derive(Debug, Clone)]
@@ -239,6 +240,27 @@ pub struct Progress {
     pub epoch: usize,
     /// Loss of the last step (`None` before the first of this invocation).
     pub loss: Option<f32>,
+    /// Learning rate of the last step.
+    pub lr: Option<f64>,
+    /// Automask share of the last step.
+    pub automask_share: Option<f32>,
+    /// Collapse signals of the last step.
+    pub signals: Option<DispSignals>,
+}
+
+impl Progress {
+    /// Where a run stands after the step `record`.
+    pub fn after(record: &StepRecord, total_steps: usize) -> Self {
+        Self {
+            step: record.step,
+            total_steps,
+            epoch: record.epoch,
+            loss: Some(record.loss),
+            lr: Some(record.lr),
+            automask_share: Some(record.automask_share),
+            signals: Some(record.signals),
+        }
+    }
 }
 
 /// One epoch being trained: its loader and sample plans.
@@ -497,14 +519,16 @@ impl Trainer {
             .take()
             .expect("networks are back after every step");
         let disps = nets.depth.forward(batch.target_aug.clone());
+        let (min_depth, max_depth) = (config.loss.min_depth as f32, config.loss.max_depth as f32);
+        let signals = disp_signals(disps[0].clone(), min_depth, max_depth);
         phase_ms.depth = clock.lap();
         let poses = slot_poses(&nets.pose, &batch, &images, &device)?;
         phase_ms.pose = clock.lap();
         let settings = LossSettings {
             scales: step_plan.scales.clone(),
             smoothness: config.loss.smoothness,
-            min_depth: config.loss.min_depth as f32,
-            max_depth: config.loss.max_depth as f32,
+            min_depth,
+            max_depth,
             identity_noise: config.method.identity_noise,
             noise_seed: mix(
                 config.run.seed,
@@ -534,6 +558,8 @@ impl Trainer {
         }
         let grads = GradientsParams::from_grads(out.total.backward(), &nets);
         phase_ms.backward = clock.lap();
+        // The ramp of the run's first steps, by global step (0-based).
+        let lr = lr * self.curriculum.lr_ramp(step - 1);
         let lrs = learning_rates(config, self.encoder_group.as_ref(), lr);
         self.nets = Some(self.optim.step(lrs, nets, grads));
         phase_ms.optimizer = clock.lap();
@@ -557,6 +583,7 @@ impl Trainer {
             tau: step_plan.tau,
             k_histogram,
             automask_share: out.automask_share.into_scalar::<f32>(),
+            signals,
             step_ms: started.elapsed().as_secs_f64() * 1e3,
             phase_ms,
         };
@@ -606,17 +633,26 @@ impl Trainer {
             &ScoreRules::for_run(c, false),
             (c.data.width, c.data.height),
             (c.loss.min_depth as f32, c.loss.max_depth as f32),
-            Some(VAL_IMAGES_PER_EPOCH),
+            c.run.val_images,
             &self.opts.device.clone().inner(),
         )?;
         tracing::info!(
             epoch,
             abs_rel = score.model.abs_rel,
+            floor = score.constant_floor.abs_rel,
             a1 = score.model.a1,
+            depth_limit_share = score.signals.depth_limit_share,
+            disp_spread = score.signals.disp_spread,
             "validation"
         );
         self.log
             .write(&serde_json::json!({ "kind": "validation", "epoch": epoch, "score": score }))?;
+        // Read back from the log, so that the validations before a resume count too.
+        if score.at_floor()
+            && let Some(w) = RunLog::read(self.log.path())?.collapse_warning()
+        {
+            tracing::warn!("{w}");
+        }
         self.validation.push((epoch, score.clone()));
         Ok(Some(score))
     }
@@ -657,15 +693,13 @@ pub fn train(
         total_steps,
         epoch: pos.epoch,
         loss: None,
+        lr: None,
+        automask_share: None,
+        signals: None,
     });
     while !trainer.is_done() {
         while let Some(record) = trainer.step()? {
-            progress(Progress {
-                step: record.step,
-                total_steps,
-                epoch: record.epoch,
-                loss: Some(record.loss),
-            });
+            progress(Progress::after(&record, total_steps));
             if opts.stop_after_steps == Some(record.step) {
                 return Ok(trainer.into_summary());
             }

@@ -24,6 +24,7 @@ use eval::{
 };
 use model::DepthModel;
 
+use crate::collapse::{DispSignals, at_floor, disp_signals};
 use crate::error::{Result, TrainError};
 
 /// Scores of a split.
@@ -37,6 +38,16 @@ pub struct SplitScore {
     pub constant_floor: EigenMetrics,
     /// The protocol, as the eval crate names it.
     pub protocol: String,
+    /// Collapse signals of the network's predictions over the images scored.
+    #[serde(flatten)]
+    pub signals: DispSignals,
+}
+
+impl SplitScore {
+    /// Whether the network's AbsRel sits at the constant floor ([`crate::collapse::at_floor`]).
+    pub fn at_floor(&self) -> bool {
+        at_floor(self.model.abs_rel, self.constant_floor.abs_rel)
+    }
 }
 
 /// Which ground truth and which evaluation rules score a split.
@@ -105,6 +116,7 @@ pub fn score_split(
     };
     let mut model_results = Vec::with_capacity(n);
     let mut floor_results = Vec::with_capacity(n);
+    let mut signals = Vec::with_capacity(n);
     for i in 0..n {
         let sample = dataset.sample(i, &request, 0)?;
         let frame = sample
@@ -116,6 +128,10 @@ pub fn score_split(
             device,
         );
         let disp = net.forward(x).swap_remove(0);
+        signals.push((
+            disp_signals(disp.clone(), depth_range.0, depth_range.1),
+            1.0,
+        ));
         let (scaled, _) = model::disp_to_depth(disp, depth_range.0, depth_range.1);
         let values = scaled
             .into_data()
@@ -141,5 +157,6 @@ pub fn score_split(
         model,
         constant_floor,
         protocol: protocol.describe(),
+        signals: DispSignals::weighted_mean(&signals),
     })
 }

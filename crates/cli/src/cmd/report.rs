@@ -89,6 +89,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         log.steps.last().map_or(0, |s| s.epoch + 1),
         log.validations.len()
     ));
+    if let Some(w) = log.collapse_warning() {
+        h.paragraph(&format!("Warning: {w}."));
+    }
     h.heading("Scores");
     h.table(&validation_table(&log));
     let results = run.results_path();

@@ -101,6 +101,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if score.is_none() {
         tracing::info!("no data.test_split: the end-of-run test is skipped");
     }
+    let warnings = collapse_warnings(&folder, score.as_ref())?;
+    for w in &warnings {
+        tracing::warn!("{w}");
+    }
     let results = serde_json::json!({
         "config": config.name,
         "steps": summary.steps,
@@ -108,6 +112,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "test_split": config.data.test_split,
         "test_ground_truth": rules.gt.as_str(),
         "test": score,
+        "collapsed": !warnings.is_empty(),
+        "warnings": warnings,
     });
     let results_path = folder.results_path();
     std::fs::write(&results_path, serde_json::to_string_pretty(&results)?)
@@ -144,6 +150,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The run's collapse warnings: its validations' ([`train::metrics::RunLog::collapse_warning`])
+/// and a test score at the constant floor.
+fn collapse_warnings(
+    folder: &train::RunFolder,
+    test: Option<&train::SplitScore>,
+) -> anyhow::Result<Vec<String>> {
+    let log = train::metrics::RunLog::read(&folder.metrics_path())
+        .with_context(|| format!("reading {}", folder.metrics_path().display()))?;
+    let mut warnings: Vec<String> = log.collapse_warning().into_iter().collect();
+    if let Some(t) = test.filter(|t| t.at_floor()) {
+        warnings.push(format!(
+            "collapsed: test AbsRel {:.3} is at the constant prediction's floor {:.3} \
+             ({:.0}% of the test pixels at a depth limit)",
+            t.model.abs_rel,
+            t.constant_floor.abs_rel,
+            100.0 * t.signals.depth_limit_share
+        ));
+    }
+    Ok(warnings)
 }
 
 /// A few test images with their predicted disparity (grey, normalised per image) beside them.

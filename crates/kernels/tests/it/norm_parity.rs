@@ -28,12 +28,14 @@ fn check(device: &Device) {
         f.assert_close(&key("gx"), x.grad(&grads).expect("x grad"));
         f.assert_close(&key("ggamma"), bn.gamma.grad(&grads).expect("gamma grad"));
         f.assert_close(&key("gbeta"), bn.beta.grad(&grads).expect("beta grad"));
-        // burn's update from the initial (0, 1): momentum 0.1 towards the batch mean and the
-        // biased batch variance.
+        // The update from the initial (0, 1): momentum 0.1 towards the batch mean and the
+        // unbiased batch variance, n / (n - 1) times the biased one of the fixture.
+        let [b, _, h, w] = x.dims();
+        let n = (b * h * w) as f32;
         f.assert_close(&key("mean"), bn.running_mean.value_sync().div_scalar(0.1));
         f.assert_close(
             &key("var"),
-            (bn.running_var.value_sync() - 0.9).div_scalar(0.1),
+            (bn.running_var.value_sync() - 0.9).div_scalar(0.1 * n / (n - 1.0)),
         );
     }
     // Inference mode, on the plain device: the running statistics, one fused pass on flex.
@@ -69,4 +71,30 @@ fn flex_kernels_match_pytorch() {
 #[test]
 fn burn_ops_fallback_matches_pytorch() {
     kernels::with_burn_ops(|| check(&Device::flex()));
+}
+
+/// `nn.BatchNorm2d`'s running statistics after three training forwards of batches of 48, 12 and
+/// 4 values per channel (`make_bn_running_fixture.py`): PyTorch's update takes the unbiased
+/// variance, which at 4 values per channel is 4/3 of the biased one.
+fn check_running_statistics(device: &Device) {
+    let f = Fixture::load("bn_running.safetensors");
+    let ad = device.clone().autodiff();
+    let mut bn = BatchNormConfig::new(5).init(&ad);
+    bn.gamma = Param::from_tensor(f.get("gamma", &ad).expect("gamma"));
+    bn.beta = Param::from_tensor(f.get("beta", &ad).expect("beta"));
+    for i in 0..3 {
+        let x: Tensor<4> = f.get(&format!("x{i}"), &ad).expect("x");
+        let y = kernels::batch_norm(&bn, x, false);
+        f.assert_close(&format!("running_mean{i}"), bn.running_mean.value_sync());
+        f.assert_close(&format!("running_var{i}"), bn.running_var.value_sync());
+        if i == 2 {
+            f.assert_close("y2", y);
+        }
+    }
+}
+
+#[test]
+fn running_statistics_match_pytorch_after_three_steps() {
+    check_running_statistics(&Device::flex());
+    kernels::with_burn_ops(|| check_running_statistics(&Device::flex()));
 }

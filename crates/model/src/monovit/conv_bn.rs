@@ -53,7 +53,7 @@ impl Conv2dBn {
     /// # Shapes
     /// `[B, c_in, H, W]` -> `[B, c_out, H', W']` (`H' = (H + 2 pad - k) / stride + 1`).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = self.bn.forward(kernels::conv2d_module(&self.conv, x, None));
+        let x = kernels::batch_norm(&self.bn, kernels::conv2d_module(&self.conv, x, None), false);
         if self.hardswish { hard_swish(x) } else { x }
     }
 }
@@ -93,10 +93,10 @@ impl DwConv2dBn {
     /// # Shapes
     /// `[B, C, H, W]` -> `[B, C, H / stride, W / stride]` (rounded up).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        hard_swish(self.bn.forward(kernels::conv2d_module(
-            &self.pwconv,
-            self.dwconv.forward(x),
-            None,
-        )))
+        hard_swish(kernels::batch_norm(
+            &self.bn,
+            kernels::conv2d_module(&self.pwconv, self.dwconv.forward(x), None),
+            false,
+        ))
     }
 }

@@ -189,7 +189,11 @@ impl ResBlock {
     /// `[B, C, H, W]` -> `[B, C, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let feat = self.conv1.forward(x.clone());
-        let feat = hard_swish(self.norm.forward(self.dwconv.forward(feat)));
+        let feat = hard_swish(kernels::batch_norm(
+            &self.norm,
+            self.dwconv.forward(feat),
+            false,
+        ));
         x + self.conv2.forward(feat)
     }
 }

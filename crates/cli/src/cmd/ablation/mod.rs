@@ -27,43 +27,49 @@ use crate::depth_eval::SynsScenes;
 use crate::predictor::{DepthPredictor, WeightsArgs};
 use crate::run_setup::{DEFAULT_CONFIG, resolve_data, test_score};
 
+mod probe;
+
 /// Table 1's rows, each defined by its configuration file (method and stages at paper scale).
 const ROWS: [(u8, &str, &str); 8] = [
     (
         1,
         "md2_skip1",
-        include_str!("../../../../configs/md2_skip1.toml"),
+        include_str!("../../../../../configs/md2_skip1.toml"),
     ),
     (
         2,
         "md2_skip4",
-        include_str!("../../../../configs/md2_skip4.toml"),
+        include_str!("../../../../../configs/md2_skip4.toml"),
     ),
     (
         3,
         "md2_wide4",
-        include_str!("../../../../configs/md2_wide4.toml"),
+        include_str!("../../../../../configs/md2_wide4.toml"),
     ),
-    (4, "bbd_c", include_str!("../../../../configs/bbd_c.toml")),
+    (
+        4,
+        "bbd_c",
+        include_str!("../../../../../configs/bbd_c.toml"),
+    ),
     (
         5,
         "bbd_c_tri",
-        include_str!("../../../../configs/bbd_c_tri.toml"),
+        include_str!("../../../../../configs/bbd_c_tri.toml"),
     ),
     (
         6,
         "bbd_c_tri_incr",
-        include_str!("../../../../configs/bbd_c_tri_incr.toml"),
+        include_str!("../../../../../configs/bbd_c_tri_incr.toml"),
     ),
     (
         7,
         "bbd_c_tri_partial",
-        include_str!("../../../../configs/bbd_c_tri_partial.toml"),
+        include_str!("../../../../../configs/bbd_c_tri_partial.toml"),
     ),
     (
         8,
         "bbd_full",
-        include_str!("../../../../configs/bbd_full.toml"),
+        include_str!("../../../../../configs/bbd_full.toml"),
     ),
 ];
 
@@ -103,6 +109,15 @@ pub struct Args {
     /// Backend to train on.
     #[arg(long, value_enum, default_value_t = Backend::Flex)]
     pub backend: Backend,
+    /// Instead of the ablation, the collapse probe: train the configuration as it is (its own
+    /// schedule, no ablation remapping) from scratch for `--probe-steps` steps per seed, score
+    /// the validation split and count the seeds that sit at the constant floor (a benchmark of
+    /// the recipe, not a test; `probe.md` in `--out`).
+    #[arg(long)]
+    pub probe: bool,
+    /// Steps of each probe run (default: one epoch of the configuration).
+    #[arg(long, requires = "probe")]
+    pub probe_steps: Option<usize>,
 }
 
 /// What an ablation was asked to do; `--resume` refuses a different one.
@@ -129,6 +144,12 @@ struct RowResult {
     sq_rel: f64,
     rmse: f64,
     a1: f64,
+    /// The constant prediction's test AbsRel (median-scaled).
+    #[serde(default)]
+    floor_abs_rel: f64,
+    /// Whether the test AbsRel sits at that floor (`train::at_floor`).
+    #[serde(default)]
+    collapsed: bool,
     syns_images: usize,
     syns_abs_rel: f64,
     edge_acc: f64,
@@ -301,6 +322,8 @@ fn run_row(
         sq_rel: m.sq_rel,
         rmse: m.rmse,
         a1: m.a1,
+        floor_abs_rel: test.constant_floor.abs_rel,
+        collapsed: test.at_floor(),
         syns_images: syns_report.images.len(),
         syns_abs_rel: s.abs_rel,
         edge_acc: s.edge_acc,
@@ -314,9 +337,12 @@ fn run_row(
     Ok(result)
 }
 
-/// Checks `--out` before any work: a new ablation needs a new or empty folder, `--resume` the
-/// same plan.
-fn open_out(args: &Args, plan: &Plan) -> anyhow::Result<()> {
+/// Checks `--out` before any work: a new ablation (or probe) needs a new or empty folder,
+/// `--resume` the same plan.
+fn open_out<P>(args: &Args, plan: &P) -> anyhow::Result<()>
+where
+    P: Serialize + serde::de::DeserializeOwned + PartialEq,
+{
     let plan_path = args.out.join("plan.json");
     if args.resume {
         let text = std::fs::read_to_string(&plan_path).with_context(|| {
@@ -325,8 +351,8 @@ fn open_out(args: &Args, plan: &Plan) -> anyhow::Result<()> {
                 plan_path.display()
             )
         })?;
-        let saved: Plan = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not an ablation plan", plan_path.display()))?;
+        let saved: P = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a plan of this kind", plan_path.display()))?;
         if &saved != plan {
             bail!(
                 "{}: the ablation was started with other rows, seeds, schedule or base \
@@ -354,6 +380,9 @@ fn open_out(args: &Args, plan: &Plan) -> anyhow::Result<()> {
 
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.probe {
+        return probe::run(&args);
+    }
     if args.rows.is_empty() || args.seeds.is_empty() {
         bail!("--rows and --seeds each need at least one value");
     }
@@ -419,6 +448,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The 0.975 quantile of Student's t with `df` degrees of freedom (1-30; the normal's beyond).
+fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    T.get(df.wrapping_sub(1)).copied().unwrap_or(1.960)
+}
+
+/// The paired t interval of 95% of the mean of `d`: `mean ± t(n−1) · std / √n` (none below two
+/// values).
+fn ci95(d: &[f64]) -> Option<(f64, f64)> {
+    if d.len() < 2 {
+        return None;
+    }
+    let (mean, std) = mean_std(d);
+    let half = t975(d.len() - 1) * std / (d.len() as f64).sqrt();
+    Some((mean - half, mean + half))
+}
+
 /// Mean and sample standard deviation (NaN below two values).
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
@@ -434,6 +484,8 @@ struct SummaryRow {
     row: u8,
     name: String,
     seeds: usize,
+    /// Seeds whose test AbsRel sat at the constant floor.
+    collapsed: usize,
     metrics: Vec<SummaryMetric>,
 }
 
@@ -445,6 +497,8 @@ struct SummaryMetric {
     std: f64,
     paired_diff_mean: Option<f64>,
     paired_diff_std: Option<f64>,
+    /// The paired t interval of 95% of the mean difference.
+    paired_diff_ci95: Option<(f64, f64)>,
 }
 
 struct Table {
@@ -474,7 +528,8 @@ impl Table {
                                 })
                                 .collect()
                         });
-                        let paired = diffs.filter(|d| !d.is_empty()).map(|d| mean_std(&d));
+                        let diffs = diffs.filter(|d| !d.is_empty());
+                        let paired = diffs.as_ref().map(|d| mean_std(d));
                         SummaryMetric {
                             metric: names[i].0,
                             higher_is_better: names[i].1,
@@ -482,6 +537,7 @@ impl Table {
                             std,
                             paired_diff_mean: paired.map(|p| p.0),
                             paired_diff_std: paired.map(|p| p.1),
+                            paired_diff_ci95: diffs.as_ref().and_then(|d| ci95(d)),
                         }
                     })
                     .collect();
@@ -489,6 +545,7 @@ impl Table {
                     row,
                     name: mine[0].name.clone(),
                     seeds: mine.len(),
+                    collapsed: mine.iter().filter(|r| r.collapsed).count(),
                     metrics,
                 }
             })
@@ -510,8 +567,8 @@ impl Table {
             plan.steps_per_epoch
         );
         let names: Vec<&str> = self.rows[0].metrics.iter().map(|m| m.metric).collect();
-        s += &format!("| row | method | {} |\n", names.join(" | "));
-        s += &format!("|---|---|{}\n", "---|".repeat(names.len()));
+        s += &format!("| row | method | collapsed | {} |\n", names.join(" | "));
+        s += &format!("|---|---|---|{}\n", "---|".repeat(names.len()));
         let pm = |m: f64, d: f64| {
             if d.is_nan() {
                 format!("{m:.4}")
@@ -521,12 +578,21 @@ impl Table {
         };
         for r in &self.rows {
             let cells: Vec<String> = r.metrics.iter().map(|m| pm(m.mean, m.std)).collect();
-            s += &format!("| {} | {} | {} |\n", r.row, r.name, cells.join(" | "));
+            s += &format!(
+                "| {} | {} | {} of {} | {} |\n",
+                r.row,
+                r.name,
+                r.collapsed,
+                r.seeds,
+                cells.join(" | ")
+            );
         }
         if let Some(reference) = self.reference {
             s += &format!(
                 "\nPaired difference to row {reference} (row minus row {reference}, per seed; \
-                 mean ± std of the differences; negative is better for all but δ and F-score):\n\n"
+                 mean ± std of the differences and the paired t interval of 95% of their mean; \
+                 negative is better for all but δ and F-score; an interval that excludes 0 is a \
+                 difference this many seeds can resolve):\n\n"
             );
             s += &format!("| row | {} |\n", names.join(" | "));
             s += &format!("|---|{}\n", "---|".repeat(names.len()));
@@ -534,16 +600,15 @@ impl Table {
                 let cells: Vec<String> = r
                     .metrics
                     .iter()
-                    .map(|m| match (m.paired_diff_mean, m.paired_diff_std) {
-                        (Some(a), Some(b)) => {
-                            if b.is_nan() {
-                                format!("{a:+.4}")
-                            } else {
-                                format!("{a:+.4} ± {b:.4}")
+                    .map(
+                        |m| match (m.paired_diff_mean, m.paired_diff_std, m.paired_diff_ci95) {
+                            (Some(a), Some(b), Some((lo, hi))) => {
+                                format!("{a:+.4} ± {b:.4} [{lo:+.4}, {hi:+.4}]")
                             }
-                        }
-                        _ => "–".into(),
-                    })
+                            (Some(a), _, _) => format!("{a:+.4}"),
+                            _ => "–".into(),
+                        },
+                    )
                     .collect();
                 s += &format!("| {} | {} |\n", r.row, cells.join(" | "));
             }
@@ -620,4 +685,19 @@ fn write_chart(
             .save_with_format(tmp, image::ImageFormat::Png)
             .with_context(|| format!("writing {}", tmp.display()))
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paired_interval_is_students_t_of_the_differences() {
+        // mean 3, std √2.5, t(4) = 2.776: 3 ± 2.776 · 1.5811 / √5.
+        let (lo, hi) = ci95(&[1.0, 2.0, 3.0, 4.0, 5.0]).expect("five values");
+        let half = 2.776 * 2.5f64.sqrt() / 5f64.sqrt();
+        assert!((lo - (3.0 - half)).abs() < 1e-12 && (hi - (3.0 + half)).abs() < 1e-12);
+        assert_eq!(ci95(&[1.0]), None);
+        assert_eq!((t975(1), t975(30), t975(31)), (12.706, 2.042, 1.960));
+    }
 }
