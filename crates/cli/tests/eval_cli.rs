@@ -530,10 +530,33 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
         ] {
             assert!(run.join(f).is_file(), "{backbone}: {f} missing");
         }
+        // Issue 30: the collapse verdict and its reasons travel with the results.
+        let results: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(run.join("results.json")).expect("results"),
+        )
+        .expect("valid json");
+        let warnings = results["warnings"].as_array().expect("warnings array");
+        assert_eq!(
+            results["collapsed"].as_bool(),
+            Some(!warnings.is_empty()),
+            "{results}"
+        );
+        let log = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+        let step: serde_json::Value =
+            serde_json::from_str(log.lines().next().expect("a step")).expect("json line");
+        for key in ["depth_limit_share", "disp_spread", "automask_share"] {
+            let v = step[key].as_f64().unwrap_or(f64::NAN);
+            assert!((0.0..=10.0).contains(&v), "{key} = {v} in {step}");
+        }
         // `baseboost report RUN`: tables, figures and the epoch checkpoint's predictions.
         let (ok, _, err) = cli(&["report", &s(run.clone())]);
         assert!(ok, "{backbone}: report failed: {err}");
         let html = std::fs::read_to_string(run.join("report").join("index.html")).expect("page");
+        assert_eq!(
+            html.contains("Warning: "),
+            !warnings.is_empty(),
+            "{backbone}: the report's collapse warning"
+        );
         for needle in [
             "Validation after each epoch",
             "Training curves",
@@ -769,6 +792,7 @@ sources = "md2_skip1"
 trimin = false
 incremental = false
 partial_incremental = false
+error_induced = false
 [model]
 base_width = 8
 [data]

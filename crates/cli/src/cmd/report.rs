@@ -89,20 +89,33 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         log.steps.last().map_or(0, |s| s.epoch + 1),
         log.validations.len()
     ));
-    if let Some(w) = log.collapse_warning() {
+    let results = run.results_path();
+    let results: Option<serde_json::Value> = if results.is_file() {
+        let text = std::fs::read_to_string(&results)
+            .with_context(|| format!("reading {}", results.display()))?;
+        Some(
+            serde_json::from_str(&text)
+                .with_context(|| format!("parsing {}", results.display()))?,
+        )
+    } else {
+        None
+    };
+    // A finished run's warnings (validation and test) are in results.json; a run still going
+    // has only its validations.
+    let warnings: Vec<String> = match results.as_ref().and_then(|v| v["warnings"].as_array()) {
+        Some(w) => w
+            .iter()
+            .filter_map(|x| x.as_str().map(String::from))
+            .collect(),
+        None => log.collapse_warning().into_iter().collect(),
+    };
+    for w in &warnings {
         h.paragraph(&format!("Warning: {w}."));
     }
     h.heading("Scores");
     h.table(&validation_table(&log));
-    let results = run.results_path();
-    if results.is_file() {
-        let text = std::fs::read_to_string(&results)
-            .with_context(|| format!("reading {}", results.display()))?;
-        let v: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("parsing {}", results.display()))?;
-        if let Some(t) = test_table(&v) {
-            h.table(&t);
-        }
+    if let Some(t) = results.as_ref().and_then(test_table) {
+        h.table(&t);
     }
     h.heading("Training curves");
     h.figure(
