@@ -73,6 +73,7 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level)),
         )
         .with_writer(progress::log_writer)
+        .with_ansi(progress::colour())
         .init();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,

@@ -828,7 +828,6 @@ val_images = 3
         "3",
         "--out",
         &s(out.clone()),
-        "--quiet",
     ]
     .iter()
     .map(|x| x.to_string())
@@ -836,6 +835,12 @@ val_images = 3
     let run = || cli(&args.iter().map(String::as_str).collect::<Vec<_>>());
     let (ok, stdout, err) = run();
     assert!(ok, "probe failed: {err}");
+    // Issue 31: on a pipe the log is plain text, with a progress line at each run's last step.
+    assert!(!err.contains('\x1b'), "colour codes on a pipe: {err}");
+    assert!(
+        err.contains("step 3/3") && err.contains("s/step"),
+        "no plain progress line: {err}"
+    );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("probe.json")).expect("json"))
             .expect("valid json");

@@ -686,7 +686,10 @@ pub fn train(
     progress: &mut dyn FnMut(Progress),
 ) -> Result<TrainSummary> {
     let mut trainer = Trainer::new(config, opts)?;
-    let total_steps = trainer.total_steps();
+    // A run told to stop early is that long, for the progress display.
+    let total_steps = opts
+        .stop_after_steps
+        .map_or(trainer.total_steps(), |s| s.min(trainer.total_steps()));
     let pos = trainer.position();
     progress(Progress {
         step: pos.global_step,
