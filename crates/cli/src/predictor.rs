@@ -78,6 +78,13 @@ impl DepthPredictor {
                     .base_width
                     .or(config.as_ref().map(|c| c.model.base_width))
                     .unwrap_or(DEFAULT_BASE_WIDTH);
+                if !(1..=train::config::MAX_BASE_WIDTH).contains(&base) {
+                    anyhow::bail!(
+                        "{}: base width {base} is outside 1..={} (64 is ResNet-18)",
+                        file.display(),
+                        train::config::MAX_BASE_WIDTH
+                    );
+                }
                 let backbone = config
                     .as_ref()
                     .map_or(Backbone::Resnet18, |c| c.model.backbone);

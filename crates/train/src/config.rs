@@ -68,6 +68,23 @@ pub enum ConfigError {
 /// Result of this module.
 pub type Result<T> = std::result::Result<T, ConfigError>;
 
+/// The widest ResNet a configuration may ask for: 8x ResNet-18's 64 channels. Past it the
+/// networks would not fit in memory anyway, and a typo must not abort allocating hundreds of GB.
+pub const MAX_BASE_WIDTH: usize = 512;
+
+/// Why `name` cannot name a run folder (`runs/<name>`), if it cannot: it must be one plain path
+/// component, so a run is never written outside `runs/`.
+fn run_name_problem(name: &str) -> Option<String> {
+    let plain = !name.is_empty()
+        && name != "."
+        && name != ".."
+        && !name.contains(['/', '\\', '\0'])
+        && !name.starts_with('.');
+    (!plain).then(|| {
+        format!("{name:?} must be a plain folder name (no path separators, not starting with '.')")
+    })
+}
+
 /// What [`ConfigError::Invalid`] names when a config did not come from a file.
 const IN_MEMORY: &str = "<in-memory config>";
 
@@ -440,6 +457,24 @@ impl TrainConfig {
                 format!("must be in [0, 1], got {}", m.random_cap_probability),
             );
         }
+        if !(1..=MAX_BASE_WIDTH).contains(&self.model.base_width) {
+            return bad(
+                "model.base_width",
+                format!(
+                    "must be in 1..={MAX_BASE_WIDTH} (64 is ResNet-18), got {}",
+                    self.model.base_width
+                ),
+            );
+        }
+        if let Some(problem) = run_name_problem(&self.name) {
+            return bad("name", problem);
+        }
+        if r.val_images == Some(0) {
+            return bad(
+                "run.val_images",
+                "must be at least 1 when set (leave it out for the whole split)".into(),
+            );
+        }
         for (v, field) in [(d.width, "data.width"), (d.height, "data.height")] {
             if let Some(problem) = input_side_problem(v) {
                 return bad(field, problem);
@@ -638,6 +673,25 @@ mod tests {
 
     fn load(name: &str) -> TrainConfig {
         TrainConfig::load(&Path::new(CONFIGS).join(format!("{name}.toml"))).unwrap()
+    }
+
+    #[test]
+    fn widths_names_and_validation_sizes_out_of_range_are_refused_by_field() {
+        let base = load("md2_skip1").to_toml().unwrap();
+        for (from, to, field) in [
+            ("base_width = 64", "base_width = 0", "model.base_width"),
+            ("base_width = 64", "base_width = 100000", "model.base_width"),
+            ("name = \"md2_skip1\"", "name = \"../x\"", "name"),
+            ("name = \"md2_skip1\"", "name = \"/abs/run\"", "name"),
+            ("name = \"md2_skip1\"", "name = \"\"", "name"),
+            ("[run]\n", "[run]\nval_images = 0\n", "run.val_images"),
+        ] {
+            assert!(base.contains(from), "{from} not in the config");
+            let text = base.replacen(from, to, 1);
+            let err = TrainConfig::from_toml_str(&text, Path::new("x.toml")).unwrap_err();
+            let msg = err.to_string();
+            assert!(msg.contains("x.toml") && msg.contains(field), "{to}: {msg}");
+        }
     }
 
     #[test]
