@@ -1007,6 +1007,15 @@ fn a_run_killed_during_a_checkpoint_write_resumes_bit_for_bit() {
         !run.join("depth.safetensors").exists(),
         "killed before the end"
     );
+    // Issue 29: a resume keeps its own configuration; another one beside it is refused.
+    let (ok, _, err) = cli(&[
+        "train",
+        "--resume",
+        &s(run.clone()),
+        "--config",
+        &s(config.clone()),
+    ]);
+    assert!(!ok && err.contains("cannot be used with"), "{err}");
     let st = Command::new(CLI)
         .args(["train", "--resume", &s(run.clone()), "--quiet"])
         .output()

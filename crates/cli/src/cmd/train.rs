@@ -29,8 +29,9 @@ pub struct Args {
     /// Run folder; default `runs/<config name>`. Never reused unless `--resume` names it.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Continue the run in this folder from its latest checkpoint.
-    #[arg(long, conflicts_with = "out")]
+    /// Continue the run in this folder from its latest checkpoint, with the configuration it
+    /// was started with (its `config.toml`; `--config` is refused beside it).
+    #[arg(long, conflicts_with_all = ["out", "config"])]
     pub resume: Option<PathBuf>,
 }
 
