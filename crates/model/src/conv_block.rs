@@ -23,6 +23,15 @@ impl Conv3x3 {
         Self { conv }
     }
 
+    /// The same block with every output channel's bias set to `value`.
+    pub fn with_bias(mut self, value: f32) -> Self {
+        self.conv.bias = self
+            .conv
+            .bias
+            .map(|b| b.map(|t| t.zeros_like().add_scalar(value)));
+        self
+    }
+
     /// # Shapes
     /// `[B, c_in, H, W]` -> `[B, c_out, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {

@@ -98,6 +98,34 @@ impl DepthModel {
         }
     }
 
+    /// The same network with the bias of every disparity head set to `logit` (see
+    /// [`crate::depth_to_logit`]): a fresh network then starts at one chosen depth.
+    pub fn with_disparity_bias(self, logit: f32) -> Self {
+        match self {
+            Self::Resnet(mut n) => {
+                n.decoder.dispconvs = n
+                    .decoder
+                    .dispconvs
+                    .into_iter()
+                    .map(|c| c.with_bias(logit))
+                    .collect();
+                Self::Resnet(n)
+            }
+            Self::Monovit(mut n) => {
+                let c = &mut n.decoder.convs;
+                for head in [
+                    &mut c.dispconv0,
+                    &mut c.dispconv1,
+                    &mut c.dispconv2,
+                    &mut c.dispconv3,
+                ] {
+                    *head = head.clone().with_bias(logit);
+                }
+                Self::Monovit(n)
+            }
+        }
+    }
+
     /// Which backbone this is.
     pub fn backbone(&self) -> Backbone {
         match self {
@@ -202,6 +230,39 @@ mod tests {
                 !dec.iter().any(|id| group.matches(id, None)),
                 "{backbone:?}"
             );
+        }
+    }
+
+    #[test]
+    fn a_disparity_bias_starts_both_backbones_at_the_chosen_depth() {
+        let device = Device::flex();
+        let (min, max) = (0.1, 100.0);
+        let image = Tensor::<4>::random(
+            [1, 3, 64, 96],
+            burn::tensor::Distribution::Uniform(0.0, 1.0),
+            &device,
+        );
+        for backbone in [Backbone::Resnet18, Backbone::Monovit] {
+            let median_depth = |net: &DepthModel| -> Vec<f32> {
+                net.forward(image.clone())
+                    .into_iter()
+                    .map(|d| {
+                        let (_, depth) = crate::disp_to_depth(d, min as f32, max as f32);
+                        let mut v = depth.into_data().to_vec::<f32>().unwrap();
+                        v.sort_by(f32::total_cmp);
+                        v[v.len() / 2]
+                    })
+                    .collect()
+            };
+            let net = DepthModel::init(backbone, 8, &device);
+            // PyTorch's default init: the sigmoid near 0.5, about 0.2 m.
+            for d in median_depth(&net) {
+                assert!(d < 0.5, "{backbone:?}: default init at {d} m");
+            }
+            let logit = crate::depth_to_logit(10.0, min, max) as f32;
+            for d in median_depth(&net.with_disparity_bias(logit)) {
+                assert!((5.0..20.0).contains(&d), "{backbone:?}: started at {d} m");
+            }
         }
     }
 }

@@ -51,6 +51,20 @@ impl DepthNet {
     }
 }
 
+/// The logit whose sigmoid [`disp_to_depth`] turns into `depth`: the disparity heads' bias
+/// that makes a fresh network predict `depth` everywhere (its weights add a little noise).
+///
+/// # Panics
+/// Unless `min_depth < depth < max_depth`.
+pub fn depth_to_logit(depth: f64, min_depth: f64, max_depth: f64) -> f64 {
+    assert!(
+        min_depth < depth && depth < max_depth,
+        "depth {depth} outside ({min_depth}, {max_depth})"
+    );
+    let s = (1.0 / depth - 1.0 / max_depth) / (1.0 / min_depth - 1.0 / max_depth);
+    (s / (1.0 - s)).ln()
+}
+
 /// Converts the sigmoid output into scaled disparity and depth (Monodepth2 `disp_to_depth`):
 /// `scaled = 1/max + (1/min - 1/max) * disp`, `depth = 1 / scaled`.
 ///
@@ -66,4 +80,27 @@ pub fn disp_to_depth<const D: usize>(
     let scaled = disp * (max_disp - min_disp) + min_disp;
     let depth = scaled.clone().recip();
     (scaled, depth)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn depth_to_logit_inverts_disp_to_depth() {
+        for depth in [0.2, 1.0, 10.0, 80.0] {
+            let logit = depth_to_logit(depth, 0.1, 100.0);
+            let s = 1.0 / (1.0 + (-logit).exp());
+            let (_, back) = disp_to_depth(
+                Tensor::<1>::from_floats([s as f32], &Device::flex()),
+                0.1,
+                100.0,
+            );
+            let back = back.into_scalar::<f32>();
+            assert!(
+                (f64::from(back) / depth - 1.0).abs() < 1e-5,
+                "{depth}: {back}"
+            );
+        }
+    }
 }

@@ -24,7 +24,9 @@ pub use depth_decoder::{DepthDecoder, DepthDecoderConfig, MAX_SCALE};
 pub use depth_model::{
     Backbone, DepthModel, MIN_INPUT_SIDE, MonovitDepthNet, SIZE_MULTIPLE, input_side_problem,
 };
-pub use depth_net::{DepthNet, DepthNetConfig, MAX_DEPTH, MIN_DEPTH, disp_to_depth};
+pub use depth_net::{
+    DepthNet, DepthNetConfig, MAX_DEPTH, MIN_DEPTH, depth_to_logit, disp_to_depth,
+};
 pub use pose_decoder::{PoseDecoder, PoseDecoderConfig};
 pub use pose_net::{PoseNet, PoseNetConfig};
 pub use resnet_encoder::{ResnetEncoder, ResnetEncoderConfig};

@@ -174,6 +174,11 @@ pub struct ModelConfig {
     pub mpvit_imagenet_weights: Option<PathBuf>,
     /// Trained weights to start from (`BaseBoostDepth_pre`: Monodepth2 mono+stereo 640×192).
     pub init_weights: Option<PathBuf>,
+    /// Depth in metres the fresh depth network starts at: the four disparity heads' biases are
+    /// set so that the sigmoid gives this depth for a zero input (none: PyTorch's default bias
+    /// init, where the sigmoid starts near 0.5, about 0.2 m with the default depth range;
+    /// docs/decisions.md D25). Loaded weights replace it.
+    pub init_depth: Option<f64>,
 }
 
 impl Default for ModelConfig {
@@ -184,6 +189,7 @@ impl Default for ModelConfig {
             imagenet_weights: None,
             mpvit_imagenet_weights: None,
             init_weights: None,
+            init_depth: None,
         }
     }
 }
@@ -463,6 +469,17 @@ impl TrainConfig {
                 format!(
                     "must be in 1..={MAX_BASE_WIDTH} (64 is ResNet-18), got {}",
                     self.model.base_width
+                ),
+            );
+        }
+        if let Some(d) = self.model.init_depth
+            && !(d.is_finite() && d > l.min_depth && d < l.max_depth)
+        {
+            return bad(
+                "model.init_depth",
+                format!(
+                    "must lie strictly between loss.min_depth {} and loss.max_depth {}, got {d}",
+                    l.min_depth, l.max_depth
                 ),
             );
         }

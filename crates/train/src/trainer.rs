@@ -136,6 +136,11 @@ fn init_networks(config: &TrainConfig, device: &Device) -> Result<Networks> {
         device.seed(config.run.seed);
         Networks::init(&config.model, device)
     };
+    if let Some(d) = config.model.init_depth {
+        let l = &config.loss;
+        let logit = model::depth_to_logit(d, l.min_depth, l.max_depth) as f32;
+        nets.depth = nets.depth.with_disparity_bias(logit);
+    }
     let m = &config.model;
     if let Some(w) = &m.imagenet_weights {
         if let DepthModel::Resnet(depth) = &mut nets.depth {
