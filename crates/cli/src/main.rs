@@ -23,10 +23,11 @@ use clap::{Parser, Subcommand};
 #[command(name = "baseboost", version, about)]
 struct Cli {
     /// More log output: `-v` debug, `-vv` trace (`RUST_LOG`, when set, decides instead).
-    #[arg(short, long, global = true, action = clap::ArgAction::Count, conflicts_with = "quiet")]
+    #[arg(short, long, global = true, action = clap::ArgAction::Count, conflicts_with = "quiet",
+          help_heading = "Global options")]
     verbose: u8,
     /// Only warnings and errors, and no progress bars.
-    #[arg(short, long, global = true)]
+    #[arg(short, long, global = true, help_heading = "Global options")]
     quiet: bool,
     #[command(subcommand)]
     command: Command,

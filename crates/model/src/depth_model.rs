@@ -248,7 +248,7 @@ mod tests {
                     .into_iter()
                     .map(|d| {
                         let (_, depth) = crate::disp_to_depth(d, min as f32, max as f32);
-                        let mut v = depth.into_data().to_vec::<f32>().unwrap();
+                        let mut v = depth.into_data().try_to_vec::<f32>().unwrap();
                         v.sort_by(f32::total_cmp);
                         v[v.len() / 2]
                     })
