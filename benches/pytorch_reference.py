@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """PyTorch side of `baseboost bench forward|train|loss` (run by it when BASEBOOST_PYTHON names a Python).
 
-Environment: torch==2.15.0 (CPU), torchvision, numpy, and `pip install --no-deps monodepth2==1.0.0`
-(Niantic's `networks`, `layers`, `trainer`, `options` as top-level modules). Two threads, float32,
-as the machine the Rust side runs on.
+Environment (benches/requirements.txt): torch==2.15.0 (CPU), torchvision, numpy, tensorboardX and
+six (Monodepth2's trainer imports both), and `pip install --no-deps monodepth2==1.0.0` (Niantic's
+`networks`, `layers`, `trainer`, `options` as top-level modules). Two threads, float32, as the
+machine the Rust side runs on.
 
     python benches/pytorch_reference.py forward --sizes 192x640,96x320 --reps 7 --warmup 2
     python benches/pytorch_reference.py train --sizes 192x640 --batches 1,4 --reps 5 --warmup 2
