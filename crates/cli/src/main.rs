@@ -10,6 +10,7 @@ mod depth_eval;
 mod output;
 mod predictor;
 mod progress;
+mod provenance;
 mod report;
 mod run_setup;
 mod weights_layout;
@@ -20,7 +21,7 @@ use clap::{Parser, Subcommand};
 
 /// BaseBoost: self-supervised monocular depth with wider baselines (BaseBoostDepth), on burn.
 #[derive(Parser, Debug)]
-#[command(name = "baseboost", version, about)]
+#[command(name = "baseboost", version = provenance::VERSION, about)]
 struct Cli {
     /// More log output: `-v` debug, `-vv` trace (`RUST_LOG`, when set, decides instead).
     #[arg(short, long, global = true, action = clap::ArgAction::Count, conflicts_with = "quiet",

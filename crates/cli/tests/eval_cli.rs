@@ -541,6 +541,14 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
             Some(!warnings.is_empty()),
             "{results}"
         );
+        // Issue 31: which build, command, host and time made the run.
+        let p = &results["provenance"];
+        assert!(
+            p["version"].as_str().is_some_and(|v| v.contains("commit "))
+                && p["command_line"].as_array().is_some_and(|c| c.len() > 2)
+                && p["started_utc"].as_str().is_some_and(|t| t.ends_with('Z')),
+            "{p}"
+        );
         let log = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
         let step: serde_json::Value =
             serde_json::from_str(log.lines().next().expect("a step")).expect("json line");
@@ -552,6 +560,10 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
         let (ok, _, err) = cli(&["report", &s(run.clone())]);
         assert!(ok, "{backbone}: report failed: {err}");
         let html = std::fs::read_to_string(run.join("report").join("index.html")).expect("page");
+        assert!(
+            html.contains("Trained by baseboost "),
+            "{backbone}: no provenance"
+        );
         assert_eq!(
             html.contains("Warning: "),
             !warnings.is_empty(),

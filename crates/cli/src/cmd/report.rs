@@ -112,6 +112,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     for w in &warnings {
         h.paragraph(&format!("Warning: {w}."));
     }
+    if let Some(p) = results.as_ref().map(|v| &v["provenance"])
+        && let (Some(version), Some(host), Some(at)) = (
+            p["version"].as_str(),
+            p["host"].as_str(),
+            p["started_utc"].as_str(),
+        )
+    {
+        let command: Vec<&str> = p["command_line"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_str()).collect())
+            .unwrap_or_default();
+        h.paragraph(&format!(
+            "Trained by baseboost {version} on {host}, invoked {at}: {}",
+            command.join(" ")
+        ));
+    }
     h.heading("Scores");
     h.table(&validation_table(&log));
     if let Some(t) = results.as_ref().and_then(test_table) {

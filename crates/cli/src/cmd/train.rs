@@ -44,6 +44,8 @@ fn load_config(args: &Args) -> anyhow::Result<TrainConfig> {
 
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // The invocation that finishes the run (a resumed run: the last resume).
+    let provenance = crate::provenance::Provenance::now();
     let (config, run_dir, resume) = match &args.resume {
         Some(run) => (
             train::RunFolder::new(run)
@@ -115,6 +117,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "test": score,
         "collapsed": !warnings.is_empty(),
         "warnings": warnings,
+        "provenance": provenance,
     });
     let results_path = folder.results_path();
     std::fs::write(&results_path, serde_json::to_string_pretty(&results)?)
