@@ -49,6 +49,34 @@ fn world() -> PathBuf {
         .clone()
 }
 
+/// A tiny world of its own under the target's temporary folder (no lidar, no odometry, one
+/// SYNS scene of two small patches), for the tests that train several runs on it.
+fn small_world(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let (ok, _, err) = cli(&[
+        "synth",
+        "--out",
+        dir.to_str().expect("utf-8"),
+        "--drives",
+        "3",
+        "--frames",
+        "12",
+        "--size",
+        "320x96",
+        "--no-lidar",
+        "--odometry-drives",
+        "0",
+        "--syns-scenes",
+        "1",
+        "--syns-patches",
+        "2",
+        "--syns-size",
+        "414x125",
+    ]);
+    assert!(ok, "synth failed: {err}");
+    dir
+}
+
 /// Every file below `dir`.
 fn walk(dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
@@ -623,28 +651,7 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
 fn ablation_pairs_rows_on_shared_warm_ups_and_resumes() {
     let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
     // Its own world with two small SYNS images: the point-cloud metrics run per row and seed.
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("ablation_world");
-    let (ok, _, err) = cli(&[
-        "synth",
-        "--out",
-        &s(dir.clone()),
-        "--drives",
-        "3",
-        "--frames",
-        "12",
-        "--size",
-        "320x96",
-        "--no-lidar",
-        "--odometry-drives",
-        "0",
-        "--syns-scenes",
-        "1",
-        "--syns-patches",
-        "2",
-        "--syns-size",
-        "414x125",
-    ]);
-    assert!(ok, "synth failed: {err}");
+    let dir = small_world("ablation_world");
     let config = dir.join("ablation_base.toml");
     std::fs::write(
         &config,
@@ -773,28 +780,7 @@ batch_size = 2
 #[test]
 fn the_collapse_probe_counts_seeds_at_the_floor_and_resumes() {
     let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("probe_world");
-    let (ok, _, err) = cli(&[
-        "synth",
-        "--out",
-        &s(dir.clone()),
-        "--drives",
-        "3",
-        "--frames",
-        "12",
-        "--size",
-        "320x96",
-        "--no-lidar",
-        "--odometry-drives",
-        "0",
-        "--syns-scenes",
-        "1",
-        "--syns-patches",
-        "2",
-        "--syns-size",
-        "414x125",
-    ]);
-    assert!(ok, "synth failed: {err}");
+    let dir = small_world("probe_world");
     let config = dir.join("probe.toml");
     std::fs::write(
         &config,
