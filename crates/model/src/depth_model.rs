@@ -236,32 +236,55 @@ mod tests {
     #[test]
     fn a_disparity_bias_starts_both_backbones_at_the_chosen_depth() {
         let device = Device::flex();
+        // The random weights add a per-network offset to the logit. At full width it stays
+        // within a factor of about 2.5 of the target (48 heads over 12 seeds: 4-21 m); at
+        // width 8 a ResNet head can land at 0.3 m. The seed is only a help: other tests may
+        // draw from the same generator at the same time.
+        device.seed(5);
         let (min, max) = (0.1, 100.0);
         let image = Tensor::<4>::random(
             [1, 3, 64, 96],
             burn::tensor::Distribution::Uniform(0.0, 1.0),
             &device,
         );
+        // Per scale, the sigmoid's input recovered from its output `[1, 1, h, w]`.
+        let logits = |net: &DepthModel| -> Vec<Vec<f32>> {
+            net.forward(image.clone())
+                .into_iter()
+                .map(|d| {
+                    let v = d.into_data().try_to_vec::<f32>().unwrap();
+                    v.iter().map(|&p| (p / (1.0 - p)).ln()).collect()
+                })
+                .collect()
+        };
+        let median_depth = |logits: &[f32]| -> f32 {
+            let (lo, hi) = (1.0 / max as f32, 1.0 / min as f32);
+            let mut depth: Vec<f32> = logits
+                .iter()
+                .map(|&z| 1.0 / (lo + (hi - lo) / (1.0 + (-z).exp())))
+                .collect();
+            depth.sort_by(f32::total_cmp);
+            depth[depth.len() / 2]
+        };
         for backbone in [Backbone::Resnet18, Backbone::Monovit] {
-            let median_depth = |net: &DepthModel| -> Vec<f32> {
-                net.forward(image.clone())
-                    .into_iter()
-                    .map(|d| {
-                        let (_, depth) = crate::disp_to_depth(d, min as f32, max as f32);
-                        let mut v = depth.into_data().try_to_vec::<f32>().unwrap();
-                        v.sort_by(f32::total_cmp);
-                        v[v.len() / 2]
-                    })
-                    .collect()
-            };
-            let net = DepthModel::init(backbone, 8, &device);
-            // PyTorch's default init: the sigmoid near 0.5, about 0.2 m.
-            for d in median_depth(&net) {
-                assert!(d < 0.5, "{backbone:?}: default init at {d} m");
+            let net = DepthModel::init(backbone, 64, &device);
+            // PyTorch's default init: the sigmoid near 0.5, a fraction of a metre.
+            for z in logits(&net) {
+                let d = median_depth(&z);
+                assert!(d < 1.0, "{backbone:?}: default init at {d} m");
             }
             let logit = crate::depth_to_logit(10.0, min, max) as f32;
-            for d in median_depth(&net.with_disparity_bias(logit)) {
-                assert!((5.0..20.0).contains(&d), "{backbone:?}: started at {d} m");
+            let zero = logits(&net.clone().with_disparity_bias(0.0));
+            let set = logits(&net.with_disparity_bias(logit));
+            for (z0, z) in zero.iter().zip(&set) {
+                // Every head's bias is the chosen value: the sigmoid input moves by exactly
+                // `logit` at every pixel (1e-3 covers f32 rounding in the inverse sigmoid).
+                for (a, b) in z0.iter().zip(z) {
+                    assert!((b - a - logit).abs() < 1e-3, "{backbone:?}: {a} -> {b}");
+                }
+                // And the network starts metres away from the 0.1 m limit.
+                let d = median_depth(z);
+                assert!((2.0..50.0).contains(&d), "{backbone:?}: started at {d} m");
             }
         }
     }
