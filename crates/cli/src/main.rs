@@ -5,7 +5,6 @@
 
 mod backend;
 mod cmd;
-mod colormap;
 mod depth_eval;
 mod output;
 mod predictor;

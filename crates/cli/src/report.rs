@@ -10,7 +10,7 @@ use anyhow::{Context as _, bail};
 use data::Rgb8;
 use eval::{DepthMap, MetricsTable};
 
-use crate::colormap::{colorize_depth, colorize_error, magma_bar, percentile};
+use eval::colormap::{colorize_depth, colorize_error, magma_bar, percentile};
 
 /// How many example rows a depth report shows.
 pub(crate) const EXAMPLE_ROWS: usize = 4;

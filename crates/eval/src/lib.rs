@@ -8,7 +8,8 @@
 //!
 //! The building blocks are exposed too: OpenCV-exact bilinear resizing ([`resize`]), OpenCV's
 //! Gaussian/Sobel ([`opencv_filters`]), scikit-image's Canny ([`canny`]) and a SciPy-exact
-//! Euclidean distance transform ([`distance_transform`]).
+//! Euclidean distance transform ([`distance_transform`]), and the magma colour maps of depth
+//! images ([`colormap`]).
 //!
 //! Maps are row-major [`DepthMap`]s (`data[y * width + x]`, the layout of a NumPy `(H, W)`
 //! array). Results are `serde` structs (JSON with per-image values) whose [`MetricsTable`]s, in
@@ -26,6 +27,7 @@
 pub mod bench;
 pub mod canny;
 pub mod chart;
+pub mod colormap;
 pub mod depth_map;
 pub mod distance_transform;
 pub mod edge_metrics;

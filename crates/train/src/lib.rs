@@ -5,12 +5,14 @@
 //! | piece | file |
 //! |---|---|
 //! | the training configuration (`configs/*.toml`): serde, defaults, validation | `config.rs` |
+//! | `section.key=value` overrides of it (`train --set`) | `overrides.rs` |
 //! | batches with a different source set per sample (slots + validity mask) | `batch.rs` |
 //! | pose network on all needed pairs, per-sample pose programs (incremental, partial, error-induced) | `pose.rs` |
 //! | the loss: per-pixel minimum over all candidates, smoothness, scale average | `loss.rs` |
 //! | checkpoints (atomic), resume | `checkpoint.rs` |
 //! | the run folder's layout, for writing and reading | `run_folder.rs` |
 //! | metrics file and loss curve | `metrics.rs` |
+//! | TensorBoard event files (scalars, validation previews) | `tensorboard.rs` |
 //! | validation / test scoring and the constant-prediction floor | `validate.rs` |
 //! | collapse signals: pixels at the depth limits, disparity spread, the floor test | `collapse.rs` |
 //! | the steppable [`Trainer`] and the loop [`train`] | `trainer.rs` |
@@ -24,8 +26,10 @@ mod error;
 pub mod loss;
 pub mod metrics;
 pub mod networks;
+pub mod overrides;
 pub mod pose;
 pub mod run_folder;
+pub mod tensorboard;
 pub mod trainer;
 pub mod validate;
 
@@ -33,6 +37,7 @@ pub use collapse::{DispSignals, at_floor, collapse_warning};
 pub use config::TrainConfig;
 pub use error::{Result, TrainError};
 pub use networks::Networks;
+pub use overrides::Override;
 pub use run_folder::{Net, RunFolder, WeightsFormat};
 pub use trainer::{Progress, TrainOptions, TrainSummary, Trainer, train};
 pub use validate::{ScoreRules, SplitScore, score_split};

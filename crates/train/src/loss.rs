@@ -37,6 +37,11 @@ pub struct LossOutput {
     pub total: Tensor<1>,
     /// Loss per active scale (photometric + smoothness), `[1]` each.
     pub per_scale: Vec<Tensor<1>>,
+    /// Photometric term per active scale (the mean per-pixel minimum), `[1]` each.
+    pub photometric: Vec<Tensor<1>>,
+    /// Smoothness term per active scale, weighted (`λ / 2^s` times the edge-aware mean), `[1]`
+    /// each.
+    pub smoothness: Vec<Tensor<1>>,
     /// Share of pixels at scale 0 won by an identity term (auto-masked), `[1]`.
     pub automask_share: Tensor<1>,
 }
@@ -79,6 +84,7 @@ pub fn batch_loss(
         .collect::<Result<_>>()?;
 
     let mut per_scale = Vec::with_capacity(settings.scales.len());
+    let (mut photometric_terms, mut smoothness_terms) = (Vec::new(), Vec::new());
     let mut automask_share = None;
     for &s in &settings.scales {
         let disp = disps[s].clone();
@@ -130,6 +136,8 @@ pub fn batch_loss(
         let photometric = min.min.mean();
         let smooth = smooth_loss(disp, batch.target[s].clone())?
             * (settings.smoothness / f64::from(1u32 << s)) as f32;
+        photometric_terms.push(photometric.clone());
+        smoothness_terms.push(smooth.clone());
         per_scale.push(photometric + smooth);
     }
     let n = per_scale.len() as f32;
@@ -142,6 +150,8 @@ pub fn batch_loss(
     Ok(LossOutput {
         total,
         per_scale,
+        photometric: photometric_terms,
+        smoothness: smoothness_terms,
         automask_share: automask_share.expect("at least one scale"),
     })
 }

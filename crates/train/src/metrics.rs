@@ -26,6 +26,10 @@ pub struct StepRecord {
     pub loss: f32,
     /// Loss per active scale.
     pub loss_per_scale: Vec<f32>,
+    /// Photometric term per active scale.
+    pub photometric: Vec<f32>,
+    /// Weighted smoothness term per active scale.
+    pub smoothness: Vec<f32>,
     /// Learning rate.
     pub lr: f64,
     /// Curriculum threshold τ.
@@ -40,6 +44,8 @@ pub struct StepRecord {
     pub signals: DispSignals,
     /// Wall time of the step in milliseconds.
     pub step_ms: f64,
+    /// When the step ended, in seconds since the Unix epoch ([`wall_time`]).
+    pub wall_time: f64,
     /// Where the step's time went (milliseconds).
     pub phase_ms: PhaseTimes,
 }
@@ -63,6 +69,28 @@ pub struct PhaseTimes {
     pub backward: f64,
     /// Optimiser step.
     pub optimizer: f64,
+}
+
+/// One validation, as logged.
+#[derive(Debug, Clone, Serialize)]
+pub struct ValidationRecord<'a> {
+    /// `"validation"`.
+    pub kind: &'static str,
+    /// Epoch validated (after its steps).
+    pub epoch: usize,
+    /// Global step of the network validated (the epoch's last).
+    pub step: usize,
+    /// When the validation ended ([`wall_time`]).
+    pub wall_time: f64,
+    /// The scores.
+    pub score: &'a crate::SplitScore,
+}
+
+/// Now, in seconds since the Unix epoch (TensorBoard's `wall_time`).
+pub fn wall_time() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// Appends records to `metrics.jsonl`.

@@ -7,6 +7,8 @@
 //!   checkpoints/LATEST          name of the newest complete checkpoint
 //!   checkpoints/<name>/         networks.bpk, optimizer.bpk, state.json (see `checkpoint.rs`)
 //!   metrics.jsonl               one JSON record per step and per validation
+//!   events.out.tfevents.*       the same scalars for TensorBoard, and validation previews
+//!                               (one file per start or resume; `tensorboard --logdir RUN`)
 //!   loss_curve.png (+ .svg)     training curves, drawn at the end: loss (total, per scale) and
 //!                               automask share per step, validation AbsRel and δ<1.25 per epoch
 //!   curriculum.png (+ .svg)     τ per step and the share of each selected offset k per epoch

@@ -30,11 +30,13 @@ use crate::config::{Optimizer, TrainConfig};
 use crate::error::{Result, TrainError};
 use crate::loss::{LossSettings, batch_loss};
 use crate::metrics::{
-    MetricsLog, PhaseTimes, RunLog, StepRecord, plot_curriculum, plot_loss_curve,
+    MetricsLog, PhaseTimes, RunLog, StepRecord, ValidationRecord, plot_curriculum, plot_loss_curve,
+    wall_time,
 };
 use crate::networks::Networks;
 use crate::pose::slot_poses;
 use crate::run_folder::RunFolder;
+use crate::tensorboard::EventWriter;
 use crate::validate::{ScoreRules, SplitScore, score_split};
 
 /// Largest offset the histogram of selected `k` tracks.
@@ -288,6 +290,7 @@ pub struct Trainer {
     optim: ModuleOptimizer,
     checkpoints: Checkpoints,
     log: MetricsLog,
+    events: EventWriter,
     pos: Position,
     encoder_group: Option<ParamGroup>,
     warper: InverseWarp,
@@ -398,6 +401,10 @@ impl Trainer {
         } else {
             MetricsLog::open(&run.metrics_path())?
         };
+        let mut events = EventWriter::create(run.dir(), wall_time())?;
+        if opts.resume {
+            events.session_start(wall_time(), pos.global_step as u64 + 1)?;
+        }
         Ok(Self {
             config: config.clone(),
             opts: opts.clone(),
@@ -408,6 +415,7 @@ impl Trainer {
             optim,
             checkpoints,
             log,
+            events,
             pos,
             encoder_group,
             warper,
@@ -574,25 +582,28 @@ impl Trainer {
             global_step: step,
         };
         self.losses.push(value);
+        let scalars = |ts: &[Tensor<1>]| -> Vec<f32> {
+            ts.iter().map(|t| t.clone().into_scalar::<f32>()).collect()
+        };
         let record = StepRecord {
             kind: "step",
             epoch,
             step,
             loss: value,
-            loss_per_scale: out
-                .per_scale
-                .iter()
-                .map(|t| t.clone().into_scalar::<f32>())
-                .collect(),
+            loss_per_scale: scalars(&out.per_scale),
+            photometric: scalars(&out.photometric),
+            smoothness: scalars(&out.smoothness),
             lr,
             tau: step_plan.tau,
             k_histogram,
             automask_share: out.automask_share.into_scalar::<f32>(),
             signals,
             step_ms: started.elapsed().as_secs_f64() * 1e3,
+            wall_time: wall_time(),
             phase_ms,
         };
         self.log.write(&record)?;
+        self.events.step(&record, &step_plan.scales)?;
         if config
             .run
             .checkpoint_every_steps
@@ -650,8 +661,16 @@ impl Trainer {
             disp_spread = score.signals.disp_spread,
             "validation"
         );
-        self.log
-            .write(&serde_json::json!({ "kind": "validation", "epoch": epoch, "score": score }))?;
+        let record = ValidationRecord {
+            kind: "validation",
+            epoch,
+            step: self.pos.global_step,
+            wall_time: wall_time(),
+            score: &score,
+        };
+        self.log.write(&record)?;
+        self.events
+            .validation(record.wall_time, record.step as u64, &score)?;
         // Read back from the log, so that the validations before a resume count too.
         if score.at_floor()
             && let Some(w) = RunLog::read(self.log.path())?.collapse_warning()

@@ -41,7 +41,14 @@ pub struct SplitScore {
     /// Collapse signals of the network's predictions over the images scored.
     #[serde(flatten)]
     pub signals: DispSignals,
+    /// The network's scaled disparity of the split's first [`PREVIEWS`] images (`[h, w]`
+    /// each), for the run's TensorBoard images; not written to JSON.
+    #[serde(skip)]
+    pub previews: Vec<DepthMap>,
 }
+
+/// How many of a split's first predictions a [`SplitScore`] keeps.
+pub const PREVIEWS: usize = 3;
 
 impl SplitScore {
     /// Whether the network's AbsRel sits at the constant floor ([`crate::collapse::at_floor`]).
@@ -117,6 +124,7 @@ pub fn score_split(
     let mut model_results = Vec::with_capacity(n);
     let mut floor_results = Vec::with_capacity(n);
     let mut signals = Vec::with_capacity(n);
+    let mut previews = Vec::with_capacity(PREVIEWS);
     for i in 0..n {
         let sample = dataset.sample(i, &request, 0)?;
         let frame = sample
@@ -139,6 +147,9 @@ pub fn score_split(
             .map_err(|e| TrainError::Config(format!("{e:?}")))?;
         let id = sample.line.to_string();
         let map = |v: Vec<f32>| DepthMap::new("prediction", img.width, img.height, v);
+        if previews.len() < PREVIEWS {
+            previews.push(map(values.clone())?);
+        }
         let g = &gt.depths[i];
         let gt_map = DepthMap::new("ground truth", g.width, g.height, g.data.clone())?;
         model_results.push(evaluate_kitti_image(
@@ -158,5 +169,6 @@ pub fn score_split(
         constant_floor,
         protocol: protocol.describe(),
         signals: DispSignals::weighted_mean(&signals),
+        previews,
     })
 }

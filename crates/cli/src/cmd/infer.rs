@@ -18,10 +18,10 @@ use data::Rgb8;
 use data::intrinsics::MD2_KITTI_NORMALISED;
 use eval::DepthMap;
 
-use crate::colormap::colorize;
 use crate::output;
 use crate::predictor::{DepthPredictor, WeightsArgs};
 use crate::progress;
+use eval::colormap::colorize;
 
 /// Image file extensions picked up from folders.
 const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];

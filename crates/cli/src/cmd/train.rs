@@ -31,19 +31,38 @@ pub struct Args {
     pub out: Option<PathBuf>,
     /// Continue the run in this folder from its latest checkpoint, with the configuration it
     /// was started with (its `config.toml`; `--config` is refused beside it).
-    #[arg(long, conflicts_with_all = ["out", "config"])]
+    #[arg(long, conflicts_with_all = ["out", "config", "set"])]
     pub resume: Option<PathBuf>,
+    /// Override one configuration key, typed and checked like the file:
+    /// `--set schedule.learning_rate=1e-4 --set run.seed=7` (repeatable; later ones win).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<train::Override>,
+    /// Print the configuration this command would train (file, defaults and `--set` resolved)
+    /// as TOML, and exit.
+    #[arg(long, conflicts_with = "resume")]
+    pub print_config: bool,
 }
 
 fn load_config(args: &Args) -> anyhow::Result<TrainConfig> {
-    Ok(match &args.config {
-        Some(path) => TrainConfig::load(path)?,
-        None => TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?,
-    })
+    let (text, origin) = match &args.config {
+        Some(path) => (
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
+            path.clone(),
+        ),
+        None => (
+            DEFAULT_CONFIG.to_string(),
+            PathBuf::from("configs/default.toml"),
+        ),
+    };
+    Ok(TrainConfig::from_toml_str_with(&text, &origin, &args.set)?)
 }
 
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.print_config {
+        print!("{}", load_config(&args)?.to_toml()?);
+        return Ok(());
+    }
     // The invocation that finishes the run (a resumed run: the last resume).
     let provenance = crate::provenance::Provenance::now();
     let (config, run_dir, resume) = match &args.resume {

@@ -2,7 +2,7 @@
 //! normalised min .. 95th percentile) for `infer`'s PNGs, and the reports' fixed-range colourings
 //! (depth as disparity between two depths, AbsRel error) with their colour bar.
 
-use eval::DepthMap;
+use crate::DepthMap;
 
 /// Upper percentile of the colour normalisation (Monodepth2 `test_simple.py`).
 const VMAX_PERCENTILE: f64 = 95.0;
@@ -19,7 +19,7 @@ pub fn magma(t: f32) -> [u8; 3] {
 
 /// NumPy's `percentile` with linear interpolation (non-finite values skipped; 0 when none is
 /// left).
-pub(crate) fn percentile(values: &[f32], q: f64) -> f32 {
+pub fn percentile(values: &[f32], q: f64) -> f32 {
     let mut v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
     if v.is_empty() {
         return 0.0;
@@ -47,14 +47,14 @@ pub fn colorize(disp: &DepthMap) -> image::RgbImage {
 }
 
 /// Colour of pixels without a value (no ground truth) in the reports' maps.
-pub(crate) const MISSING: [u8; 3] = [128, 128, 128];
+pub const MISSING: [u8; 3] = [128, 128, 128];
 
 /// Depth coloured as disparity, linearly from `far` (dark) to `near` (bright), clipped; pixels
 /// `<= 0` or non-finite are [`MISSING`].
 ///
 /// # Shapes
 /// `[h, w]` -> RGB `h x w`.
-pub(crate) fn colorize_depth(depth: &DepthMap, (near, far): (f32, f32)) -> image::RgbImage {
+pub fn colorize_depth(depth: &DepthMap, (near, far): (f32, f32)) -> image::RgbImage {
     let (d_near, d_far) = (1.0 / near, 1.0 / far);
     let mut img = image::RgbImage::new(depth.width as u32, depth.height as u32);
     for (p, &d) in img.pixels_mut().zip(&depth.data) {
@@ -71,7 +71,7 @@ pub(crate) fn colorize_depth(depth: &DepthMap, (near, far): (f32, f32)) -> image
 ///
 /// # Shapes
 /// `[h, w]` -> RGB `h x w`.
-pub(crate) fn colorize_error(err: &DepthMap, max: f32) -> image::RgbImage {
+pub fn colorize_error(err: &DepthMap, max: f32) -> image::RgbImage {
     let mut img = image::RgbImage::new(err.width as u32, err.height as u32);
     for (p, &e) in img.pixels_mut().zip(&err.data) {
         *p = image::Rgb(if e.is_nan() { MISSING } else { magma(e / max) });
@@ -80,7 +80,7 @@ pub(crate) fn colorize_error(err: &DepthMap, max: f32) -> image::RgbImage {
 }
 
 /// A horizontal colour bar, magma from 0 (left) to 1 (right).
-pub(crate) fn magma_bar(width: u32, height: u32) -> image::RgbImage {
+pub fn magma_bar(width: u32, height: u32) -> image::RgbImage {
     image::RgbImage::from_fn(width, height, |x, _| {
         image::Rgb(magma(x as f32 / (width.max(2) - 1) as f32))
     })
