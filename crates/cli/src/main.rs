@@ -16,7 +16,7 @@ mod weights_layout;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 
 /// BaseBoost: self-supervised monocular depth with wider baselines (BaseBoostDepth), on burn.
 #[derive(Parser, Debug)]
@@ -57,6 +57,10 @@ enum Command {
     Ablation(cmd::ablation::Args),
     /// An HTML page of a training run: scores, curves, curriculum, predictions per epoch.
     Report(cmd::report::Args),
+    /// Print a shell completion script (e.g. `baseboost completions bash > baseboost.bash`).
+    Completions(cmd::shell::CompletionsArgs),
+    /// Print the manual page (roff), or write one per command with `--out DIR`.
+    Man(cmd::shell::ManArgs),
 }
 
 fn main() -> ExitCode {
@@ -115,5 +119,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => cmd::eval::run(args),
         Command::Infer(args) => cmd::infer::run(args),
         Command::Report(args) => cmd::report::run(args),
+        Command::Completions(args) => cmd::shell::completions(args, Cli::command()),
+        Command::Man(args) => cmd::shell::man(args, Cli::command()),
     }
 }

@@ -1135,3 +1135,159 @@ fn wrong_inputs_get_clear_messages() {
     );
     assert!(!out.exists(), "no output folder after a refused start");
 }
+
+/// Issue 31: `--print-config` and `--set` resolve the configuration as the run would, and a
+/// run folder holds TensorBoard events and `metrics.jsonl` rows with wall time and global step.
+#[test]
+fn overrides_print_config_and_tensorboard_events() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let config = s(tiny_run_config(&dir, "overridden", "resnet18"));
+    let (ok, out, err) = cli(&[
+        "train",
+        "--config",
+        &config,
+        "--set",
+        "schedule.learning_rate=1e-4",
+        "--set",
+        "run.seed=3",
+        "--print-config",
+    ]);
+    assert!(ok, "{err}");
+    let printed: toml::Table = toml::from_str(&out).expect("printed config is TOML");
+    assert_eq!(printed["schedule"]["learning_rate"].as_float(), Some(1e-4));
+    assert_eq!(printed["run"]["seed"].as_integer(), Some(3));
+    // The embedded default prints too (what a `cargo install` user has).
+    let (ok, out, err) = cli(&["train", "--print-config"]);
+    assert!(
+        ok && out.contains("[schedule]") && out.contains("lr_ramp_steps"),
+        "{err}"
+    );
+    // A key that does not exist and a value of the wrong type are refused by name.
+    for (set, needle) in [
+        ("schedule.learning_rat=1", "learning_rat"),
+        ("run.seed=many", "seed"),
+    ] {
+        let (ok, _, err) = cli(&["train", "--config", &config, "--set", set, "--print-config"]);
+        assert!(
+            !ok && err.contains(needle) && err.contains("--set"),
+            "{set}: {err}"
+        );
+    }
+    let (ok, _, err) = cli(&["train", "--config", &config, "--set", "seed"]);
+    assert!(!ok && err.contains("section.key=value"), "{err}");
+
+    let run = dir.join("overridden_run");
+    let _ = std::fs::remove_dir_all(&run);
+    let (ok, _, err) = cli(&[
+        "train",
+        "--config",
+        &config,
+        "--set",
+        "run.seed=3",
+        "--out",
+        &s(run.clone()),
+        "--quiet",
+    ]);
+    assert!(ok, "{err}");
+    let kept: toml::Table =
+        toml::from_str(&std::fs::read_to_string(run.join("config.toml")).expect("config.toml"))
+            .expect("TOML");
+    assert_eq!(kept["run"]["seed"].as_integer(), Some(3));
+
+    let rows: Vec<serde_json::Value> = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .expect("metrics")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json line"))
+        .collect();
+    let last_step = rows
+        .iter()
+        .filter(|r| r["kind"] == "step")
+        .filter_map(|r| r["step"].as_u64())
+        .max()
+        .expect("step rows");
+    let validation = rows
+        .iter()
+        .find(|r| r["kind"] == "validation")
+        .expect("a validation row");
+    assert_eq!(validation["step"].as_u64(), Some(last_step));
+    for r in &rows {
+        let t = r["wall_time"].as_f64().expect("wall_time on every row");
+        assert!(t > 1.7e9, "{t}");
+    }
+    let step = rows.iter().find(|r| r["kind"] == "step").expect("step");
+    assert_eq!(
+        step["photometric"].as_array().map(Vec::len),
+        step["loss_per_scale"].as_array().map(Vec::len)
+    );
+
+    // One event file, its records framed as TFRecords (length, CRC, payload, CRC), carrying
+    // the version, the step and validation scalars and the magma previews.
+    let events: Vec<PathBuf> = std::fs::read_dir(&run)
+        .expect("run folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().contains("events.out.tfevents."))
+        .collect();
+    assert_eq!(events.len(), 1, "{events:?}");
+    let bytes = std::fs::read(&events[0]).expect("events");
+    let mut payloads = Vec::new();
+    let mut at = 0;
+    while at < bytes.len() {
+        let len = u64::from_le_bytes(bytes[at..at + 8].try_into().expect("8 bytes")) as usize;
+        payloads.push(&bytes[at + 12..at + 12 + len]);
+        at += 12 + len + 4;
+    }
+    assert_eq!(at, bytes.len(), "records end with the file");
+    let has = |needle: &[u8]| {
+        payloads
+            .iter()
+            .any(|p| p.windows(needle.len()).any(|w| w == needle))
+    };
+    for tag in [
+        &b"brain.Event:2"[..],
+        b"loss/total",
+        b"photometric/scale_0",
+        b"train/learning_rate",
+        b"val/abs_rel",
+        b"val/disp_0",
+        b"\x89PNG",
+    ] {
+        assert!(has(tag), "{}", String::from_utf8_lossy(tag));
+    }
+    // One event per step, one per validation's scalars and one per preview, besides the version.
+    let steps = rows.iter().filter(|r| r["kind"] == "step").count();
+    assert!(
+        payloads.len() >= 1 + steps + 1 + 1,
+        "{} events",
+        payloads.len()
+    );
+}
+
+/// Issue 31: completion scripts and manual pages come from the parser's own definitions.
+#[test]
+fn completions_and_manual_pages() {
+    let (ok, out, err) = cli(&["completions", "bash"]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("baseboost") && out.contains("--print-config"),
+        "bash script"
+    );
+    let (ok, out, _) = cli(&["completions", "zsh"]);
+    assert!(ok && out.contains("#compdef baseboost"));
+    let (ok, out, err) = cli(&["man"]);
+    assert!(ok && out.contains(".TH baseboost"), "{err}");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path().to_str().expect("utf-8");
+    let (ok, _, err) = cli(&["man", "--out", d]);
+    assert!(ok, "{err}");
+    let page = dir.path().join("baseboost-train.1");
+    let text = std::fs::read_to_string(&page).expect("train page");
+    assert!(
+        text.contains("print\\-config") || text.contains("print-config"),
+        "{text}"
+    );
+    // Pages already there are kept unless --overwrite.
+    let (ok, _, err) = cli(&["man", "--out", d]);
+    assert!(!ok && err.contains("--overwrite"), "{err}");
+    assert!(cli(&["man", "--out", d, "--overwrite"]).0);
+}

@@ -13,5 +13,6 @@ pub mod export_gt;
 pub mod infer;
 pub mod inspect_weights;
 pub mod report;
+pub mod shell;
 pub mod synth;
 pub mod train;
