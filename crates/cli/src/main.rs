@@ -72,19 +72,51 @@ fn main() -> ExitCode {
         (false, _) => "trace",
     };
     progress::set_quiet(cli.quiet);
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level)),
+    use tracing_subscriber::Layer as _;
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    let filter = |level: &str| {
+        tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level))
+    };
+    // The console; the lines meant for train.log only (the bar shows them) are left out.
+    let console = filter(level).add_directive(
+        format!("{}=off", progress::RUN_LOG_TARGET)
+            .parse()
+            .expect("static directive"),
+    );
+    // A run's train.log keeps at least the info lines, even under -q.
+    let file_level = if cli.quiet { "info" } else { level };
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(progress::log_writer)
+                .with_ansi(progress::colour())
+                .with_filter(console),
         )
-        .with_writer(progress::log_writer)
-        .with_ansi(progress::colour())
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(progress::run_log_writer)
+                .with_ansi(false)
+                .with_filter(filter(file_level)),
+        )
         .init();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("error: {}", describe(&err));
-            ExitCode::FAILURE
+            // An interrupted run ends as a signal-stopped program does (128 + SIGINT).
+            let interrupted = err.chain().any(|c| {
+                matches!(
+                    c.downcast_ref::<train::TrainError>(),
+                    Some(train::TrainError::Interrupted { .. })
+                )
+            });
+            if interrupted {
+                ExitCode::from(130)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

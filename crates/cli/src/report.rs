@@ -50,12 +50,14 @@ pub(crate) struct Example {
     pub prediction: image::RgbImage,
     /// The ground truth, coloured alike (grey: no measurement).
     pub gt: image::RgbImage,
-    /// Per-pixel AbsRel `|pred − gt| / gt` where `gt > 0`, magma over `0 ..= error_max`.
-    pub error: image::RgbImage,
+    /// Per-pixel AbsRel `|pred − gt| / gt` where `gt > 0` (coloured when the page is written,
+    /// on a scale shared by every row of the page).
+    pub error: DepthMap,
     /// Nearest and farthest ground-truth depth (m): the ends of the colour bar.
     pub depth_range: (f32, f32),
-    /// AbsRel at the bright end of the error colour bar.
-    pub error_max: f32,
+    /// The 95th percentile of this row's AbsRel map: the page's error scale ends at the
+    /// largest of its rows' (a few outliers would otherwise darken the rest).
+    pub error_p95: f32,
 }
 
 impl Example {
@@ -93,30 +95,49 @@ impl Example {
         } else {
             (1.0, 80.0)
         };
-        let err = eval::kitti::abs_rel_map(pred, gt)?;
-        // The bright end at the 95th percentile keeps a few outliers from darkening the rest.
-        let error_max = percentile(&err.data, 95.0).max(0.05);
+        let error = eval::kitti::abs_rel_map(pred, gt)?;
+        let error_p95 = percentile(&error.data, 95.0).max(0.05);
         Ok(Self {
             id,
             input,
             prediction: colorize_depth(pred, depth_range),
             gt: colorize_depth(gt, depth_range),
-            error: colorize_error(&err, error_max),
+            error,
             depth_range,
-            error_max,
+            error_p95,
         })
     }
 }
 
 impl HtmlReport {
-    /// Starts a report in `dir` (created); refuses a folder that already holds one.
-    pub(crate) fn create(dir: &Path, title: &str) -> anyhow::Result<Self> {
+    /// Starts a report in `dir` (created); refuses a folder that already holds one, unless
+    /// `overwrite`, which first removes that report's own files (`index.html`, `img_NNN.png`)
+    /// and nothing else.
+    pub(crate) fn create(dir: &Path, title: &str, overwrite: bool) -> anyhow::Result<Self> {
         let index = dir.join("index.html");
         if index.exists() {
-            bail!(
-                "{}: a report is already there; not overwriting",
-                index.display()
-            );
+            if !overwrite {
+                bail!(
+                    "{}: a report is already there; pass --overwrite to replace it",
+                    index.display()
+                );
+            }
+            for entry in
+                std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?
+            {
+                let path = entry?.path();
+                let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+                let ours = name.is_some_and(|n| {
+                    n == "index.html"
+                        || (n.starts_with("img_")
+                            && n.ends_with(".png")
+                            && n[4..n.len() - 4].bytes().all(|b| b.is_ascii_digit()))
+                });
+                if ours && path.is_file() {
+                    std::fs::remove_file(&path)
+                        .with_context(|| format!("removing {}", path.display()))?;
+                }
+            }
         }
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         Ok(Self {
@@ -166,8 +187,9 @@ impl HtmlReport {
         Ok(())
     }
 
-    /// A colour bar, magma from `left` to `right` (labels under its ends).
-    fn colour_bar(&mut self, left: &str, right: &str, what: &str) -> anyhow::Result<()> {
+    /// A colour bar, magma from left to right, with `ticks` spread evenly under it (the first
+    /// under its left end, the last under its right end) and `what` below them.
+    fn colour_bar(&mut self, ticks: &[String], what: &str) -> anyhow::Result<()> {
         let name = match &self.bar {
             Some(n) => n.clone(),
             None => {
@@ -176,21 +198,37 @@ impl HtmlReport {
                 n
             }
         };
+        let spans: String = ticks
+            .iter()
+            .map(|t| format!("<span>{}</span>", escape(t)))
+            .collect();
         let _ = writeln!(
             self.body,
-            "<div class=\"bar\"><img src=\"{name}\" alt=\"{w}\"><div class=\"ends\"><span>{}</span><span>{w}</span><span>{}</span></div></div>",
-            escape(left),
-            escape(right),
+            "<div class=\"bar\"><img src=\"{name}\" alt=\"{w}\"><div class=\"ends\">{spans}</div><div class=\"what\">{w}</div></div>",
             w = escape(what),
         );
         Ok(())
     }
 
     /// Example rows: input, prediction, ground truth and AbsRel error side by side, each depth
-    /// pair with its colour bar (far to near) and the error with its own.
+    /// pair with its colour bar (far to near, linear in disparity as the colours are) and the
+    /// error with its own. Every error map of the call shares one scale, `0 ..=` the largest
+    /// row's 95th percentile, so rows of different images or epochs compare by colour.
     pub(crate) fn examples(&mut self, examples: &[Example]) -> anyhow::Result<()> {
+        let error_max = examples.iter().map(|e| e.error_p95).fold(0.05, f32::max);
+        let quarters = [0.0f32, 0.25, 0.5, 0.75, 1.0];
+        let error_ticks: Vec<String> = quarters
+            .iter()
+            .map(|q| format!("{:.2}", q * error_max))
+            .collect();
         for e in examples {
             let (lo, hi) = e.depth_range;
+            // The colours are linear in disparity from 1/hi (dark) to 1/lo (bright).
+            let depth_ticks: Vec<String> = quarters
+                .iter()
+                .map(|q| format!("{:.1} m", 1.0 / (1.0 / hi + q * (1.0 / lo - 1.0 / hi))))
+                .collect();
+            let error = colorize_error(&e.error, error_max);
             let _ = writeln!(
                 self.body,
                 "<p class=\"row\">{}</p><div class=\"row\">",
@@ -200,7 +238,7 @@ impl HtmlReport {
                 ("input", &e.input),
                 ("prediction (depth, scaled as scored)", &e.prediction),
                 ("ground truth (depth; grey: none)", &e.gt),
-                ("AbsRel |pred − gt| / gt", &e.error),
+                ("AbsRel |pred − gt| / gt", &error),
             ];
             for (i, (label, img)) in cells.into_iter().enumerate() {
                 let name = self.save(img)?;
@@ -212,10 +250,8 @@ impl HtmlReport {
                     escape(label)
                 );
                 match i {
-                    1 | 2 => {
-                        self.colour_bar(&format!("{hi:.1} m"), &format!("{lo:.1} m"), "depth")?
-                    }
-                    3 => self.colour_bar("0", &format!("{:.2}", e.error_max), "AbsRel")?,
+                    1 | 2 => self.colour_bar(&depth_ticks, "depth")?,
+                    3 => self.colour_bar(&error_ticks, "AbsRel (one scale for the page)")?,
                     _ => {}
                 }
                 self.body.push_str("</figure>\n");
@@ -236,7 +272,7 @@ div.row{{display:flex;gap:8px;flex-wrap:wrap}}figure{{margin:0}}img{{max-width:1
 figcaption{{font-size:0.85em;color:#444}}caption{{text-align:left;padding:4px 0;font-weight:bold}}\
 td:not(.num){{text-align:left}}p.note{{font-size:0.9em;color:#444}}\
 div.bar{{max-width:320px;font-size:0.8em;color:#444}}div.bar img{{width:100%;height:12px;display:block}}\
-div.ends{{display:flex;justify-content:space-between}}</style></head>\n<body><h1>{t}</h1>\n{b}</body></html>\n",
+div.ends{{display:flex;justify-content:space-between}}div.what{{text-align:center}}</style></head>\n<body><h1>{t}</h1>\n{b}</body></html>\n",
             t = escape(&self.title),
             b = self.body
         );
@@ -254,7 +290,7 @@ mod tests {
     fn a_report_is_never_overwritten_and_holds_tables_and_rows() {
         let dir = std::env::temp_dir().join(format!("bb-report-test-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let mut r = HtmlReport::create(&dir, "t").unwrap();
+        let mut r = HtmlReport::create(&dir, "t", false).unwrap();
         let mut t = MetricsTable::new("caption <x>", &["Method", "Abs Rel"]);
         t.rows.push(vec![
             eval::Cell::Text("m".into()),
@@ -278,10 +314,11 @@ mod tests {
         // Nearest is brightest; no ground truth is grey in the GT and in the error map.
         let luma = |p: &image::Rgb<u8>| p.0.iter().map(|&c| u32::from(c)).sum::<u32>();
         assert!(luma(e.gt.get_pixel(0, 0)) > luma(e.gt.get_pixel(3, 0)));
-        assert_eq!(e.gt.get_pixel(0, 1), e.error.get_pixel(0, 1));
+        let error = colorize_error(&e.error, e.error_p95);
+        assert_eq!(e.gt.get_pixel(0, 1), error.get_pixel(0, 1));
         // Only pixel 1 is wrong (AbsRel 0.25), so it is the brightest of the error row.
         assert!(
-            (1..4).all(|x| x == 1 || luma(e.error.get_pixel(1, 0)) > luma(e.error.get_pixel(x, 0)))
+            (1..4).all(|x| x == 1 || luma(error.get_pixel(1, 0)) > luma(error.get_pixel(x, 0)))
         );
         r.examples(&[e]).unwrap();
         let index = r.finish().unwrap();
@@ -293,10 +330,22 @@ mod tests {
         assert!(text.contains("<td class=\"num\">0.123</td>"), "{text}");
         // Four images and one colour bar, shared by the three coloured maps.
         assert!(text.contains("img_005.png") && text.contains("8.0 m") && text.contains("2.0 m"));
+        // Five ticks per bar; the middle depth tick is the disparity midpoint, 2 / (1/2 + 1/8).
+        assert!(text.contains("3.2 m"), "{text}");
+        assert_eq!(text.matches("<span>").count(), 15);
         assert!(dir.join("img_005.png").is_file() && !dir.join("img_006.png").exists());
         assert_eq!(text.matches("class=\"bar\"").count(), 3);
-        let err = HtmlReport::create(&dir, "t").err().unwrap().to_string();
-        assert!(err.contains("not overwriting"), "{err}");
+        let err = HtmlReport::create(&dir, "t", false)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("--overwrite"), "{err}");
+        // --overwrite removes the report's own files and keeps anything else.
+        std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+        let r = HtmlReport::create(&dir, "t", true).unwrap();
+        assert!(!dir.join("img_001.png").exists() && !dir.join("index.html").exists());
+        assert!(dir.join("notes.txt").is_file());
+        r.finish().unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -609,7 +609,12 @@ fn baselines_reports_and_trained_run_folders_work_end_to_end() {
             );
         }
         let (ok, _, err) = cli(&["report", &s(run.clone())]);
-        assert!(!ok && err.contains("not overwriting"), "{err}");
+        assert!(!ok && err.contains("--overwrite"), "{err}");
+        // Issue 31: --overwrite replaces it; predictions come from the maps saved at
+        // validation time, so every epoch has its rows even with checkpoints pruned.
+        let (ok, _, err) = cli(&["report", &s(run.clone()), "--overwrite"]);
+        assert!(ok, "{err}");
+        assert!(run.join("val_previews/epoch_000/0.npy").is_file());
         let (ok, out, err) = cli(&[
             "eval",
             "kitti",
@@ -1290,4 +1295,61 @@ fn completions_and_manual_pages() {
     let (ok, _, err) = cli(&["man", "--out", d]);
     assert!(!ok && err.contains("--overwrite"), "{err}");
     assert!(cli(&["man", "--out", d, "--overwrite"]).0);
+}
+
+/// Issue 29 item 11: Ctrl-C (SIGINT) finishes the step, writes a checkpoint, says how to resume
+/// and exits with 130; the resume then finishes the run.
+#[test]
+fn an_interrupted_run_checkpoints_and_resumes() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let config = tiny_run_config(&dir, "interrupted", "resnet18");
+    let text = std::fs::read_to_string(&config)
+        .expect("config")
+        .replace("max_steps_per_epoch = 2", "max_steps_per_epoch = 200");
+    std::fs::write(&config, text).expect("config written");
+    let run = dir.join("interrupted_run");
+    let _ = std::fs::remove_dir_all(&run);
+    let child = Command::new(CLI)
+        .args([
+            "train",
+            "--config",
+            &s(config),
+            "--out",
+            &s(run.clone()),
+            "--quiet",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    // Once a step is logged, interrupt as a terminal's Ctrl-C does.
+    let started = std::time::Instant::now();
+    while !std::fs::read_to_string(run.join("metrics.jsonl")).is_ok_and(|t| t.contains("\"step\""))
+    {
+        assert!(started.elapsed().as_secs() < 120, "no step logged");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(sent.success());
+    let out = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("interrupted after step") && err.contains("--resume"),
+        "{err}"
+    );
+    let latest = std::fs::read_to_string(run.join("checkpoints/LATEST")).expect("a checkpoint");
+    assert!(latest.trim().starts_with("step-"), "{latest}");
+    assert!(!run.join("depth.bpk").exists(), "stopped before the end");
+    // The resume finishes it; its train.log holds both invocations' lines.
+    let (ok, _, err) = cli(&["train", "--resume", &s(run.clone()), "--quiet"]);
+    assert!(ok, "{err}");
+    assert!(run.join("depth.bpk").is_file() && run.join("results.json").is_file());
+    let log = std::fs::read_to_string(run.join("train.log")).expect("train.log");
+    assert!(log.matches("training config=").count() >= 2, "{log}");
+    assert!(!log.contains('\u{1b}'), "no colour codes in train.log");
 }

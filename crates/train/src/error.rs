@@ -46,6 +46,25 @@ pub enum TrainError {
         /// The run folder.
         path: PathBuf,
     },
+    /// A stop was asked for ([`crate::interrupt`]); the run is checkpointed at `step`.
+    #[error(
+        "interrupted after step {step} of {total}; a checkpoint is saved, continue with: baseboost train --resume {}",
+        run_dir.display()
+    )]
+    Interrupted {
+        /// The run folder.
+        run_dir: PathBuf,
+        /// Global steps done.
+        step: usize,
+        /// Global steps of the run.
+        total: usize,
+    },
+    /// Another process holds the run folder's lock.
+    #[error("{path}: another baseboost process is training this run (it holds the lock file)")]
+    Locked {
+        /// The lock file.
+        path: PathBuf,
+    },
     /// A file of the run could not be read or written.
     #[error("{path}: {message}")]
     Io {

@@ -10,6 +10,7 @@
 //! | pose network on all needed pairs, per-sample pose programs (incremental, partial, error-induced) | `pose.rs` |
 //! | the loss: per-pixel minimum over all candidates, smoothness, scale average | `loss.rs` |
 //! | checkpoints (atomic), resume | `checkpoint.rs` |
+//! | stopping on Ctrl-C / SIGTERM after the current step, with a checkpoint | `interrupt.rs` |
 //! | the run folder's layout, for writing and reading | `run_folder.rs` |
 //! | metrics file and loss curve | `metrics.rs` |
 //! | TensorBoard event files (scalars, validation previews) | `tensorboard.rs` |
@@ -23,6 +24,7 @@ pub mod checkpoint;
 pub mod collapse;
 pub mod config;
 mod error;
+pub mod interrupt;
 pub mod loss;
 pub mod metrics;
 pub mod networks;

@@ -7,13 +7,18 @@
 //!   checkpoints/LATEST          name of the newest complete checkpoint
 //!   checkpoints/<name>/         networks.bpk, optimizer.bpk, state.json (see `checkpoint.rs`)
 //!   metrics.jsonl               one JSON record per step and per validation
+//!   val_previews/epoch_<e>/<i>.npy   scaled disparity of validation image i after epoch e
+//!                               (the report's predictions per epoch; checkpoints get pruned)
+//!   .lock                       held (an OS file lock) while a trainer runs in the folder
+//!   train.log                   the log lines of `baseboost train` (plain text; resumes append)
 //!   events.out.tfevents.*       the same scalars for TensorBoard, and validation previews
 //!                               (one file per start or resume; `tensorboard --logdir RUN`)
 //!   loss_curve.png (+ .svg)     training curves, drawn at the end: loss (total, per scale) and
 //!                               automask share per step, validation AbsRel and δ<1.25 per epoch
 //!   curriculum.png (+ .svg)     τ per step and the share of each selected offset k per epoch
 //!   depth.bpk, pose.bpk         final networks (burnpack)
-//!   depth.safetensors, pose.safetensors   the same with PyTorch parameter names
+//!   depth.safetensors, pose.safetensors   the same, burn's module paths with PyTorch's BatchNorm
+//!                               names (`baseboost export` writes Monodepth2's names)
 //!   results.json, depth/        the end-of-run test and a few predictions (`baseboost train`)
 //! ```
 
@@ -29,6 +34,9 @@ const METRICS: &str = "metrics.jsonl";
 const LOSS_CURVE: &str = "loss_curve.png";
 const CURRICULUM: &str = "curriculum.png";
 const RESULTS: &str = "results.json";
+const LOG: &str = "train.log";
+const VAL_PREVIEWS: &str = "val_previews";
+const LOCK: &str = ".lock";
 const PREVIEWS: &str = "depth";
 
 /// One of the two trained networks.
@@ -96,6 +104,51 @@ impl RunFolder {
     /// `metrics.jsonl`.
     pub fn metrics_path(&self) -> PathBuf {
         self.dir.join(METRICS)
+    }
+
+    /// `val_previews/epoch_<epoch>/<i>.npy`: the scaled disparity (`[h, w]` float32) the
+    /// network predicted for validation image `i` after `epoch`.
+    pub fn val_preview_path(&self, epoch: usize, i: usize) -> PathBuf {
+        self.dir
+            .join(VAL_PREVIEWS)
+            .join(format!("epoch_{epoch:03}"))
+            .join(format!("{i}.npy"))
+    }
+
+    /// Writes an epoch's validation previews (a resume that validates the epoch again writes
+    /// the same maps).
+    pub(crate) fn write_val_previews(&self, epoch: usize, maps: &[eval::DepthMap]) -> Result<()> {
+        for (i, m) in maps.iter().enumerate() {
+            let path = self.val_preview_path(epoch, i);
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
+            }
+            data::npy::write_f32(&path, &[m.height, m.width], &m.data)?;
+        }
+        Ok(())
+    }
+
+    /// Takes the run folder's exclusive lock (`.lock`, an OS file lock that ends with the
+    /// process, so a killed run leaves nothing stale), held as long as the returned file lives.
+    /// A second trainer on the same folder is refused instead of interleaving its logs.
+    pub(crate) fn lock(&self) -> Result<std::fs::File> {
+        let path = self.dir.join(LOCK);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(|e| TrainError::io(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => Ok(file),
+            Err(std::fs::TryLockError::WouldBlock) => Err(TrainError::Locked { path }),
+            Err(std::fs::TryLockError::Error(e)) => Err(TrainError::io(&path, e)),
+        }
+    }
+
+    /// `train.log`: the command line's log lines of the run.
+    pub fn log_path(&self) -> PathBuf {
+        self.dir.join(LOG)
     }
 
     /// `loss_curve.png`.
@@ -189,6 +242,15 @@ impl RunFolder {
                         model::weights::save_safetensors(&nets.pose, &path)?
                     }
                 }
+                if format == WeightsFormat::Safetensors {
+                    // The safetensors writer creates its file private (0600); give it the
+                    // burnpack's permissions, which follow the user's umask.
+                    let bpk = self.weights(net, WeightsFormat::Burnpack);
+                    let perms = std::fs::metadata(&bpk)
+                        .map_err(|e| TrainError::io(&bpk, e))?
+                        .permissions();
+                    std::fs::set_permissions(&path, perms).map_err(|e| TrainError::io(&path, e))?;
+                }
             }
         }
         Ok(())
@@ -215,6 +277,21 @@ mod tests {
             Path::new("runs/x/depth.bpk")
         );
         assert!(!run.holds_run());
+    }
+
+    #[test]
+    fn a_second_lock_on_a_run_folder_is_refused_until_the_first_ends() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = RunFolder::new(dir.path());
+        let first = run.lock().unwrap();
+        let err = run.lock().unwrap_err();
+        assert!(matches!(err, TrainError::Locked { .. }), "{err}");
+        assert!(
+            err.to_string().contains("another baseboost process"),
+            "{err}"
+        );
+        drop(first);
+        run.lock().expect("free again once the holder is gone");
     }
 
     #[test]

@@ -15,7 +15,7 @@ use burn::module::ParamGroup;
 use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
-use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom};
+use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom, Stage};
 use data::{Dataset, DatasetConfig, FrameRequest, Loader, LoaderConfig, shuffled_indices};
 use losses::InverseWarp;
 use model::DepthModel;
@@ -253,14 +253,26 @@ pub struct Progress {
     pub automask_share: Option<f32>,
     /// Collapse signals of the last step.
     pub signals: Option<DispSignals>,
+    /// Curriculum threshold τ of the last step.
+    pub tau: Option<f64>,
+    /// Global steps of the run before its boosting stage (`total_steps` without one): the
+    /// steps after it are the slower boosting steps, which a time-left estimate weighs apart.
+    pub boosting_from: usize,
 }
 
 impl Progress {
+    /// Whether the last step was a boosting step.
+    pub fn boosting(&self) -> bool {
+        self.step > self.boosting_from
+    }
+
     /// Where a run stands after the step `record`.
-    pub fn after(record: &StepRecord, total_steps: usize) -> Self {
+    pub fn after(record: &StepRecord, total_steps: usize, boosting_from: usize) -> Self {
         Self {
             step: record.step,
             total_steps,
+            tau: Some(record.tau),
+            boosting_from,
             epoch: record.epoch,
             loss: Some(record.loss),
             lr: Some(record.lr),
@@ -291,6 +303,8 @@ pub struct Trainer {
     checkpoints: Checkpoints,
     log: MetricsLog,
     events: EventWriter,
+    // Held for the trainer's life: no second trainer writes into the folder meanwhile.
+    _lock: std::fs::File,
     pos: Position,
     encoder_group: Option<ParamGroup>,
     warper: InverseWarp,
@@ -307,6 +321,8 @@ impl Trainer {
     pub fn new(config: &TrainConfig, opts: &TrainOptions) -> Result<Self> {
         let run = RunFolder::new(&opts.run_dir);
         run.check_for(config, opts.resume)?;
+        // A resume locks before it reads anything; a new run once its folder exists.
+        let resume_lock = if opts.resume { Some(run.lock()?) } else { None };
         let curriculum = Curriculum::new(config.curriculum()?)?;
         let device = &opts.device;
         let (w, h) = (config.data.width, config.data.height);
@@ -387,9 +403,13 @@ impl Trainer {
         }
         // Only now that everything has loaded: a start that fails earlier leaves nothing
         // behind to block the retry.
-        if !opts.resume {
-            run.write_config(config)?;
-        }
+        let lock = match resume_lock {
+            Some(lock) => lock,
+            None => {
+                run.write_config(config)?;
+                run.lock()?
+            }
+        };
         if opts.start_from.is_some() {
             // The run's own first checkpoint: a kill before the next one resumes here, not from
             // scratch.
@@ -416,6 +436,7 @@ impl Trainer {
             checkpoints,
             log,
             events,
+            _lock: lock,
             pos,
             encoder_group,
             warper,
@@ -439,6 +460,16 @@ impl Trainer {
     /// Steps of the whole schedule.
     pub fn total_steps(&self) -> usize {
         self.steps_per_epoch * self.curriculum.epochs().len()
+    }
+
+    /// Global steps before the boosting stage ([`Progress::boosting_from`]).
+    pub fn boosting_from(&self) -> usize {
+        let warmup = self
+            .curriculum
+            .epochs()
+            .take_while(|&e| self.curriculum.epoch_plan(e, 0.0).stage == Stage::WarmUp)
+            .count();
+        self.steps_per_epoch * warmup
     }
 
     /// Whether every epoch of the schedule is done.
@@ -619,6 +650,18 @@ impl Trainer {
         Ok(Some(record))
     }
 
+    /// Writes a checkpoint of where the run stands now (`step-NNNNNNN`), so a resume starts
+    /// from this very step.
+    pub fn checkpoint_now(&mut self) -> Result<()> {
+        let name = format!("step-{:07}", self.pos.global_step);
+        self.checkpoints
+            .save(&name, self.networks(), &self.optim, self.pos)?;
+        if let Some(keep) = self.config.run.keep_checkpoints {
+            self.checkpoints.prune(keep)?;
+        }
+        Ok(())
+    }
+
     /// Ends the current epoch (its steps done): the end-of-epoch checkpoint and, if asked for,
     /// validation, whose score is returned.
     pub fn end_epoch(&mut self) -> Result<Option<SplitScore>> {
@@ -671,6 +714,7 @@ impl Trainer {
         self.log.write(&record)?;
         self.events
             .validation(record.wall_time, record.step as u64, &score)?;
+        self.run.write_val_previews(epoch, &score.previews)?;
         // Read back from the log, so that the validations before a resume count too.
         if score.at_floor()
             && let Some(w) = RunLog::read(self.log.path())?.collapse_warning()
@@ -715,6 +759,7 @@ pub fn train(
         .stop_after_steps
         .map_or(trainer.total_steps(), |s| s.min(trainer.total_steps()));
     let pos = trainer.position();
+    let boosting_from = trainer.boosting_from().min(total_steps);
     progress(Progress {
         step: pos.global_step,
         total_steps,
@@ -723,12 +768,22 @@ pub fn train(
         lr: None,
         automask_share: None,
         signals: None,
+        tau: None,
+        boosting_from,
     });
     while !trainer.is_done() {
         while let Some(record) = trainer.step()? {
-            progress(Progress::after(&record, total_steps));
+            progress(Progress::after(&record, total_steps, boosting_from));
             if opts.stop_after_steps == Some(record.step) {
                 return Ok(trainer.into_summary());
+            }
+            if crate::interrupt::stop_requested() {
+                trainer.checkpoint_now()?;
+                return Err(TrainError::Interrupted {
+                    run_dir: opts.run_dir.clone(),
+                    step: record.step,
+                    total: total_steps,
+                });
             }
         }
         trainer.end_epoch()?;

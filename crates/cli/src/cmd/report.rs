@@ -1,10 +1,11 @@
 //! `baseboost report RUN [--out DIR]`: an HTML page of a training run (`DIR/index.html`, default
 //! `RUN/report/`): the validation scores per epoch and the end-of-run test as tables, the
 //! training-curve and curriculum figures (drawn afresh from `metrics.jsonl`), and a few
-//! validation images with the prediction of each end-of-epoch checkpoint still in the run
-//! (`checkpoints/epoch-NNN/`; pruned ones are listed as missing).
+//! validation images with each epoch's prediction: the maps the trainer saved at validation
+//! (`val_previews/`), or for older runs the end-of-epoch checkpoints still in the run
+//! (`checkpoints/epoch-NNN/`; epochs with neither are listed as missing).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
@@ -21,10 +22,14 @@ use crate::report::{Example, HtmlReport, rgb8_to_image};
 pub struct Args {
     /// The run folder (holding `config.toml` and `metrics.jsonl`).
     pub run: PathBuf,
-    /// Report folder (default: `RUN/report`); an existing report is not overwritten.
+    /// Report folder (default: `RUN/report`); an existing report is kept unless `--overwrite`.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Validation images shown per checkpoint.
+    /// Replace the report already in the folder (its `index.html` and images only).
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Validation images shown per epoch (the trainer saves the first 3; more are predicted
+    /// from the end-of-epoch checkpoints, where they are still there).
     #[arg(long, default_value_t = 2)]
     pub images: usize,
     /// Backend to run the checkpoints on.
@@ -82,7 +87,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let log = RunLog::read(&run.metrics_path())
         .with_context(|| format!("reading {}", run.metrics_path().display()))?;
     let out = a.out.clone().unwrap_or_else(|| run.dir().join("report"));
-    let mut h = HtmlReport::create(&out, &format!("Training run {}", config.name))?;
+    let mut h = HtmlReport::create(&out, &format!("Training run {}", config.name), a.overwrite)?;
     h.paragraph(&format!(
         "{} steps logged over {} epochs; {} validations.",
         log.steps.len(),
@@ -150,7 +155,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The first `n` validation images with each end-of-epoch checkpoint's prediction.
+/// Where an epoch's validation predictions come from.
+enum EpochSource {
+    /// The maps the trainer saved when it validated the epoch (`val_previews/`).
+    Saved,
+    /// An end-of-epoch checkpoint still in the run folder (runs from before the previews).
+    Checkpoint(PathBuf),
+}
+
+/// The first `n` validation images with each epoch's prediction: the maps saved at validation
+/// time where there are enough, else the end-of-epoch checkpoint's.
 fn validation_rows(
     run: &RunFolder,
     config: &train::TrainConfig,
@@ -160,9 +174,18 @@ fn validation_rows(
 ) -> anyhow::Result<()> {
     let epochs = config.schedule.epochs;
     let checkpoints = run.checkpoints();
-    let kept: Vec<(usize, PathBuf)> = (0..epochs)
-        .map(|e| (e, checkpoints.end_of_epoch(e)))
-        .filter(|(_, d)| train::checkpoint::Checkpoints::has_networks(d))
+    let saved = |e: usize| (0..n).all(|i| run.val_preview_path(e, i).is_file());
+    let kept: Vec<(usize, EpochSource)> = (0..epochs)
+        .filter_map(|e| {
+            let dir = checkpoints.end_of_epoch(e);
+            if saved(e) {
+                Some((e, EpochSource::Saved))
+            } else if train::checkpoint::Checkpoints::has_networks(&dir) {
+                Some((e, EpochSource::Checkpoint(dir)))
+            } else {
+                None
+            }
+        })
         .collect();
     let missing: Vec<String> = (0..epochs)
         .filter(|e| !kept.iter().any(|(k, _)| k == e))
@@ -170,7 +193,8 @@ fn validation_rows(
         .collect();
     if !missing.is_empty() {
         h.paragraph(&format!(
-            "No end-of-epoch checkpoint (pruned or not reached) for epoch(s) {}.",
+            "No saved predictions or end-of-epoch checkpoint (not reached, or pruned) for \
+             epoch(s) {}.",
             missing.join(", ")
         ));
     }
@@ -192,17 +216,31 @@ fn validation_rows(
         stereo: false,
     };
     let p = &rules.protocol;
-    for (epoch, dir) in kept {
-        let mut nets = Networks::init(&config.model, &device);
-        train::checkpoint::Checkpoints::load_networks(&dir, &mut nets)?;
-        let pred = DepthPredictor::from_model(nets.depth, device.clone(), c.width, c.height);
-        let mut examples = Vec::new();
+    // Every epoch's rows on one page call, so their error maps share one colour scale.
+    let mut examples = Vec::new();
+    for (epoch, source) in kept {
+        let pred = match source {
+            EpochSource::Saved => None,
+            EpochSource::Checkpoint(dir) => {
+                let mut nets = Networks::init(&config.model, &device);
+                train::checkpoint::Checkpoints::load_networks(&dir, &mut nets)?;
+                Some(DepthPredictor::from_model(
+                    nets.depth,
+                    device.clone(),
+                    c.width,
+                    c.height,
+                ))
+            }
+        };
         for (i, g) in gt.depths.iter().enumerate().take(n.min(dataset.len())) {
             let sample = dataset.sample(i, &request, 0)?;
             let frame = sample
                 .frame(FrameId::Offset(0))
                 .with_context(|| format!("{}: target frame missing", sample.line))?;
-            let disp = pred.predict(&[&frame.color[0]])?.swap_remove(0);
+            let disp = match &pred {
+                Some(pred) => pred.predict(&[&frame.color[0]])?.swap_remove(0),
+                None => saved_preview(&run.val_preview_path(epoch, i), c.width, c.height)?,
+            };
             let l = &sample.line;
             let path = dataset.kitti().image_path(&l.folder, l.frame, l.side);
             let rgb = data::Rgb8::load(&path)?;
@@ -226,7 +264,27 @@ fn validation_rows(
                 (p.min_depth, p.max_depth),
             )?);
         }
-        h.examples(&examples)?;
     }
-    Ok(())
+    h.examples(&examples)
+}
+
+/// A scaled disparity the trainer saved (`[height, width]` float32 `.npy`).
+fn saved_preview(path: &Path, width: usize, height: usize) -> anyhow::Result<DepthMap> {
+    let a = data::npy::read(path)?;
+    if a.shape != [height, width] {
+        bail!(
+            "{}: shape {:?}, the run's images are {height} x {width}",
+            path.display(),
+            a.shape
+        );
+    }
+    let v = a
+        .into_f32()
+        .with_context(|| format!("{}: not a numeric array", path.display()))?;
+    Ok(DepthMap::new(
+        &path.display().to_string(),
+        width,
+        height,
+        v,
+    )?)
 }

@@ -63,6 +63,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print!("{}", load_config(&args)?.to_toml()?);
         return Ok(());
     }
+    crate::progress::capture_run_log();
     // The invocation that finishes the run (a resumed run: the last resume).
     let provenance = crate::provenance::Provenance::now();
     let (config, run_dir, resume) = match &args.resume {
@@ -99,6 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         })?;
     }
     let device = args.backend.autodiff_device()?;
+    stop_on_signals();
     tracing::info!(config = %config.name, run = %run_dir.display(), backend = args.backend.name(), "training");
     let opts = train::TrainOptions {
         run_dir: run_dir.clone(),
@@ -111,7 +113,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let started = std::time::Instant::now();
     let bar = crate::progress::TrainBar::default();
-    let summary = train::train(&config, &opts, &mut |p| bar.update(p));
+    let log_path = train::RunFolder::new(&run_dir).log_path();
+    let mut attached = false;
+    let summary = train::train(&config, &opts, &mut |p| {
+        // The first report comes once the run folder exists.
+        if !std::mem::replace(&mut attached, true)
+            && let Err(e) = crate::progress::attach_run_log(&log_path)
+        {
+            tracing::warn!("{}: not kept: {e}", log_path.display());
+        }
+        bar.update(p)
+    });
     bar.finish();
     let summary = summary?;
     let folder = train::RunFolder::new(&run_dir);
@@ -175,6 +187,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Ctrl-C / SIGTERM: the first asks the loop to stop after its step and checkpoint
+/// ([`train::interrupt`]); a second one ends the process at once (exit status 130).
+fn stop_on_signals() {
+    let installed = ctrlc::set_handler(|| {
+        if train::interrupt::request_stop() {
+            eprintln!("interrupted again: stopping now, without a checkpoint of this step");
+            std::process::exit(130);
+        }
+        eprintln!(
+            "interrupted: finishing this step and writing a checkpoint (Ctrl-C again to stop at once)"
+        );
+    });
+    if let Err(e) = installed {
+        tracing::warn!("Ctrl-C will end the run without a checkpoint: {e}");
+    }
+}
+
 /// The run's collapse warnings: its validations' ([`train::metrics::RunLog::collapse_warning`])
 /// and a test score at the constant floor.
 fn collapse_warnings(
@@ -196,7 +225,8 @@ fn collapse_warnings(
     Ok(warnings)
 }
 
-/// A few test images with their predicted disparity (grey, normalised per image) beside them.
+/// A few test images, each above its predicted disparity in magma (normalised per image as
+/// `infer` does) and a colour-bar strip.
 fn write_depth_pngs(
     net: &model::DepthModel,
     config: &TrainConfig,
@@ -226,20 +256,21 @@ fn write_depth_pngs(
             .into_data()
             .try_to_vec::<f32>()
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let (lo, hi) = disp
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        let mut canvas = image::RgbImage::new(w as u32, 2 * h as u32);
+        // Disparity in magma as `infer` colours it (min .. 95th percentile per image), above a
+        // strip of the colour bar (far, dark, on the left; near, bright, on the right).
+        let disp = eval::DepthMap::new("disparity", w, h, disp)?;
+        let coloured = eval::colormap::colorize(&disp);
+        let bar_h = (h / 16).max(4);
+        let bar = eval::colormap::magma_bar(w as u32, bar_h as u32);
+        let mut canvas = image::RgbImage::new(w as u32, (2 * h + bar_h) as u32);
         for y in 0..h {
             for x in 0..w {
                 let px = |c: usize| (img.data[c * h * w + y * w + x].clamp(0.0, 1.0) * 255.0) as u8;
                 canvas.put_pixel(x as u32, y as u32, image::Rgb([px(0), px(1), px(2)]));
-                let d = ((disp[y * w + x] - lo) / (hi - lo).max(1e-12) * 255.0) as u8;
-                canvas.put_pixel(x as u32, (y + h) as u32, image::Rgb([d, d, d]));
             }
         }
+        image::imageops::replace(&mut canvas, &coloured, 0, h as i64);
+        image::imageops::replace(&mut canvas, &bar, 0, 2 * h as i64);
         let path = out.join(format!(
             "{i:02}_{}.png",
             sample.line.to_string().replace(['/', ' '], "_")

@@ -87,7 +87,7 @@ pub struct Outputs {
     /// Write the report (mean and per-image values) as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Replace existing output files (`--json`, and `eval pose --plot`).
+    /// Replace existing output files (`--json`, `eval pose --plot`, the `--report` page).
     #[arg(long)]
     pub overwrite: bool,
     /// Write an HTML report (tables, figures, example rows) into this folder.
@@ -129,7 +129,7 @@ impl Outputs {
     fn open_report(&self, title: &str) -> anyhow::Result<Option<HtmlReport>> {
         self.report
             .as_deref()
-            .map(|d| HtmlReport::create(d, title))
+            .map(|d| HtmlReport::create(d, title, self.overwrite))
             .transpose()
     }
 }
