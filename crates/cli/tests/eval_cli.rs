@@ -1306,7 +1306,11 @@ fn an_interrupted_run_checkpoints_and_resumes() {
     let config = tiny_run_config(&dir, "interrupted", "resnet18");
     let text = std::fs::read_to_string(&config)
         .expect("config")
-        .replace("max_steps_per_epoch = 2", "max_steps_per_epoch = 200");
+        .replace("max_steps_per_epoch = 2", "max_steps_per_epoch = 200")
+        .replace(
+            "epochs = 1\nwarmup_epochs = 1",
+            "epochs = 3\nwarmup_epochs = 3",
+        );
     std::fs::write(&config, text).expect("config written");
     let run = dir.join("interrupted_run");
     let _ = std::fs::remove_dir_all(&run);
