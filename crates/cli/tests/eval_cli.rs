@@ -1259,11 +1259,12 @@ fn overrides_print_config_and_tensorboard_events() {
     ] {
         assert!(has(tag), "{}", String::from_utf8_lossy(tag));
     }
-    // One event per step, one per validation's scalars and one per preview, besides the version.
+    // The version, one event per step, the validation's scalars and its three previews.
     let steps = rows.iter().filter(|r| r["kind"] == "step").count();
+    let want = 1 + steps + 1 + 3;
     assert!(
-        payloads.len() >= 1 + steps + 1 + 1,
-        "{} events",
+        payloads.len() >= want,
+        "{} events, {want} expected",
         payloads.len()
     );
 }
