@@ -159,6 +159,11 @@ impl HtmlReport {
         self.body.push_str(&table.html());
     }
 
+    /// Text shown as it is (monospaced, line breaks kept): a configuration file.
+    pub(crate) fn preformatted(&mut self, text: &str) {
+        let _ = writeln!(self.body, "<pre>{}</pre>", escape(text));
+    }
+
     /// A paragraph of text.
     pub(crate) fn paragraph(&mut self, text: &str) {
         let _ = writeln!(self.body, "<p>{}</p>", escape(text));

@@ -173,6 +173,12 @@ pub struct LoggedStep {
     pub loss: f64,
     /// Loss per active scale.
     pub loss_per_scale: Vec<f64>,
+    /// Photometric term per active scale (empty in logs from before it was logged).
+    pub photometric: Vec<f64>,
+    /// Weighted smoothness term per active scale (empty in older logs).
+    pub smoothness: Vec<f64>,
+    /// Learning rate of the step.
+    pub lr: f64,
     /// Curriculum threshold τ (metres of camera travel `k·b`).
     pub tau: f64,
     /// Samples of the batch per selected offset k.
@@ -192,6 +198,9 @@ impl Default for LoggedStep {
             step: 0,
             loss: f64::NAN,
             loss_per_scale: Vec::new(),
+            photometric: Vec::new(),
+            smoothness: Vec::new(),
+            lr: f64::NAN,
             tau: f64::NAN,
             k_histogram: Vec::new(),
             automask_share: f64::NAN,
@@ -227,6 +236,27 @@ pub struct RunLog {
     pub steps: Vec<LoggedStep>,
     /// Validation records.
     pub validations: Vec<LoggedValidation>,
+}
+
+/// Steps of the moving average in the loss-terms panel.
+const SMOOTHING: usize = 20;
+
+/// The trailing mean of `v` over up to `n` values (NaNs skipped; NaN where a window has none).
+fn moving_average(v: &[f64], n: usize) -> Vec<f64> {
+    (0..v.len())
+        .map(|i| {
+            let w: Vec<f64> = v[i.saturating_sub(n - 1)..=i]
+                .iter()
+                .copied()
+                .filter(|x| x.is_finite())
+                .collect();
+            if w.is_empty() {
+                f64::NAN
+            } else {
+                w.iter().sum::<f64>() / w.len() as f64
+            }
+        })
+        .collect()
 }
 
 /// Size of the training-curve and curriculum figures (pixels per panel).
@@ -290,8 +320,10 @@ impl RunLog {
         p
     }
 
-    /// The training curves, 2x2 panels: total and per-scale loss per step; the automask share
-    /// and the share of pixels at a depth limit per step; validation AbsRel and δ < 1.25 per epoch (network and constant floor).
+    /// The training curves, 3x2 panels: total and per-scale loss per step; the automask share
+    /// and the share of pixels at a depth limit per step; validation AbsRel and δ < 1.25 per
+    /// epoch (network and constant floor); the photometric and smoothness terms (moving
+    /// averages) and the learning rate per step.
     pub fn training_figure(&self) -> Figure {
         let mut loss = self.per_step("Training loss", "loss");
         loss.series.push(Series::line(
@@ -363,19 +395,75 @@ impl RunLog {
         );
         let a1 = val(
             "Validation δ < 1.25",
-            "δ < 1.25 (%, higher is better)",
-            |m| 100.0 * m.a1,
+            "δ < 1.25 (fraction, higher is better)",
+            |m| m.a1,
             Legend::LowerRight,
         );
+        let (terms, lr) = (self.loss_terms_panel(), self.lr_panel());
         Figure {
             title: "Training curves".into(),
             ..Figure::new(
                 2 * PANEL.0,
-                2 * PANEL.1 + 40,
+                3 * PANEL.1 + 40,
                 2,
-                vec![loss, automask, abs_rel, a1],
+                vec![loss, automask, abs_rel, a1, terms, lr],
             )
         }
+    }
+
+    /// The photometric and smoothness terms (each the mean over the step's active scales), as
+    /// moving averages over [`SMOOTHING`] steps so that the trend shows through the noise of
+    /// single batches. The smoothness term is three orders of magnitude smaller and is drawn
+    /// ×1000 on the same axis.
+    fn loss_terms_panel(&self) -> Panel {
+        let mut p = self.per_step(
+            &format!("Loss terms ({SMOOTHING}-step moving average)"),
+            "mean over active scales",
+        );
+        let mean = |v: &[f64]| {
+            if v.is_empty() {
+                f64::NAN
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        };
+        let steps: Vec<f64> = self.steps.iter().map(|s| s.step as f64).collect();
+        let photometric: Vec<f64> = self.steps.iter().map(|s| mean(&s.photometric)).collect();
+        let smoothness: Vec<f64> = self
+            .steps
+            .iter()
+            .map(|s| 1e3 * mean(&s.smoothness))
+            .collect();
+        let total: Vec<f64> = self.steps.iter().map(|s| s.loss).collect();
+        for (name, v, colour) in [
+            ("total", &total, [0, 0, 0]),
+            ("photometric", &photometric, PALETTE[0]),
+            ("smoothness ×1000", &smoothness, PALETTE[1]),
+        ] {
+            let avg = moving_average(v, SMOOTHING);
+            p.series.push(Series::line(
+                name,
+                steps.iter().copied().zip(avg).collect(),
+                colour,
+            ));
+        }
+        p
+    }
+
+    /// The learning rate of each step (the ramp, the stages' rates, the milestones).
+    fn lr_panel(&self) -> Panel {
+        let mut p = self.per_step("Learning rate", "learning rate (×1e-4)");
+        p.legend = Legend::Hidden;
+        p.y_from_zero = true;
+        p.series.push(Series::line(
+            "",
+            self.steps
+                .iter()
+                .map(|s| (s.step as f64, 1e4 * s.lr))
+                .collect(),
+            PALETTE[4],
+        ));
+        p
     }
 
     /// The curriculum over the run, side by side: τ per step, and the share of samples per
@@ -487,6 +575,7 @@ mod tests {
             text += &serde_json::json!({
                 "kind": "step", "epoch": epoch, "step": step, "loss": 1.0 / step as f64,
                 "loss_per_scale": [0.9 / step as f64, 1.1 / step as f64], "lr": 1e-4,
+                "photometric": [0.8 / step as f64, 1.0 / step as f64], "smoothness": [1e-4, 2e-4],
                 "tau": 0.5 + 0.1 * epoch as f64, "k_histogram": [1, 2 - epoch.min(2), epoch.min(2), 0],
                 "automask_share": 0.2, "depth_limit_share": 0.1, "disp_spread": 0.3, "step_ms": 10.0, "phase_ms": {}
             })
@@ -531,6 +620,10 @@ mod tests {
             "constant floor",
             "epoch",
             "AbsRel (lower is better)",
+            "Loss terms (20-step moving average)",
+            "photometric",
+            "smoothness ×1000",
+            "Learning rate",
         ] {
             assert!(svg.contains(&format!(">\n{s}\n</text>")), "{s} missing");
         }
@@ -551,7 +644,7 @@ mod tests {
         plot_loss_curve(&path, &png).unwrap();
         plot_curriculum(&path, &dir.join("curriculum.png")).unwrap();
         let img = image::open(&png).unwrap().to_rgb8();
-        assert_eq!(img.dimensions(), (2 * PANEL.0, 2 * PANEL.1 + 40));
+        assert_eq!(img.dimensions(), (2 * PANEL.0, 3 * PANEL.1 + 40));
         // The total loss (black) is drawn in the top-left panel.
         let black = img
             .enumerate_pixels()
@@ -561,5 +654,15 @@ mod tests {
             .count();
         assert!(black > 100, "{black} black pixels in the loss panel");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_moving_average_trails_and_skips_gaps() {
+        let v = [1.0, 3.0, f64::NAN, 5.0];
+        let a = moving_average(&v, 2);
+        assert_eq!(a[..2], [1.0, 2.0]);
+        assert_eq!(a[2], 3.0);
+        assert_eq!(a[3], 5.0);
+        assert!(moving_average(&[f64::NAN], 3)[0].is_nan());
     }
 }

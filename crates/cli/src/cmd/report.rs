@@ -148,6 +148,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &figure(&log.curriculum_figure())?,
         "τ per step and the share of samples per selected offset k in each epoch",
     )?;
+    h.heading("Configuration");
+    h.paragraph("The run's config.toml (every key, defaults included):");
+    h.preformatted(
+        &std::fs::read_to_string(run.config_path())
+            .with_context(|| format!("reading {}", run.config_path().display()))?,
+    );
     h.heading("Validation predictions per epoch");
     validation_rows(&run, &config, a.images, a.backend, &mut h)?;
     let index = h.finish()?;
