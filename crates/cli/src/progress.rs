@@ -36,16 +36,22 @@ pub fn set_quiet(quiet: bool) {
 /// indicatif draws on stderr and hides itself when stderr is not a terminal, so piped output and
 /// the tests see nothing of it; `-q` hides it too.
 pub fn bar(len: usize, what: &str) -> ProgressBar {
+    let pb = styled_bar(len, "{msg} [{bar:30}] {pos}/{len} ({eta})");
+    pb.set_message(what.to_string());
+    pb
+}
+
+/// A bar over `len` items drawn with `template` (the one bar style), hidden under `-q`.
+fn styled_bar(len: usize, template: &'static str) -> ProgressBar {
     if QUIET.load(Ordering::Relaxed) {
         return ProgressBar::hidden();
     }
     let pb = bars().add(ProgressBar::new(len as u64));
     pb.set_style(
-        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} ({eta})")
+        ProgressStyle::with_template(template)
             .expect("static template")
             .progress_chars("=> "),
     );
-    pb.set_message(what.to_string());
     pb
 }
 
@@ -228,16 +234,7 @@ impl TrainBar {
 /// The training bar: `[=====>    ] 120/819 1m31s <message with rate and time left>`; indicatif's
 /// own ETA is left out, as it averages warm-up and boosting steps.
 fn train_bar(len: usize) -> ProgressBar {
-    if QUIET.load(Ordering::Relaxed) {
-        return ProgressBar::hidden();
-    }
-    let pb = bars().add(ProgressBar::new(len as u64));
-    pb.set_style(
-        ProgressStyle::with_template("[{bar:30}] {pos}/{len} {elapsed} {msg}")
-            .expect("static template")
-            .progress_chars("=> "),
-    );
-    pb
+    styled_bar(len, "[{bar:30}] {pos}/{len} {elapsed} {msg}")
 }
 
 /// `1h02m`, `3m07s` or `42s`.
@@ -250,18 +247,16 @@ fn clock(secs: f64) -> String {
     }
 }
 
-/// A `tracing` writer: each log line is printed while the bars are cleared, then they are
-/// drawn again below it.
-pub struct LogWriter(Vec<u8>);
-
-/// The writer `tracing_subscriber` makes per log line.
-pub fn log_writer() -> LogWriter {
-    LogWriter(Vec::new())
+/// A `tracing` writer that collects one log line and hands it whole to its sink when dropped
+/// (`tracing_subscriber` makes one per line), so a line is never torn.
+pub struct LineWriter {
+    line: Vec<u8>,
+    sink: fn(&[u8]),
 }
 
-impl Write for LogWriter {
+impl Write for LineWriter {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.0.extend_from_slice(buf);
+        self.line.extend_from_slice(buf);
         Ok(buf.len())
     }
 
@@ -270,13 +265,23 @@ impl Write for LogWriter {
     }
 }
 
-impl Drop for LogWriter {
+impl Drop for LineWriter {
     fn drop(&mut self) {
-        let line = std::mem::take(&mut self.0);
-        // A log line that cannot reach stderr has nowhere else to go.
-        bars().suspend(|| {
-            let _ = std::io::stderr().write_all(&line);
-        });
+        (self.sink)(&std::mem::take(&mut self.line));
+    }
+}
+
+/// The console's writer: each line is printed while the bars are cleared, then they are drawn
+/// again below it.
+pub fn log_writer() -> LineWriter {
+    LineWriter {
+        line: Vec::new(),
+        sink: |line| {
+            // A log line that cannot reach stderr has nowhere else to go.
+            bars().suspend(|| {
+                let _ = std::io::stderr().write_all(line);
+            });
+        },
     }
 }
 
@@ -326,36 +331,21 @@ pub fn attach_run_log(path: &std::path::Path) -> std::io::Result<()> {
     Ok(())
 }
 
-/// A `tracing` writer into the run's `train.log` (plain text: no colour codes).
-pub struct RunLogWriter(Vec<u8>);
-
-/// The writer `tracing_subscriber` makes per log line for `train.log`.
-pub fn run_log_writer() -> RunLogWriter {
-    RunLogWriter(Vec::new())
-}
-
-impl Write for RunLogWriter {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.0.extend_from_slice(buf);
-        Ok(buf.len())
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-impl Drop for RunLogWriter {
-    fn drop(&mut self) {
-        let Ok(mut log) = RUN_LOG.lock() else { return };
-        match &mut *log {
-            RunLog::Off => {}
-            RunLog::Buffer(kept) => kept.extend_from_slice(&self.0),
-            // A line that cannot reach the file is still on the console.
-            RunLog::File(f) => {
-                let _ = f.write_all(&self.0);
+/// The writer into the run's `train.log` (plain text: no colour codes).
+pub fn run_log_writer() -> LineWriter {
+    LineWriter {
+        line: Vec::new(),
+        sink: |line| {
+            let Ok(mut log) = RUN_LOG.lock() else { return };
+            match &mut *log {
+                RunLog::Off => {}
+                RunLog::Buffer(kept) => kept.extend_from_slice(line),
+                // A line that cannot reach the file is still on the console.
+                RunLog::File(f) => {
+                    let _ = f.write_all(line);
+                }
             }
-        }
+        },
     }
 }
 
