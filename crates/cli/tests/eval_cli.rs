@@ -1358,3 +1358,45 @@ fn an_interrupted_run_checkpoints_and_resumes() {
     assert!(log.matches("training config=").count() >= 2, "{log}");
     assert!(!log.contains('\u{1b}'), "no colour codes in train.log");
 }
+
+/// Issue 29 items 2 and 8: a run killed after its last checkpoint but before its final files,
+/// and before its last validation, resumes into both: the validation line comes back and
+/// `depth.bpk` and `results.json` are written.
+#[test]
+fn a_run_stranded_after_its_last_checkpoint_resumes_into_its_final_files() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let config = tiny_run_config(&dir, "stranded", "resnet18");
+    let run = dir.join("stranded_run");
+    let (ok, _, err) = train_fresh(&config, &run);
+    assert!(ok, "{err}");
+    // What a kill right after the last end-of-epoch checkpoint leaves.
+    for f in [
+        "depth.bpk",
+        "pose.bpk",
+        "results.json",
+        "depth.safetensors",
+        "pose.safetensors",
+    ] {
+        std::fs::remove_file(run.join(f)).expect(f);
+    }
+    let metrics = run.join("metrics.jsonl");
+    let kept: String = std::fs::read_to_string(&metrics)
+        .expect("metrics")
+        .lines()
+        .filter(|l| !l.contains("\"validation\""))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&metrics, kept).expect("metrics cut");
+    let (ok, _, err) = cli(&["train", "--resume", &s(run.clone()), "--quiet"]);
+    assert!(ok, "{err}");
+    for f in ["depth.bpk", "results.json", "depth.safetensors"] {
+        assert!(run.join(f).is_file(), "{f} written by the resume");
+    }
+    let validations = std::fs::read_to_string(&metrics)
+        .expect("metrics")
+        .lines()
+        .filter(|l| l.contains("\"validation\""))
+        .count();
+    assert_eq!(validations, 1, "the last epoch's validation is back");
+}

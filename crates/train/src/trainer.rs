@@ -89,10 +89,11 @@ fn mix(seed: u64, a: u64, b: u64) -> u64 {
 }
 
 /// Refuses a position resumed from checkpoint `dir` that the schedule does not have (a
-/// hand-edited or foreign `state.json`): past the last epoch, past an epoch's steps, a global
-/// step that does not add up, or a run that is already complete (nothing would train). All of
-/// an epoch's steps done is a valid position: a step checkpoint that falls on the epoch's last
-/// step precedes the end-of-epoch checkpoint, and a kill between the two resumes from it.
+/// hand-edited or foreign `state.json`): past the last epoch, past an epoch's steps, or a global
+/// step that does not add up. All of an epoch's steps done is a valid position: a step
+/// checkpoint that falls on the epoch's last step precedes the end-of-epoch checkpoint, and a
+/// kill between the two resumes from it. So is the end of the schedule: a run killed after its
+/// last checkpoint but before its final files resumes into writing them.
 fn check_position(
     pos: Position,
     epochs: std::ops::Range<usize>,
@@ -118,8 +119,6 @@ fn check_position(
             "global step {} does not match epoch {} step {} ({steps_per_epoch} steps per epoch)",
             pos.global_step, pos.epoch, pos.step_in_epoch
         )
-    } else if pos.epoch == epochs.end {
-        "the run is already complete; nothing to resume".to_string()
     } else {
         return Ok(());
     };
@@ -425,7 +424,7 @@ impl Trainer {
         if opts.resume {
             events.session_start(wall_time(), pos.global_step as u64 + 1)?;
         }
-        Ok(Self {
+        let mut trainer = Self {
             config: config.clone(),
             opts: opts.clone(),
             run,
@@ -444,7 +443,40 @@ impl Trainer {
             epoch: None,
             losses: Vec::new(),
             validation: Vec::new(),
-        })
+        };
+        if opts.resume {
+            trainer.catch_up_validation()?;
+            if trainer.is_done() {
+                tracing::info!("the schedule is done; writing the run's final files");
+            }
+        }
+        Ok(trainer)
+    }
+
+    /// A resume at an epoch's start whose previous epoch has no validation in the log (the kill
+    /// came between its checkpoint and its validation) validates it now, with the networks of
+    /// that checkpoint, so no validation line is lost for good.
+    fn catch_up_validation(&mut self) -> Result<()> {
+        let pos = self.pos;
+        if !self.opts.validate
+            || pos.step_in_epoch != 0
+            || pos.epoch <= self.curriculum.epochs().start
+        {
+            return Ok(());
+        }
+        let last = pos.epoch - 1;
+        if RunLog::read(self.log.path())?
+            .validations
+            .iter()
+            .any(|v| v.epoch == last)
+        {
+            return Ok(());
+        }
+        tracing::info!(
+            epoch = last,
+            "validating the epoch the interruption left unvalidated"
+        );
+        self.validate(last).map(|_| ())
     }
 
     /// Where the run stands.
@@ -684,6 +716,12 @@ impl Trainer {
         if !self.opts.validate {
             return Ok(None);
         }
+        self.validate(epoch).map(Some)
+    }
+
+    /// Scores the networks as they are on the validation split as epoch `epoch`'s validation
+    /// (logged at the current global step, with its TensorBoard scalars and previews).
+    fn validate(&mut self, epoch: usize) -> Result<SplitScore> {
         let c = &self.config;
         let score = score_split(
             &self.networks().depth.valid(),
@@ -722,7 +760,7 @@ impl Trainer {
             tracing::warn!("{w}");
         }
         self.validation.push((epoch, score.clone()));
-        Ok(Some(score))
+        Ok(score)
     }
 
     /// What the run has done so far, with its networks (no final weights are written).
@@ -831,11 +869,12 @@ mod tests {
         // A step checkpoint on an epoch's last step, before its end-of-epoch checkpoint.
         assert!(check(at(1, 4, 8)).is_ok());
         assert!(check(at(2, 4, 12)).is_ok());
+        // The schedule's end: the resume writes the final files.
+        assert!(check(at(3, 0, 12)).is_ok());
         for (bad, why) in [
             (at(4, 0, 16), "outside the schedule"),
             (at(1, 5, 9), "of an epoch of 4 steps"),
             (at(1, 2, 7), "does not match"),
-            (at(3, 0, 12), "already complete"),
         ] {
             let e = check(bad).expect_err("refused").to_string();
             assert!(e.contains(why) && e.contains("state.json"), "{bad:?}: {e}");
