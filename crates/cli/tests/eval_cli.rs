@@ -230,6 +230,23 @@ fn eval_and_infer_run_on_the_synthetic_world() {
     ]);
     assert!(ok, "eval pose failed: {err}");
     assert!(out.contains("| 4 |"), "no separation-4 row:\n{out}");
+    // Issue 29 item 10: a snippet longer than the sequence is refused, not mislabelled.
+    let (ok, _, err) = cli(&[
+        "eval",
+        "pose",
+        "--weights",
+        WEIGHTS,
+        "--data",
+        &s(dir.join("odometry")),
+        "--seq",
+        "9",
+        "--snippet-frames",
+        "1000",
+    ]);
+    assert!(
+        !ok && err.contains("--snippet-frames 1000") && err.contains("frames"),
+        "{err}"
+    );
 
     let img = s(dir.join("kitti").join(
         std::fs::read_to_string(&split)

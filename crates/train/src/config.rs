@@ -394,10 +394,26 @@ impl TrainConfig {
 
     /// Parses and validates TOML text; `origin` names the file in errors.
     pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self> {
-        let cfg: TrainConfig = toml::from_str(text).map_err(|source| ConfigError::Parse {
+        let parse_error = |source| ConfigError::Parse {
             path: origin.to_path_buf(),
             source: Box::new(source),
-        })?;
+        };
+        // Every key has a default, so an empty file is a valid config: the paper's whole
+        // schedule at 640x192, which is never what an empty file meant.
+        if toml::from_str::<toml::Table>(text)
+            .map_err(parse_error)?
+            .is_empty()
+        {
+            return Err(ConfigError::Invalid {
+                origin: origin.display().to_string(),
+                field: "name",
+                problem: "is not set, nor is any other key: an empty file would train the paper's \
+                          full 20-epoch schedule at 640x192; start from `baseboost train \
+                          --print-config` (configs/default.toml)"
+                    .into(),
+            });
+        }
+        let cfg: TrainConfig = toml::from_str(text).map_err(parse_error)?;
         cfg.check(&origin.display().to_string())?;
         Ok(cfg)
     }
@@ -951,6 +967,20 @@ mod tests {
         );
         // 32 divides by 32 but leaves one pixel where the decoder reflection-pads by one.
         assert_eq!(invalid("[data]\nheight = 32").0, "data.height");
+    }
+
+    #[test]
+    fn an_empty_file_is_refused_instead_of_training_the_paper_schedule() {
+        for text in ["", "# only a comment\n"] {
+            let err = TrainConfig::from_toml_str(text, Path::new("empty.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("empty.toml") && err.contains("empty file"),
+                "{err}"
+            );
+        }
+        assert!(TrainConfig::from_toml_str("name = \"x\"", Path::new("x.toml")).is_ok());
     }
 
     #[test]

@@ -83,6 +83,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             odo.poses_path(a.seq).display()
         );
     }
+    // A snippet longer than the sequence would be labelled with a length it never had.
+    if a.snippet_frames < 2 || a.snippet_frames > n {
+        bail!(
+            "--snippet-frames {}: sequence {:02} has {n} frames; a snippet needs 2 to {n}",
+            a.snippet_frames,
+            a.seq
+        );
+    }
     let load = |i: usize| -> anyhow::Result<Image> {
         let p = odo.find_image(a.seq, 2, i as u32)?;
         let rgb = Rgb8::load(&p)?;
