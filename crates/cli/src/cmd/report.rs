@@ -141,7 +141,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     h.heading("Training curves");
     h.figure(
         &figure(&log.training_figure())?,
-        "loss per step (total and per scale), automask share per step, validation per epoch",
+        "loss per step (total and per scale), automask share and pixels at a depth limit per step, \
+         validation per epoch, loss terms (moving average) and learning rate per step",
     )?;
     h.heading("Curriculum");
     h.figure(
