@@ -115,13 +115,14 @@ impl HtmlReport {
     /// and nothing else.
     pub(crate) fn create(dir: &Path, title: &str, overwrite: bool) -> anyhow::Result<Self> {
         let index = dir.join("index.html");
-        if index.exists() {
-            if !overwrite {
-                bail!(
-                    "{}: a report is already there; pass --overwrite to replace it",
-                    index.display()
-                );
-            }
+        if index.exists() && !overwrite {
+            bail!(
+                "{}: a report is already there; pass --overwrite to replace it",
+                index.display()
+            );
+        }
+        // Also what a failed run left (images without their index.html).
+        if overwrite && dir.is_dir() {
             for entry in
                 std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?
             {
@@ -174,7 +175,10 @@ impl HtmlReport {
         let name = format!("img_{:03}.png", self.images);
         let path = self.dir.join(&name);
         if path.exists() {
-            bail!("{}: already exists; not overwriting", path.display());
+            bail!(
+                "{}: already exists (left by an earlier report?); not overwriting without --overwrite",
+                path.display()
+            );
         }
         img.save(&path)
             .with_context(|| format!("writing {}", path.display()))?;
