@@ -218,31 +218,22 @@ fn eval_and_infer_run_on_the_synthetic_world() {
         "{err}"
     );
 
-    let (ok, out, err) = cli(&[
+    let odometry = s(dir.join("odometry"));
+    let pose = [
         "eval",
         "pose",
         "--weights",
         WEIGHTS,
         "--data",
-        &s(dir.join("odometry")),
+        &odometry,
         "--seq",
         "9",
-    ]);
+    ];
+    let (ok, out, err) = cli(&pose);
     assert!(ok, "eval pose failed: {err}");
     assert!(out.contains("| 4 |"), "no separation-4 row:\n{out}");
     // Issue 29 item 10: a snippet longer than the sequence is refused, not mislabelled.
-    let (ok, _, err) = cli(&[
-        "eval",
-        "pose",
-        "--weights",
-        WEIGHTS,
-        "--data",
-        &s(dir.join("odometry")),
-        "--seq",
-        "9",
-        "--snippet-frames",
-        "1000",
-    ]);
+    let (ok, _, err) = cli(&[&pose[..], &["--snippet-frames", "1000"]].concat());
     assert!(
         !ok && err.contains("--snippet-frames 1000") && err.contains("frames"),
         "{err}"

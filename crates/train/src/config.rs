@@ -385,11 +385,16 @@ impl Default for TrainConfig {
 impl TrainConfig {
     /// Reads, parses and validates a TOML config; errors name the file.
     pub fn load(path: &Path) -> Result<Self> {
+        Self::load_with(path, &[])
+    }
+
+    /// Reads `path` with `overrides` applied ([`TrainConfig::from_toml_str_with`]).
+    pub fn load_with(path: &Path, overrides: &[crate::Override]) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_toml_str(&text, path)
+        Self::from_toml_str_with(&text, path, overrides)
     }
 
     /// Parses and validates TOML text; `origin` names the file in errors.

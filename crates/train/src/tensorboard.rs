@@ -150,12 +150,12 @@ impl EventWriter {
         )?;
         for (i, disp) in score.previews.iter().enumerate() {
             let img = eval::colormap::colorize(disp);
+            let dims = (img.height(), img.width(), 3);
             let mut png = Vec::new();
-            image::DynamicImage::ImageRgb8(img.clone())
+            image::DynamicImage::ImageRgb8(img)
                 .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
                 .map_err(|e| TrainError::io(&self.path, e))?;
-            let tag = format!("val/disp_{i}");
-            self.image(wall_time, step, &tag, (img.height(), img.width(), 3), &png)?;
+            self.image(wall_time, step, &format!("val/disp_{i}"), dims, &png)?;
         }
         Ok(())
     }

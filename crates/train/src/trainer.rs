@@ -672,12 +672,7 @@ impl Trainer {
             .checkpoint_every_steps
             .is_some_and(|n| step.is_multiple_of(n))
         {
-            let name = format!("step-{step:07}");
-            self.checkpoints
-                .save(&name, self.networks(), &self.optim, self.pos)?;
-            if let Some(keep) = config.run.keep_checkpoints {
-                self.checkpoints.prune(keep)?;
-            }
+            self.checkpoint_now()?;
         }
         Ok(Some(record))
     }

@@ -44,17 +44,14 @@ pub struct Args {
 }
 
 fn load_config(args: &Args) -> anyhow::Result<TrainConfig> {
-    let (text, origin) = match &args.config {
-        Some(path) => (
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
-            path.clone(),
-        ),
-        None => (
-            DEFAULT_CONFIG.to_string(),
-            PathBuf::from("configs/default.toml"),
-        ),
-    };
-    Ok(TrainConfig::from_toml_str_with(&text, &origin, &args.set)?)
+    Ok(match &args.config {
+        Some(path) => TrainConfig::load_with(path, &args.set)?,
+        None => TrainConfig::from_toml_str_with(
+            DEFAULT_CONFIG,
+            Path::new("configs/default.toml"),
+            &args.set,
+        )?,
+    })
 }
 
 /// Runs the command.
