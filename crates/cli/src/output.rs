@@ -7,8 +7,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 
-/// Refuses `out` if it is one of `inputs` or an existing file inside an input folder (after
-/// resolving links), or if it exists and `overwrite` is false, or if it is a symbolic link.
+/// Refuses `out` if it is one of `inputs` or lies anywhere under an input folder (after
+/// resolving links; a new file there too: nothing under the data root, the weights folder or
+/// any other input is ever an output), or if it exists and `overwrite` is false, or if it is a
+/// symbolic link.
 pub fn check(out: &Path, overwrite: bool, inputs: &[&Path]) -> anyhow::Result<()> {
     let meta = std::fs::symlink_metadata(out);
     if let Ok(m) = &meta {
@@ -22,20 +24,49 @@ pub fn check(out: &Path, overwrite: bool, inputs: &[&Path]) -> anyhow::Result<()
             bail!("{} is a folder, not a file", out.display());
         }
     }
+    refuse_inputs(out, inputs)?;
+    if meta.is_ok() && !overwrite {
+        bail!("{} exists; pass --overwrite to replace it", out.display());
+    }
+    Ok(())
+}
+
+/// Refuses an output folder `dir` that is a symbolic link, an existing file, one of `inputs`
+/// or inside an input folder; a missing folder is fine (it is created later).
+pub fn check_dir(dir: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
+    if let Ok(meta) = std::fs::symlink_metadata(dir) {
+        if meta.file_type().is_symlink() {
+            bail!(
+                "{} is a symbolic link; name the folder itself, not a link",
+                dir.display()
+            );
+        }
+        if !meta.is_dir() {
+            bail!("{} exists and is not a folder", dir.display());
+        }
+    }
+    refuse_inputs(dir, inputs)
+}
+
+/// Refuses `out` when it is an input or lies under an input folder.
+fn refuse_inputs(out: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
     let resolved = resolve(out);
     for input in inputs {
-        let input = resolve(input);
-        // An input folder (a weights folder) is read whole: nothing in it is replaced.
-        let inside = input.is_dir() && meta.is_ok() && resolved.starts_with(&input);
-        if input == resolved || inside {
+        let input_resolved = resolve(input);
+        if input_resolved == resolved {
             bail!(
                 "{} is also an input of this command; it would be overwritten",
                 out.display()
             );
         }
-    }
-    if meta.is_ok() && !overwrite {
-        bail!("{} exists; pass --overwrite to replace it", out.display());
+        if input_resolved.is_dir() && resolved.starts_with(&input_resolved) {
+            bail!(
+                "{} is inside {}, an input of this command; outputs never go into an input \
+                 folder",
+                out.display(),
+                input.display()
+            );
+        }
     }
     Ok(())
 }
@@ -131,7 +162,12 @@ mod tests {
         // A file inside an input folder (a weights folder) is an input too.
         let e = check(&weights, true, &[&d]).expect_err("inside an input folder");
         assert!(e.to_string().contains("input"), "{e}");
-        check(&d.join("new.json"), false, &[&d]).expect("a new file beside the weights");
+        // So is a new file there, or a folder.
+        let e = check(&d.join("new.json"), false, &[&d]).expect_err("a new file in an input");
+        assert!(e.to_string().contains("inside"), "{e}");
+        let e = check_dir(&d.join("sub"), &[&d]).expect_err("a folder in an input");
+        assert!(e.to_string().contains("inside"), "{e}");
+        check_dir(&scratch("elsewhere"), &[&d]).expect("a folder outside the inputs");
     }
 
     #[cfg(unix)]
@@ -143,5 +179,9 @@ mod tests {
         let e = check(&link, true, &[]).expect_err("a link");
         assert!(e.to_string().contains("symbolic link"), "{e}");
         assert!(!d.join("elsewhere.json").exists());
+        let dir_link = d.join("out");
+        std::os::unix::fs::symlink(&d, &dir_link).expect("symlink");
+        let e = check_dir(&dir_link, &[]).expect_err("a folder link");
+        assert!(e.to_string().contains("symbolic link"), "{e}");
     }
 }

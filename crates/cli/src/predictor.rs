@@ -2,7 +2,7 @@
 //! weights are (`--weights` and the size flags), the loaded network at its input size, and images
 //! stacked into a batch.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::bail;
 use burn::prelude::*;
@@ -63,6 +63,19 @@ fn checked_size(w: &WeightsArgs, stored: Option<(usize, usize)>) -> anyhow::Resu
     Ok((width, height))
 }
 
+/// Refuses a ResNet width outside what a config may hold, before a network of it is built (0
+/// would panic, 100000 allocate hundreds of GB).
+fn check_base_width(file: &Path, base: usize) -> anyhow::Result<()> {
+    if !(1..=train::config::MAX_BASE_WIDTH).contains(&base) {
+        anyhow::bail!(
+            "{}: base width {base} is outside 1..={} (64 is ResNet-18)",
+            file.display(),
+            train::config::MAX_BASE_WIDTH
+        );
+    }
+    Ok(())
+}
+
 impl DepthPredictor {
     /// Loads the depth network named by `w`.
     pub(crate) fn load(w: &WeightsArgs) -> anyhow::Result<Self> {
@@ -78,17 +91,12 @@ impl DepthPredictor {
                     .base_width
                     .or(config.as_ref().map(|c| c.model.base_width))
                     .unwrap_or(DEFAULT_BASE_WIDTH);
-                if !(1..=train::config::MAX_BASE_WIDTH).contains(&base) {
-                    anyhow::bail!(
-                        "{}: base width {base} is outside 1..={} (64 is ResNet-18)",
-                        file.display(),
-                        train::config::MAX_BASE_WIDTH
-                    );
-                }
+                check_base_width(&file, base)?;
                 let backbone = config
                     .as_ref()
                     .map_or(Backbone::Resnet18, |c| c.model.backbone);
                 let mut net = DepthModel::init(backbone, base, &device);
+                run.verify_weights(&file)?;
                 model::weights::load_burnpack(&mut net, &file, "depth network")?;
                 (net, config.map(|c| (c.data.width, c.data.height)))
             }
@@ -175,7 +183,9 @@ pub(crate) fn load_pose(
                 .base_width
                 .or(config.as_ref().map(|c| c.model.base_width))
                 .unwrap_or(DEFAULT_BASE_WIDTH);
+            check_base_width(&file, base)?;
             let mut net = PoseNetConfig::new().with_base_width(base).init(device);
+            run.verify_weights(&file)?;
             model::weights::load_burnpack(&mut net, &file, "pose network")?;
             (net, config.map(|c| (c.data.width, c.data.height)))
         }

@@ -25,6 +25,10 @@ const MAGIC: &[u8] = b"\x93NUMPY";
 /// numpy's own limit on the header length (`np.load(max_header_size=10000)`): real headers are
 /// under 200 bytes, and a corrupt length must not make the reader allocate gigabytes.
 const MAX_HEADER_LEN: usize = 10_000;
+/// The most uncompressed bytes an `.npz` may declare over all its members, checked before any
+/// is decompressed (a few-MB archive can claim gigabytes). KITTI's Eigen `gt_depths.npz`
+/// holds 1.3 GB; the limit leaves room for twice that.
+pub const MAX_NPZ_BYTES: u64 = 3 << 30;
 
 /// An array read from `.npy` / `.npz`, in row-major (C) order.
 #[derive(Debug, Clone, PartialEq)]
@@ -86,6 +90,22 @@ pub fn read_npz(path: &Path) -> Result<Vec<(String, NpyArray)>> {
     let file = File::open(path).map_err(|e| DataError::io(path, e))?;
     let mut zip = zip::ZipArchive::new(BufReader::new(file))
         .map_err(|e| DataError::format(path, format!("not a readable .npz (zip) archive: {e}")))?;
+    let mut declared = 0u64;
+    for i in 0..zip.len() {
+        let member = zip
+            .by_index_raw(i)
+            .map_err(|e| DataError::format(path, format!("zip member {i}: {e}")))?;
+        declared = declared.saturating_add(member.size());
+    }
+    if declared > MAX_NPZ_BYTES {
+        return Err(DataError::format(
+            path,
+            format!(
+                "the archive's members declare {declared} bytes uncompressed, above the limit \
+                 of {MAX_NPZ_BYTES} bytes (3 GiB); refusing to decompress"
+            ),
+        ));
+    }
     let mut out = Vec::new();
     for i in 0..zip.len() {
         let member = zip
@@ -464,6 +484,37 @@ mod tests {
         assert_eq!(got[0].1.data, NpyData::F32(a));
         assert_eq!(got[1].0, "b");
         assert_eq!(got[1].1.data, NpyData::F32(b.to_vec()));
+    }
+
+    /// Issue 29: an archive whose member declares 4.3 GB uncompressed (a zip bomb, or a lie) is
+    /// refused before anything is decompressed or allocated.
+    #[test]
+    fn an_archive_declaring_more_than_the_limit_is_refused_before_reading() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bomb.npz");
+        write_npz_f32(&p, &[("data", &[2], &[1.0, 2.0])]).unwrap();
+        let mut bytes = std::fs::read(&p).unwrap();
+        // The central directory entry's 32-bit uncompressed size (offset 24), or its zip64
+        // extra field's first 8 bytes, set to 0xFFFF_FFF0.
+        let cd = bytes
+            .windows(4)
+            .position(|w| w == b"PK\x01\x02")
+            .expect("central directory");
+        let size = u32::from_le_bytes(bytes[cd + 24..cd + 28].try_into().unwrap());
+        if size == u32::MAX {
+            let name_len = u16::from_le_bytes([bytes[cd + 28], bytes[cd + 29]]) as usize;
+            let extra = cd + 46 + name_len;
+            assert_eq!(&bytes[extra..extra + 2], &[1, 0], "zip64 extra field");
+            bytes[extra + 4..extra + 12].copy_from_slice(&0xFFFF_FFF0u64.to_le_bytes());
+        } else {
+            bytes[cd + 24..cd + 28].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
+        }
+        std::fs::write(&p, &bytes).unwrap();
+        let e = read_npz(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("bomb.npz") && e.contains("4294967280 bytes") && e.contains("limit"),
+            "{e}"
+        );
     }
 
     #[test]

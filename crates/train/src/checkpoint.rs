@@ -1,7 +1,9 @@
 //! Crash-safe checkpoints of a run: networks (burnpack, parameter ids kept so the optimiser
 //! state maps back), Adam state, and the position in the schedule. Each checkpoint is written
 //! into a fresh folder that is renamed into place, and the `LATEST` pointer is replaced by
-//! rename, so an interrupted write never damages the previous checkpoint.
+//! rename, so an interrupted write never damages the previous checkpoint. Each holds a
+//! `SHA256SUMS` of its files, checked before it is loaded: a damaged checkpoint is refused and a
+//! resume falls back to the previous intact one.
 //!
 //! All randomness of training is a pure function of `(seed, epoch, step)`, so the position is
 //! the whole RNG state: a resumed run repeats an uninterrupted one bit for bit.
@@ -11,6 +13,7 @@ use std::path::{Path, PathBuf};
 use burn::optim::ModuleOptimizer;
 use serde::{Deserialize, Serialize};
 
+use crate::checksum;
 use crate::error::{Result, TrainError};
 use crate::networks::Networks;
 
@@ -76,6 +79,7 @@ impl Checkpoints {
         let state =
             serde_json::to_string_pretty(&pos).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
         std::fs::write(tmp.join(STATE), state).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
+        checksum::write_sums(&tmp, &[NETWORKS, OPTIMIZER, STATE])?;
         if final_dir.exists() {
             // Same name again (re-running a step after resume): replace the old copy.
             std::fs::remove_dir_all(&final_dir).map_err(|e| TrainError::io(&final_dir, e))?;
@@ -170,6 +174,7 @@ impl Checkpoints {
     /// Loads the networks of the checkpoint folder `dir` into `nets` (no optimiser state; for
     /// reports and evaluation of a checkpoint).
     pub fn load_networks(dir: &Path, nets: &mut Networks) -> Result<()> {
+        checksum::verify(dir, NETWORKS)?;
         model::weights::load_burnpack(nets, &dir.join(NETWORKS), "networks")?;
         Ok(())
     }
@@ -180,6 +185,9 @@ impl Checkpoints {
         nets: &mut Networks,
         optim: ModuleOptimizer,
     ) -> Result<(ModuleOptimizer, Position)> {
+        for name in [NETWORKS, OPTIMIZER, STATE] {
+            checksum::verify(dir, name)?;
+        }
         model::weights::load_burnpack(nets, &dir.join(NETWORKS), "networks")?;
         let optim = optim
             .load(dir.join(OPTIMIZER))

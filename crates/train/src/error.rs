@@ -65,6 +65,24 @@ pub enum TrainError {
         /// The lock file.
         path: PathBuf,
     },
+    /// A run folder is, or holds, a symbolic link; nothing is written through one.
+    #[error(
+        "{path}: a symbolic link in the run folder; a run writes only its own files (remove the link)"
+    )]
+    Link {
+        /// The link.
+        path: PathBuf,
+    },
+    /// A file's bytes differ from the SHA-256 written beside it (`SHA256SUMS`).
+    #[error("{path}: damaged: its SHA-256 is {found}, but SHA256SUMS recorded {expected}")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// The sum recorded when it was written.
+        expected: String,
+        /// The sum of its bytes now.
+        found: String,
+    },
     /// A file of the run could not be read or written.
     #[error("{path}: {message}")]
     Io {

@@ -21,6 +21,7 @@
 pub mod adam;
 pub mod batch;
 pub mod checkpoint;
+pub mod checksum;
 pub mod collapse;
 pub mod config;
 mod error;

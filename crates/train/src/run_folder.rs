@@ -5,7 +5,8 @@
 //! RUN/
 //!   config.toml                 the configuration the run trains (written once, at the start)
 //!   checkpoints/LATEST          name of the newest complete checkpoint
-//!   checkpoints/<name>/         networks.bpk, optimizer.bpk, state.json (see `checkpoint.rs`)
+//!   checkpoints/<name>/         networks.bpk, optimizer.bpk, state.json, SHA256SUMS
+//!                               (see `checkpoint.rs`)
 //!   metrics.jsonl               one JSON record per step and per validation
 //!   val_previews/epoch_<e>/<i>.npy   scaled disparity of validation image i after epoch e
 //!                               (the report's predictions per epoch; checkpoints get pruned)
@@ -17,6 +18,7 @@
 //!                               automask share per step, validation AbsRel and δ<1.25 per epoch
 //!   curriculum.png (+ .svg)     τ per step and the share of each selected offset k per epoch
 //!   depth.bpk, pose.bpk         final networks (burnpack)
+//!   SHA256SUMS                  SHA-256 of the four final weight files, checked on load
 //!   depth.safetensors, pose.safetensors   the same, burn's module paths with PyTorch's BatchNorm
 //!                               names (`baseboost export` writes Monodepth2's names)
 //!   results.json, depth/        the end-of-run test and a few predictions (`baseboost train`)
@@ -25,6 +27,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::checkpoint::Checkpoints;
+use crate::checksum;
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
 use crate::networks::Networks;
@@ -146,6 +149,34 @@ impl RunFolder {
         }
     }
 
+    /// Refuses a run folder that is, or holds anywhere inside it, a symbolic link: the trainer
+    /// writes and appends to its files, and a link planted there would have it write elsewhere.
+    pub(crate) fn refuse_links(&self) -> Result<()> {
+        fn walk(dir: &Path) -> Result<()> {
+            let Ok(entries) = std::fs::read_dir(dir) else {
+                return Ok(());
+            };
+            for entry in entries {
+                let entry = entry.map_err(|e| TrainError::io(dir, e))?;
+                let path = entry.path();
+                let kind = entry.file_type().map_err(|e| TrainError::io(&path, e))?;
+                if kind.is_symlink() {
+                    return Err(TrainError::Link { path });
+                }
+                if kind.is_dir() {
+                    walk(&path)?;
+                }
+            }
+            Ok(())
+        }
+        if std::fs::symlink_metadata(&self.dir).is_ok_and(|m| m.file_type().is_symlink()) {
+            return Err(TrainError::Link {
+                path: self.dir.clone(),
+            });
+        }
+        walk(&self.dir)
+    }
+
     /// `train.log`: the command line's log lines of the run.
     pub fn log_path(&self) -> PathBuf {
         self.dir.join(LOG)
@@ -222,25 +253,37 @@ impl RunFolder {
     /// Writes the final depth and pose networks in both formats; replaces earlier finals of the
     /// run.
     pub(crate) fn save_final(&self, nets: &Networks) -> Result<()> {
+        let mut names = Vec::new();
         for net in [Net::Depth, Net::Pose] {
             for format in [WeightsFormat::Burnpack, WeightsFormat::Safetensors] {
                 let path = self.weights(net, format);
-                if path.exists() {
-                    std::fs::remove_file(&path).map_err(|e| TrainError::io(&path, e))?;
+                let name = path
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                // Written beside the target and renamed: a failure (disk full) leaves the
+                // previous file, or none, but never half of one.
+                let tmp = self.dir.join(format!(".{name}.tmp"));
+                if tmp.exists() {
+                    std::fs::remove_file(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
                 }
-                match (net, format) {
+                let written = match (net, format) {
                     (Net::Depth, WeightsFormat::Burnpack) => {
-                        model::weights::save_burnpack(&nets.depth, &path, false)?
+                        model::weights::save_burnpack(&nets.depth, &tmp, false)
                     }
                     (Net::Pose, WeightsFormat::Burnpack) => {
-                        model::weights::save_burnpack(&nets.pose, &path, false)?
+                        model::weights::save_burnpack(&nets.pose, &tmp, false)
                     }
                     (Net::Depth, WeightsFormat::Safetensors) => {
-                        model::weights::save_safetensors(&nets.depth, &path)?
+                        model::weights::save_safetensors(&nets.depth, &tmp)
                     }
                     (Net::Pose, WeightsFormat::Safetensors) => {
-                        model::weights::save_safetensors(&nets.pose, &path)?
+                        model::weights::save_safetensors(&nets.pose, &tmp)
                     }
+                };
+                if let Err(e) = written {
+                    let _ = std::fs::remove_file(&tmp);
+                    return Err(e.into());
                 }
                 if format == WeightsFormat::Safetensors {
                     // The safetensors writer creates its file private (0600); give it the
@@ -249,11 +292,31 @@ impl RunFolder {
                     let perms = std::fs::metadata(&bpk)
                         .map_err(|e| TrainError::io(&bpk, e))?
                         .permissions();
-                    std::fs::set_permissions(&path, perms).map_err(|e| TrainError::io(&path, e))?;
+                    std::fs::set_permissions(&tmp, perms).map_err(|e| TrainError::io(&tmp, e))?;
                 }
+                std::fs::rename(&tmp, &path).map_err(|e| TrainError::io(&path, e))?;
+                names.push(name);
             }
         }
-        Ok(())
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        checksum::write_sums(&self.dir, &names)
+    }
+
+    /// Checks a weights file of this run against the run's `SHA256SUMS` (written with the final
+    /// networks) before it is loaded; a file outside the run folder, or one the sums do not
+    /// list, is not checked.
+    pub fn verify_weights(&self, file: &Path) -> Result<()> {
+        let (Some(parent), Some(name)) = (file.parent(), file.file_name()) else {
+            return Ok(());
+        };
+        let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => false,
+        };
+        if !same(parent, &self.dir) {
+            return Ok(());
+        }
+        checksum::verify(&self.dir, &name.to_string_lossy())
     }
 }
 

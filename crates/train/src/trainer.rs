@@ -15,7 +15,7 @@ use burn::module::ParamGroup;
 use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
-use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom, Stage};
+use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom, SourceMode, Stage};
 use data::{Dataset, DatasetConfig, FrameRequest, Loader, LoaderConfig, shuffled_indices};
 use losses::InverseWarp;
 use model::DepthModel;
@@ -123,6 +123,39 @@ fn check_position(
         return Ok(());
     };
     Err(TrainError::io(dir.join("state.json"), problem))
+}
+
+/// Every split the run will read, checked before the first step (and before a new run's folder
+/// is written): a curriculum's training split has a baseline on every line, and the validation
+/// and test splits list at least one readable frame. Found only after hours of training, these
+/// would strand a run.
+fn check_splits(config: &TrainConfig, curriculum: &Curriculum, train: &Dataset) -> Result<()> {
+    if matches!(curriculum.mode(), SourceMode::Curriculum { .. })
+        && let Some(i) = (0..train.len()).find(|&i| train.baseline(i).is_none())
+    {
+        return Err(TrainError::Config(format!(
+            "{}: sample {} has no baseline; the curriculum needs a five-column split file \
+             (`baseboost baselines` writes one)",
+            config.data.train_split.display(),
+            i + 1
+        )));
+    }
+    let d = &config.data;
+    let eval_cfg = DatasetConfig::eval(d.width, d.height);
+    for (what, split) in [
+        ("validation", Some(&d.val_split)),
+        ("test", d.test_split.as_ref()),
+    ] {
+        let Some(split) = split else { continue };
+        let dataset = Dataset::new(&d.root, split, eval_cfg.clone())?;
+        if dataset.is_empty() {
+            return Err(TrainError::Config(format!(
+                "{}: the {what} split is empty",
+                split.display()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// burn's parameter initialisation draws from the backend's global generator; holding this lock
@@ -320,6 +353,7 @@ impl Trainer {
     pub fn new(config: &TrainConfig, opts: &TrainOptions) -> Result<Self> {
         let run = RunFolder::new(&opts.run_dir);
         run.check_for(config, opts.resume)?;
+        run.refuse_links()?;
         // A resume locks before it reads anything; a new run once its folder exists.
         let resume_lock = if opts.resume { Some(run.lock()?) } else { None };
         let curriculum = Curriculum::new(config.curriculum()?)?;
@@ -400,6 +434,7 @@ impl Trainer {
         if let Some(dir) = &resumed_from {
             check_position(pos, curriculum.epochs(), steps_per_epoch, dir)?;
         }
+        check_splits(config, &curriculum, &dataset)?;
         // Only now that everything has loaded: a start that fails earlier leaves nothing
         // behind to block the retry.
         let lock = match resume_lock {

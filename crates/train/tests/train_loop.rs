@@ -496,6 +496,8 @@ fn resume_falls_back_past_a_corrupt_checkpoint_and_refuses_positions_off_the_sch
         r#"{"epoch":99,"step_in_epoch":0,"global_step":297}"#,
     )
     .expect("edit state");
+    // Without its sums (a checkpoint from before them), so the position check itself is seen.
+    std::fs::remove_file(cps.join(latest.trim()).join("SHA256SUMS")).expect("drop the sums");
     for dir in std::fs::read_dir(&cps).expect("checkpoints") {
         let dir = dir.expect("entry").path();
         if dir.is_dir() && dir.file_name() != Some(std::ffi::OsStr::new(latest.trim())) {
@@ -507,6 +509,53 @@ fn resume_falls_back_past_a_corrupt_checkpoint_and_refuses_positions_off_the_sch
         e.to_string().contains("state.json") && e.to_string().contains("outside the schedule"),
         "{e}"
     );
+}
+
+/// Issue 29 item 6: one flipped bit anywhere in a checkpoint (here inside the Adam moments,
+/// which load without complaint and wreck every later step) is found by the checkpoint's
+/// SHA-256 sums; the resume falls back to the previous intact checkpoint and still ends exactly
+/// where the uninterrupted run does.
+#[test]
+fn a_flipped_bit_in_a_checkpoint_is_detected_and_the_previous_one_used() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(3, 2);
+    let whole = train(&cfg, &options(&tmp.path().join("whole"))).expect("uninterrupted");
+    for victim in ["optimizer.bpk", "networks.bpk", "state.json"] {
+        let run = tmp.path().join(format!("flip-{victim}"));
+        let mut first = options(&run);
+        first.stop_after_steps = Some(5);
+        train(&cfg, &first).expect("first part");
+        let cps = run.join("checkpoints");
+        let latest = std::fs::read_to_string(cps.join("LATEST")).expect("LATEST");
+        let file = cps.join(latest.trim()).join(victim);
+        let mut bytes = std::fs::read(&file).expect("checkpoint file");
+        let at = bytes.len() / 2;
+        bytes[at] ^= 0x04;
+        std::fs::write(&file, &bytes).expect("flip");
+        // A fresh network: a clone would share the BatchNorm running statistics with `whole`.
+        let mut scratch = train::Networks::init(&cfg.model, &Device::flex());
+        let e =
+            train::checkpoint::Checkpoints::load_networks(&cps.join(latest.trim()), &mut scratch);
+        let found = train::checksum::verify(&cps.join(latest.trim()), victim);
+        assert!(
+            matches!(found, Err(train::TrainError::Corrupt { .. })),
+            "{victim}: {found:?}"
+        );
+        if victim == "networks.bpk" {
+            let e = e.expect_err("a damaged network file is refused");
+            assert!(e.to_string().contains("SHA256SUMS"), "{e}");
+        }
+        let mut again = options(&run);
+        again.resume = true;
+        let resumed = train(&cfg, &again).expect("resumed from the previous checkpoint");
+        assert_eq!(resumed.steps, 6, "{victim}");
+        assert_eq!(
+            weights(&resumed.networks),
+            weights(&whole.networks),
+            "{victim}"
+        );
+    }
 }
 
 /// Issue 12 item 4: in training mode the pose network's batch norm sees one frame pair of every

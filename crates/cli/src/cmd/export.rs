@@ -6,7 +6,7 @@
 //! The entries and key names are those of Monodepth2's `state_dict()`s (see `model::md2_export`);
 //! the files are written by `model::torch_pth` without PyTorch.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context as _, bail};
 use model::md2_export::{
@@ -82,7 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
 
     // Every output is checked before any work (the output policy of `crate::output`).
-    check_out_dir(&args.out)?;
+    crate::output::check_dir(&args.out, &[run.dir()])?;
     let mut targets: Vec<(&str, &str, PathBuf)> = Vec::new();
     for name in FILES {
         for ext in args.format.extensions() {
@@ -147,21 +147,5 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         use_stereo = info.use_stereo,
         "exported as a Monodepth2 weights folder"
     );
-    Ok(())
-}
-
-/// `--out` must be a folder or missing, and not a symbolic link (nothing is written through one).
-fn check_out_dir(out: &Path) -> anyhow::Result<()> {
-    if let Ok(meta) = std::fs::symlink_metadata(out) {
-        if meta.file_type().is_symlink() {
-            bail!(
-                "{} is a symbolic link; name the folder itself, not a link",
-                out.display()
-            );
-        }
-        if !meta.is_dir() {
-            bail!("{} exists and is not a folder", out.display());
-        }
-    }
     Ok(())
 }

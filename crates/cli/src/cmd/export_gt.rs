@@ -58,7 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None if args.split.contains("benchmark") => GtSource::Improved,
         None => GtSource::Velodyne,
     };
-    crate::output::check(&args.out, args.overwrite, &[&split_file])?;
+    crate::output::check(&args.out, args.overwrite, &[&split_file, &args.data])?;
     let gt = collect_gt(&args.data, &split_file, source).with_context(|| {
         format!(
             "collecting {} ground truth of {}",

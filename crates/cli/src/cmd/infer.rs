@@ -181,6 +181,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // --overwrite, never a symbolic link, never one of the inputs (the images, the weights).
     let mut input_paths: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     input_paths.push(&args.weights.weights);
+    output::check_dir(&args.out, &[&args.weights.weights])?;
     for f in outputs.iter().flat_map(Outputs::all) {
         output::check(f, args.overwrite, &input_paths).map_err(|e| {
             if f.exists() && !args.overwrite && !f.is_symlink() {

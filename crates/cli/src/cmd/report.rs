@@ -87,6 +87,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let log = RunLog::read(&run.metrics_path())
         .with_context(|| format!("reading {}", run.metrics_path().display()))?;
     let out = a.out.clone().unwrap_or_else(|| run.dir().join("report"));
+    crate::output::check_dir(&out, &[])?;
     let mut h = HtmlReport::create(&out, &format!("Training run {}", config.name), a.overwrite)?;
     h.paragraph(&format!(
         "{} steps logged over {} epochs; {} validations.",

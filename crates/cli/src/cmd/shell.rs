@@ -39,6 +39,7 @@ pub fn man(args: ManArgs, command: clap::Command) -> anyhow::Result<()> {
             .render(&mut std::io::stdout())
             .context("writing the manual page");
     };
+    crate::output::check_dir(&dir, &[])?;
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let existing = std::fs::read_dir(&dir)
         .with_context(|| format!("reading {}", dir.display()))?

@@ -31,7 +31,7 @@ pub struct Args {
     pub out: Option<PathBuf>,
     /// Continue the run in this folder from its latest checkpoint, with the configuration it
     /// was started with (its `config.toml`; `--config` is refused beside it).
-    #[arg(long, conflicts_with_all = ["out", "config", "set"])]
+    #[arg(long, conflicts_with_all = ["out", "config", "set", "data"])]
     pub resume: Option<PathBuf>,
     /// Override one configuration key, typed and checked like the file:
     /// `--set schedule.learning_rate=1e-4 --set run.seed=7` (repeatable; later ones win).
@@ -78,6 +78,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .out
                 .clone()
                 .unwrap_or_else(|| PathBuf::from("runs").join(&config.name));
+            // The run folder is an output: never a link, never inside the data.
+            crate::output::check_dir(&out, &[&config.data.root])?;
             (config, out, false)
         }
     };
@@ -148,8 +150,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "provenance": provenance,
     });
     let results_path = folder.results_path();
-    std::fs::write(&results_path, serde_json::to_string_pretty(&results)?)
-        .with_context(|| format!("writing {}", results_path.display()))?;
+    crate::output::write(
+        &results_path,
+        serde_json::to_string_pretty(&results)?.as_bytes(),
+    )?;
     let shown = config
         .data
         .test_split

@@ -64,6 +64,7 @@ enum Value {
     None,
     Bool(bool),
     Int(i64),
+    Float(f64),
     Bytes(usize),
     Str(usize),
     Tuple(usize),
@@ -79,6 +80,7 @@ impl Value {
             Value::None => "None",
             Value::Bool(_) => "a bool",
             Value::Int(_) => "an int",
+            Value::Float(_) => "a float",
             Value::Bytes(_) => "bytes",
             Value::Str(_) => "a str",
             Value::Tuple(_) => "a tuple",
@@ -149,6 +151,23 @@ pub(super) fn read_object_array(r: &mut impl Read, limit: u64) -> Res<NpyArray> 
             "object array of shape {shape:?} lists {} elements",
             list.len()
         ));
+    }
+    // `np.array(maps, dtype=object)` with maps of one size makes an object array of plain
+    // numbers (`shape` is then `[N, H, W]`): read as f64, as numpy's own `astype` would.
+    let number = |v: &Value| match *v {
+        Value::Float(x) => Some(x),
+        Value::Int(x) => Some(x as f64),
+        _ => None,
+    };
+    if !list.is_empty() && list.iter().all(|v| number(v).is_some()) {
+        let mut values: Vec<f64> = list.iter().filter_map(number).collect();
+        if fortran {
+            values = fortran_to_c(&shape, &values);
+        }
+        return Ok(NpyArray {
+            shape,
+            data: NpyData::F64(values),
+        });
     }
     let mut items = Vec::with_capacity(n);
     for (i, v) in list.iter().enumerate() {
@@ -392,6 +411,8 @@ impl<R: Read> Machine<'_, R> {
                 0x88 => Value::Bool(true),
                 0x89 => Value::Bool(false),
                 b'K' => Value::Int(self.u8()?.into()),
+                // BINFLOAT: the elements of an object array that holds numbers, not arrays.
+                b'G' => Value::Float(f64::from_be_bytes(self.array()?)),
                 b'M' => Value::Int(u16::from_le_bytes(self.array()?).into()),
                 b'J' => Value::Int(i32::from_le_bytes(self.array()?).into()),
                 0x8a => {

@@ -80,6 +80,16 @@ fn same_size_gt_depths_npz_is_a_plain_3d_array() {
     assert_eq!(f32s(&data), want);
 }
 
+/// Issue 31: `np.array(maps, dtype=object)` of equal-size maps pickles plain floats; it reads
+/// as the numbers it holds (f64, as numpy's `astype(float)`), not as an opcode error.
+#[test]
+fn an_object_array_of_plain_numbers_reads_as_its_values() {
+    let data = member(&fixture("same_size_object.npz"), "data");
+    assert_eq!(data.shape, vec![3, 4, 6]);
+    let want: Vec<f64> = (0..3).flat_map(|k| md2(k, 4, 6)).map(f64::from).collect();
+    assert_eq!(data.data, NpyData::F64(want));
+}
+
 #[test]
 fn npy_in_c_and_fortran_order_reads_row_major_in_its_dtype() {
     let f = npy::read(&fixture("fortran_f64.npy")).unwrap();

@@ -362,6 +362,7 @@ where
         }
         return Ok(());
     }
+    crate::output::check_dir(&args.out, &[])?;
     if args.out.exists()
         && std::fs::read_dir(&args.out)
             .with_context(|| format!("reading {}", args.out.display()))?

@@ -1,6 +1,6 @@
 //! `baseboost eval kitti`: KITTI Eigen / Eigen-benchmark depth metrics of a depth network.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
 use data::gt_export::{GtSource, collect_gt, read_gt_for_split};
@@ -68,8 +68,11 @@ pub enum ProtocolArg {
 
 /// Runs `baseboost eval kitti`.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    a.out
-        .check(&a.weights, &[a.gt.as_deref(), a.split_file.as_deref()], &[])?;
+    a.out.check(
+        &a.weights,
+        &[Some(&a.data), a.gt.as_deref(), a.split_file.as_deref()],
+        &[],
+    )?;
     let (split, source) = match a.split {
         SplitArg::Eigen => (KittiSplit::Eigen, GtSource::Velodyne),
         SplitArg::EigenBenchmark => (KittiSplit::EigenBenchmark, GtSource::Improved),
@@ -89,6 +92,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .join(split.name())
             .join("test_files.txt")
     });
+    if a.split_file.is_none() && !split_file.is_file() {
+        bail!("{}", missing_split_hint(&split_file));
+    }
     let gt = match &a.gt {
         Some(f) => read_gt_for_split(f, &split_file, source)
             .with_context(|| format!("reading ground truth {}", f.display()))?,
@@ -170,4 +176,38 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     println!("{}", table.markdown());
     a.out.write_json(&report)?;
     finish_depth_report(html, &table, &examples)
+}
+
+/// The message for a default split file that is not there: the splits beside it, so a
+/// synthetic world (whose split is `synth`) points at `--split-file`.
+fn missing_split_hint(split_file: &Path) -> String {
+    let splits_dir = split_file.parent().and_then(Path::parent);
+    let mut found: Vec<String> = splits_dir
+        .and_then(|d| std::fs::read_dir(d).ok())
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().join("test_files.txt").is_file())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    found.sort();
+    let mut msg = format!("{}: no such split file", split_file.display());
+    if let Some(dir) = splits_dir {
+        if found.is_empty() {
+            msg.push_str(&format!(
+                "; {} holds no split with a test_files.txt",
+                dir.display()
+            ));
+        } else {
+            let first = dir.join(&found[0]).join("test_files.txt");
+            msg.push_str(&format!(
+                "; {} holds {}: pass --split-file {} (a synthetic world's test split is \
+                 `synth`)",
+                dir.display(),
+                found.join(", "),
+                first.display()
+            ));
+        }
+    }
+    msg
 }

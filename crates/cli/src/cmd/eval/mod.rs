@@ -96,9 +96,9 @@ pub struct Outputs {
 }
 
 impl Outputs {
-    /// Checks, before any work, that `--json` and the command's `more` outputs may be written:
-    /// none may replace the weights or the given `inputs`, nor an existing file without
-    /// `--overwrite`.
+    /// Checks, before any work, that `--json`, `--report` and the command's `more` outputs may
+    /// be written: none may replace or lie under the weights or the given `inputs` (the data
+    /// root among them), nor replace an existing file without `--overwrite`.
     fn check(
         &self,
         w: &WeightsArgs,
@@ -110,6 +110,9 @@ impl Outputs {
             .collect();
         for out in std::iter::once(self.json.as_deref()).chain(more.iter().copied()) {
             output::check_opt(out, self.overwrite, &protected)?;
+        }
+        if let Some(dir) = &self.report {
+            output::check_dir(dir, &protected)?;
         }
         Ok(())
     }

@@ -65,7 +65,8 @@ fn pair_poses(
 
 /// Runs `baseboost eval pose`.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    a.out.check(&a.weights, &[], &[a.plot.as_deref()])?;
+    a.out
+        .check(&a.weights, &[Some(&a.data)], &[a.plot.as_deref()])?;
     if a.max_separation == 0 {
         bail!("--max-separation must be at least 1");
     }

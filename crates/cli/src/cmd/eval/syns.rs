@@ -58,7 +58,8 @@ impl EdgesArg {
 
 /// Runs `baseboost eval syns`.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    a.out.check(&a.weights, &[a.split_file.as_deref()], &[])?;
+    a.out
+        .check(&a.weights, &[Some(&a.data), a.split_file.as_deref()], &[])?;
     let edges = a.edges.recipe();
     if a.cap.is_nan() || a.cap <= eval::syns::SYNS_MIN_DEPTH {
         bail!(
