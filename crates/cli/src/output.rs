@@ -105,19 +105,47 @@ pub fn write(out: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     })
 }
 
-/// Runs `fill` on a temporary path in `out`'s folder, then renames the result onto `out`; the
-/// temporary file is removed when either step fails.
-pub fn write_with(
-    out: &Path,
-    fill: impl FnOnce(&Path) -> anyhow::Result<()>,
-) -> anyhow::Result<()> {
+/// Writes several files as one: each to a temporary sibling first, and only once all are
+/// written (a full disk shows here) are they renamed into place; on a failure every temporary
+/// file is removed and no target is touched.
+pub fn write_many(files: &[(&Path, Vec<u8>)]) -> anyhow::Result<()> {
+    let mut staged: Vec<(PathBuf, &Path)> = Vec::with_capacity(files.len());
+    let result = files.iter().try_for_each(|(out, bytes)| {
+        let tmp = temporary(out)?;
+        staged.push((tmp.clone(), out));
+        std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))
+    });
+    if let Err(e) = result {
+        for (tmp, _) in &staged {
+            let _ = std::fs::remove_file(tmp);
+        }
+        return Err(e);
+    }
+    for (tmp, out) in &staged {
+        std::fs::rename(tmp, out)
+            .with_context(|| format!("moving {} to {}", tmp.display(), out.display()))?;
+    }
+    Ok(())
+}
+
+/// The temporary sibling a file is written to before it is renamed onto `out`.
+fn temporary(out: &Path) -> anyhow::Result<PathBuf> {
     let name = out
         .file_name()
         .with_context(|| format!("{} names no file", out.display()))?;
     let mut tmp_name = std::ffi::OsString::from(".");
     tmp_name.push(name);
     tmp_name.push(format!(".tmp-{}", std::process::id()));
-    let tmp = out.with_file_name(tmp_name);
+    Ok(out.with_file_name(tmp_name))
+}
+
+/// Runs `fill` on a temporary path in `out`'s folder, then renames the result onto `out`; the
+/// temporary file is removed when either step fails.
+pub fn write_with(
+    out: &Path,
+    fill: impl FnOnce(&Path) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let tmp = temporary(out)?;
     let result = fill(&tmp).and_then(|()| {
         std::fs::rename(&tmp, out)
             .with_context(|| format!("moving {} to {}", tmp.display(), out.display()))

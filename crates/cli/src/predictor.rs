@@ -83,7 +83,10 @@ impl DepthPredictor {
         let (net, stored) = match layout(&w.weights)? {
             WeightsLayout::Md2(dir) => {
                 let net = DepthModel::load_folder(&dir, &device)?;
-                (net, md2_stored_size(&dir.join("encoder.pth")))
+                (
+                    net,
+                    md2_stored_size(&model::weights::md2_file(&dir, "encoder")),
+                )
             }
             WeightsLayout::Burnpack { run, file, config } => {
                 let file = file.unwrap_or_else(|| run.weights(Net::Depth, WeightsFormat::Burnpack));
@@ -167,7 +170,7 @@ pub(crate) fn load_pose(
     let (net, stored) = match layout(&w.weights)? {
         WeightsLayout::Md2(dir) => (
             model::weights::load_md2_pose(&dir, device)?,
-            md2_stored_size(&dir.join("encoder.pth")),
+            md2_stored_size(&model::weights::md2_file(&dir, "encoder")),
         ),
         WeightsLayout::Burnpack { run, file, config } => {
             let depth = run.weights(Net::Depth, WeightsFormat::Burnpack);

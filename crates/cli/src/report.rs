@@ -180,8 +180,10 @@ impl HtmlReport {
                 path.display()
             );
         }
-        img.save(&path)
-            .with_context(|| format!("writing {}", path.display()))?;
+        crate::output::write_with(&path, |tmp| {
+            img.save_with_format(tmp, image::ImageFormat::Png)
+                .with_context(|| format!("writing {}", path.display()))
+        })?;
         Ok(name)
     }
 
@@ -285,7 +287,7 @@ div.ends{{display:flex;justify-content:space-between}}div.what{{text-align:cente
             t = escape(&self.title),
             b = self.body
         );
-        std::fs::write(&index, html).with_context(|| format!("writing {}", index.display()))?;
+        crate::output::write(&index, html.as_bytes())?;
         tracing::info!(report = %index.display(), "HTML report written");
         Ok(index)
     }

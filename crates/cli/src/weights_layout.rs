@@ -1,5 +1,5 @@
 //! How a `--weights` path is laid out: a Monodepth2 / BaseBoostDepth folder (`encoder.pth`,
-//! `depth.pth`, `pose_encoder.pth`, `pose.pth`), one of our run folders (`config.toml`,
+//! `depth.pth`, `pose_encoder.pth`, `pose.pth`, or the same names in `.safetensors`), one of our run folders (`config.toml`,
 //! `depth.bpk`, `pose.bpk`) or a single `.bpk` file.
 //!
 //! The one place in the command line that reads a run folder for its weights, kept apart so a
@@ -35,7 +35,7 @@ pub(crate) fn layout(p: &Path) -> anyhow::Result<WeightsLayout> {
             p.display()
         );
     }
-    if p.is_dir() && p.join("encoder.pth").is_file() {
+    if p.is_dir() && model::weights::md2_file(p, "encoder").is_file() {
         return Ok(WeightsLayout::Md2(p.to_path_buf()));
     }
     if p.is_file() && p.extension().is_some_and(|e| e == "pth") {
@@ -45,6 +45,24 @@ pub(crate) fn layout(p: &Path) -> anyhow::Result<WeightsLayout> {
              folder, or a depth .bpk",
             p.display()
         );
+    }
+    if p.is_dir() {
+        // Part of a Monodepth2 folder: say what is missing rather than look for our own files.
+        let md2: Vec<String> = ["depth", "pose_encoder", "pose"]
+            .into_iter()
+            .map(|stem| model::weights::md2_file(p, stem))
+            .filter(|f| f.is_file())
+            .filter_map(|f| Some(f.file_name()?.to_string_lossy().into_owned()))
+            .collect();
+        if !md2.is_empty() && !p.join("config.toml").is_file() {
+            bail!(
+                "{}: holds {} but no encoder.pth (or encoder.safetensors); a Monodepth2 / \
+                 BaseBoostDepth weights folder needs encoder.pth with depth.pth (and \
+                 pose_encoder.pth with pose.pth for pose)",
+                p.display(),
+                md2.join(", ")
+            );
+        }
     }
     let (dir, file) = if p.is_dir() {
         (p.to_path_buf(), None)
@@ -61,8 +79,17 @@ pub(crate) fn layout(p: &Path) -> anyhow::Result<WeightsLayout> {
     Ok(WeightsLayout::Burnpack { run, file, config })
 }
 
-/// The weights' own network size, if they record one.
+/// The weights' own network size, if they record one: the `height` and `width` entries of a
+/// Monodepth2 `encoder.pth`, or the same keys in a safetensors header's metadata (as
+/// `baseboost export` writes them).
 pub(crate) fn md2_stored_size(encoder: &Path) -> Option<(usize, usize)> {
+    if encoder.extension().is_some_and(|e| e == "safetensors") {
+        let bytes = std::fs::read(encoder).ok()?;
+        let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).ok()?;
+        let m = meta.metadata().as_ref()?;
+        let get = |k: &str| m.get(k)?.parse::<usize>().ok().filter(|&v| v > 0);
+        return Some((get("width")?, get("height")?));
+    }
     let PickleValue::Dict(d) = PytorchReader::read_pickle_data(encoder, None).ok()? else {
         return None;
     };

@@ -211,6 +211,43 @@ fn an_exported_run_loads_back_through_the_monodepth2_loaders_with_equal_outputs(
     assert_eq!(max_abs_diff(&aa1, &values(aa2)), 0.0, "axis-angle");
     assert_eq!(max_abs_diff(&t1, &values(t2)), 0.0, "translation");
 
+    // Issue 29: a safetensors-only export loads through the same loaders, to the same outputs.
+    let st_only = dir.join("md2_safetensors");
+    let (ok, err) = cli(&[
+        "export",
+        s(&run),
+        "--out",
+        s(&st_only),
+        "--format",
+        "safetensors",
+    ]);
+    assert!(ok, "export failed: {err}");
+    let depth3 = DepthModel::load_folder(&st_only, &device).expect("safetensors depth loads");
+    let pose3 = weights::load_md2_pose(&st_only, &device).expect("safetensors pose loads");
+    for (scale, (a, b)) in depth3
+        .forward(x.clone())
+        .into_iter()
+        .zip(&disps)
+        .enumerate()
+    {
+        assert_eq!(
+            max_abs_diff(&values(a), b),
+            0.0,
+            "safetensors disparity {scale}"
+        );
+    }
+    let (aa3, t3) = pose3.forward(pair.clone());
+    assert_eq!(
+        max_abs_diff(&aa1, &values(aa3)),
+        0.0,
+        "safetensors axis-angle"
+    );
+    assert_eq!(
+        max_abs_diff(&t1, &values(t3)),
+        0.0,
+        "safetensors translation"
+    );
+
     // Monodepth2's extras in encoder.pth, as plain pickle values.
     let PickleValue::Dict(extras) =
         PytorchReader::read_pickle_data(out.join("encoder.pth"), None).expect("pickle")

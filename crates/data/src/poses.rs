@@ -20,16 +20,59 @@ pub fn read_poses(path: &Path) -> Result<Vec<Mat4>> {
             .map(str::parse::<f64>)
             .collect::<std::result::Result<_, _>>()
             .map_err(|_| DataError::parse_line(path, i + 1, "pose line has a non-numeric value"))?;
-        if v.len() != 12 || v.iter().any(|x| !x.is_finite()) {
+        if v.len() != 12 {
             return Err(DataError::parse_line(
                 path,
                 i + 1,
-                format!("pose line needs 12 finite numbers, found {}", v.len()),
+                format!("pose line needs 12 numbers, found {}", v.len()),
             ));
+        }
+        if let Some(problem) = pose_problem(&v) {
+            return Err(DataError::parse_line(path, i + 1, problem));
         }
         out.push(from_row_major_3x4(&std::array::from_fn(|k| v[k])));
     }
     Ok(out)
+}
+
+/// The largest translation a pose may hold (m): far beyond any drive, and small enough that
+/// differences and squares of positions stay finite in the ATE.
+pub const MAX_TRANSLATION: f64 = 1e7;
+
+/// Why a row-major 3x4 camera-to-world transform is not a pose, if it is not one: a value that
+/// is not finite, a rotation block that is not orthonormal (within 1e-3, what KITTI's
+/// 12-digit files hold to far better), or a translation beyond [`MAX_TRANSLATION`].
+fn pose_problem(v: &[f64]) -> Option<String> {
+    if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+        return Some(format!(
+            "value {} of 12 is {}, not a finite number",
+            k + 1,
+            v[k]
+        ));
+    }
+    let r = |i: usize, j: usize| v[4 * i + j];
+    for a in 0..3 {
+        for b in 0..3 {
+            let dot: f64 = (0..3).map(|k| r(k, a) * r(k, b)).sum();
+            let want = if a == b { 1.0 } else { 0.0 };
+            if (dot - want).abs() > 1e-3 {
+                return Some(format!(
+                    "the rotation block is not orthonormal (column {a} . column {b} = {dot:.6}, \
+                     should be {want})"
+                ));
+            }
+        }
+    }
+    if let Some(k) = [3, 7, 11]
+        .into_iter()
+        .find(|&k| v[k].abs() > MAX_TRANSLATION)
+    {
+        return Some(format!(
+            "translation {:e} m is beyond {MAX_TRANSLATION:e} m",
+            v[k]
+        ));
+    }
+    None
 }
 
 /// Writes poses (`%e` with 12 significant digits).
@@ -63,5 +106,16 @@ mod tests {
         std::fs::write(&p, "1 0 0 0 0 1 0 0 0 0 1 0\n1 2 3\n").unwrap();
         let e = read_poses(&p).unwrap_err().to_string();
         assert!(e.contains("09.txt:2") && e.contains("found 3"), "{e}");
+        // Issue 29: numbers that parse but are no pose were read and gave `inf ± NaN`.
+        for (line, says) in [
+            ("nan 0 0 0 0 1 0 0 0 0 1 0", "value 1 of 12 is NaN"),
+            ("1e308 0 0 0 0 1 0 0 0 0 1 0", "not orthonormal"),
+            ("1 0 0 1e308 0 1 0 0 0 0 1 0", "translation 1e308 m"),
+            ("2 0 0 0 0 1 0 0 0 0 1 0", "not orthonormal"),
+        ] {
+            std::fs::write(&p, format!("1 0 0 0 0 1 0 0 0 0 1 0\n{line}\n")).unwrap();
+            let e = read_poses(&p).unwrap_err().to_string();
+            assert!(e.contains("09.txt:2") && e.contains(says), "{line}: {e}");
+        }
     }
 }

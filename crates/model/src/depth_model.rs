@@ -6,7 +6,6 @@ use std::path::Path;
 
 use burn::module::ParamGroup;
 use burn::prelude::*;
-use burn::store::pytorch_reader::PytorchReader;
 
 use crate::depth_net::{DepthNet, DepthNetConfig};
 use crate::monovit::{HrDecoderConfig, HrDepthDecoder, MonovitEncoder, MpvitConfig};
@@ -158,16 +157,10 @@ impl DepthModel {
     /// BaseBoostDepth (ResNet-18, its width read from the file) or of MonoViT, told apart by the
     /// encoder's keys.
     pub fn load_folder(folder: &Path, device: &Device) -> Result<Self, WeightsError> {
-        let enc = folder.join("encoder.pth");
-        weights::must_exist(&enc)?;
-        let reader = PytorchReader::new(&enc).map_err(|e| WeightsError::Pytorch {
-            path: enc.clone(),
-            message: e.to_string(),
-        })?;
-        let is_monovit = reader
-            .keys()
+        let enc = weights::md2_file(folder, "encoder");
+        let is_monovit = weights::inspect(&enc)?
             .iter()
-            .any(|k| k.starts_with("patch_embed_stages.") || k.starts_with("mhca_stages."));
+            .any(|t| t.key.starts_with("patch_embed_stages.") || t.key.starts_with("mhca_stages."));
         if is_monovit {
             let mut net = MonovitDepthNet::init(false, device);
             crate::monovit::weights::load_monovit_folder(

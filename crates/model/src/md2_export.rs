@@ -169,6 +169,6 @@ pub fn safetensors_bytes(dict: &StateDict) -> Result<Vec<u8>> {
         }
     }
     let info = (!metadata.is_empty()).then_some(metadata);
-    safetensors::tensor::serialize(tensors, &info)
+    safetensors::tensor::serialize(tensors, info)
         .map_err(|e| ExportError::Safetensors(format!("{e:?}")))
 }

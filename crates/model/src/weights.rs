@@ -1,6 +1,6 @@
 //! Loading and saving weights: Monodepth2 weight folders and torchvision ResNet-18 state dicts
-//! (`.pth`, read by burn-store's pure-Rust PyTorch reader), our own checkpoints (burnpack) and
-//! safetensors.
+//! (`.pth`, read by burn-store's pure-Rust PyTorch reader, or the same keys in `.safetensors`
+//! as `baseboost export` writes them), our own checkpoints (burnpack) and safetensors.
 //!
 //! # Key table (PyTorch -> this crate)
 //! | file | PyTorch key | burn path |
@@ -183,6 +183,63 @@ pub fn inspect(path: &Path) -> Result<Vec<TensorInfo>> {
     Ok(out)
 }
 
+/// Whether `path` is a safetensors file (by its extension); anything else is read as `.pth`.
+fn is_safetensors(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e == "safetensors")
+}
+
+/// The file of a Monodepth2-style folder for `stem` (`encoder`, `depth`, `pose_encoder`,
+/// `pose`): `stem.pth`, else `stem.safetensors` (what `baseboost export --format safetensors`
+/// writes, with the same keys), else `stem.pth` (so a missing file is named as Monodepth2
+/// names it).
+pub fn md2_file(folder: &Path, stem: &str) -> PathBuf {
+    let pth = folder.join(format!("{stem}.pth"));
+    let st = folder.join(format!("{stem}.safetensors"));
+    if !pth.exists() && st.is_file() {
+        st
+    } else {
+        pth
+    }
+}
+
+/// Key and shape of every tensor of a `.pth` or `.safetensors` file.
+fn shapes(path: &Path) -> Result<std::collections::HashMap<String, Vec<usize>>> {
+    Ok(inspect(path)?
+        .into_iter()
+        .map(|t| (t.key, t.shape))
+        .collect())
+}
+
+/// The values of the float32 tensor `key` of a `.pth` or `.safetensors` file.
+fn read_f32(path: &Path, key: &str) -> Result<Vec<f32>> {
+    let bytes = if is_safetensors(path) {
+        let file = std::fs::read(path).map_err(|e| store_err(path, e))?;
+        let st = safetensors::SafeTensors::deserialize(&file).map_err(|e| store_err(path, e))?;
+        let view = st.tensor(key).map_err(|e| store_err(path, e))?;
+        if view.dtype() != safetensors::Dtype::F32 {
+            return Err(store_err(
+                path,
+                format!("{key}: {:?}, expected F32", view.dtype()),
+            ));
+        }
+        view.data().to_vec()
+    } else {
+        let reader = read_pth(path)?;
+        let t = reader.get(key).ok_or_else(|| WeightsError::Pytorch {
+            path: path.to_path_buf(),
+            message: format!("{key}: not in the file"),
+        })?;
+        t.read().map_err(|e| WeightsError::Pytorch {
+            path: path.to_path_buf(),
+            message: format!("{key}: {e}"),
+        })?
+    };
+    Ok(bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect())
+}
+
 fn read_pth(path: &Path) -> Result<PytorchReader> {
     must_exist(path)?;
     PytorchReader::new(path).map_err(|e| WeightsError::Pytorch {
@@ -212,20 +269,34 @@ fn check_applied(path: &Path, module: &'static str, res: ApplyResult, skip: &[&s
         .filter(|k| !skip.iter().any(|s| k.starts_with(s)))
         .collect();
     let unexpected: Vec<String> = res.unused.into_iter().filter(|k| !is_ignored(k)).collect();
-    let mismatched: Vec<String> = res
+    // A tensor whose data cannot be read (truncated storage) is damage, not a shape mismatch.
+    let (shapes, damaged): (Vec<&ApplyError>, Vec<&ApplyError>) = res
         .errors
         .iter()
-        .map(|e| match e {
+        .partition(|e| matches!(e, ApplyError::ShapeMismatch { .. }));
+    if !damaged.is_empty() {
+        let list: Vec<String> = damaged.iter().map(|e| e.to_string()).collect();
+        return Err(store_err(
+            path,
+            format!(
+                "the file is damaged (truncated or corrupt tensor data): {}",
+                list.join("; ")
+            ),
+        ));
+    }
+    let mismatched: Vec<String> = shapes
+        .iter()
+        .filter_map(|e| match e {
             ApplyError::ShapeMismatch {
                 path,
                 expected,
                 found,
-            } => format!(
+            } => Some(format!(
                 "{path}: expected {:?}, found {:?}",
                 expected.to_vec(),
                 found.to_vec()
-            ),
-            other => other.to_string(),
+            )),
+            _ => None,
         })
         .collect();
     if missing.is_empty() && unexpected.is_empty() && mismatched.is_empty() {
@@ -252,6 +323,8 @@ fn pth_store(path: &Path, remaps: &[(&str, &str)]) -> PytorchStore {
     store
 }
 
+/// Loads a Monodepth2-keyed `.pth` or `.safetensors` file into `module` through `remaps`;
+/// `skip` lists module paths that may stay unloaded.
 fn load_pth<M: ModuleSnapshot>(
     module: &mut M,
     path: &Path,
@@ -260,15 +333,32 @@ fn load_pth<M: ModuleSnapshot>(
     skip: &[&str],
 ) -> Result<()> {
     must_exist(path)?;
-    // Parse once up front so a corrupt file gives the reader's message, not a module mismatch.
-    read_pth(path)?;
-    let mut store = pth_store(path, remaps);
-    let res = module
-        .load_from(&mut store)
-        .map_err(|e| WeightsError::Pytorch {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+    let res = if is_safetensors(path) {
+        // Parse once up front so a corrupt file gives the reader's message.
+        inspect(path)?;
+        let mut store = SafetensorsStore::from_file(path)
+            .with_from_adapter(PyTorchToBurnAdapter)
+            .allow_partial(true)
+            .validate(false)
+            .map_indices_contiguous(false);
+        for (from, to) in remaps {
+            store = store.with_key_remapping(*from, *to);
+        }
+        module
+            .load_from(&mut store)
+            .map_err(|e| store_err(path, e))?
+    } else {
+        // Parse once up front so a corrupt file gives the reader's message, not a module
+        // mismatch.
+        read_pth(path)?;
+        let mut store = pth_store(path, remaps);
+        module
+            .load_from(&mut store)
+            .map_err(|e| WeightsError::Pytorch {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?
+    };
     check_applied(path, name, res, skip)
 }
 
@@ -277,16 +367,16 @@ fn load_pth<M: ModuleSnapshot>(
 ///
 /// A 2-image encoder loaded from a 3-channel file gets conv1 = concat(w, w) / 2.
 pub fn load_resnet_encoder(encoder: &mut ResnetEncoder, path: &Path) -> Result<()> {
-    let reader = read_pth(path)?;
-    let prefixed = reader.keys().iter().any(|k| k.starts_with("encoder."));
+    let shapes = shapes(path)?;
+    let prefixed = shapes.keys().any(|k| k.starts_with("encoder."));
     let conv1_key = if prefixed {
         "encoder.conv1.weight"
     } else {
         "conv1.weight"
     };
-    let file_conv1 = reader.get(conv1_key);
+    let file_conv1 = shapes.get(conv1_key);
     let want_in = 3 * encoder.num_input_images();
-    let file_in = file_conv1.and_then(|t| t.shape().get(1).copied());
+    let file_in = file_conv1.and_then(|s| s.get(1).copied());
     // Without conv1 in the file, the full load below reports every missing key at once.
     let expand_conv1 = file_in == Some(3) && want_in > 3;
 
@@ -302,15 +392,8 @@ pub fn load_resnet_encoder(encoder: &mut ResnetEncoder, path: &Path) -> Result<(
     load_pth(encoder, path, "ResNet encoder", &remaps, &skip)?;
 
     if let (true, Some(file_conv1)) = (expand_conv1, file_conv1) {
-        let bytes = file_conv1.read().map_err(|e| WeightsError::Pytorch {
-            path: path.to_path_buf(),
-            message: format!("{conv1_key}: {e}"),
-        })?;
-        let values: Vec<f32> = bytes
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
-        let shape = file_conv1.shape().to_vec();
+        let values = read_f32(path, conv1_key)?;
+        let shape = file_conv1.clone();
         let device = encoder.encoder.conv1.weight.device();
         let w: Tensor<4> = Tensor::from_data(TensorData::new(values, shape), &device);
         let n = encoder.num_input_images();
@@ -323,8 +406,7 @@ pub fn load_resnet_encoder(encoder: &mut ResnetEncoder, path: &Path) -> Result<(
                 missing: vec![],
                 unexpected: vec![],
                 mismatched: vec![format!(
-                    "{conv1_key}: expected {expected:?} after repeating, found {:?}",
-                    file_conv1.shape()
+                    "{conv1_key}: expected {expected:?} after repeating, found {file_conv1:?}"
                 )],
             });
         }
@@ -345,10 +427,10 @@ pub fn load_pose_decoder(decoder: &mut PoseDecoder, path: &Path) -> Result<()> {
 
 /// The `base_width` of a Monodepth2 encoder file (conv1's output channels).
 pub fn pth_base_width(path: &Path) -> Result<usize> {
-    let reader = read_pth(path)?;
+    let shapes = shapes(path)?;
     ["encoder.conv1.weight", "conv1.weight"]
         .iter()
-        .find_map(|k| reader.get(k).map(|t| t.shape()[0]))
+        .find_map(|k| shapes.get(*k).and_then(|s| s.first().copied()))
         .ok_or_else(|| WeightsError::Mismatch {
             path: path.to_path_buf(),
             module: "ResNet encoder",
@@ -362,24 +444,24 @@ pub fn pth_base_width(path: &Path) -> Result<usize> {
 /// is read from the file.
 pub fn load_md2_depth(folder: &Path, device: &Device) -> Result<DepthNet> {
     must_exist(folder)?;
-    let enc_path = folder.join("encoder.pth");
+    let enc_path = md2_file(folder, "encoder");
     let mut net = DepthNetConfig::new()
         .with_base_width(pth_base_width(&enc_path)?)
         .init(device);
     load_resnet_encoder(&mut net.encoder, &enc_path)?;
-    load_depth_decoder(&mut net.decoder, &folder.join("depth.pth"))?;
+    load_depth_decoder(&mut net.decoder, &md2_file(folder, "depth"))?;
     Ok(net)
 }
 
 /// Builds a [`PoseNet`] from a Monodepth2 weights folder (`pose_encoder.pth`, `pose.pth`).
 pub fn load_md2_pose(folder: &Path, device: &Device) -> Result<PoseNet> {
     must_exist(folder)?;
-    let enc_path = folder.join("pose_encoder.pth");
+    let enc_path = md2_file(folder, "pose_encoder");
     let mut net = PoseNetConfig::new()
         .with_base_width(pth_base_width(&enc_path)?)
         .init(device);
     load_resnet_encoder(&mut net.encoder, &enc_path)?;
-    load_pose_decoder(&mut net.decoder, &folder.join("pose.pth"))?;
+    load_pose_decoder(&mut net.decoder, &md2_file(folder, "pose"))?;
     Ok(net)
 }
 

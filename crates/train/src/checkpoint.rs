@@ -72,14 +72,11 @@ impl Checkpoints {
             std::fs::remove_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
         }
         std::fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
-        model::weights::save_burnpack(nets, &tmp.join(NETWORKS), false)?;
-        optim
-            .save(tmp.join(OPTIMIZER))
-            .map_err(|e| TrainError::io(tmp.join(OPTIMIZER), format!("{e:?}")))?;
-        let state =
-            serde_json::to_string_pretty(&pos).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
-        std::fs::write(tmp.join(STATE), state).map_err(|e| TrainError::io(tmp.join(STATE), e))?;
-        checksum::write_sums(&tmp, &[NETWORKS, OPTIMIZER, STATE])?;
+        if let Err(e) = Self::fill(&tmp, nets, optim, pos) {
+            // A full disk must not leave a half-written folder behind.
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
         if final_dir.exists() {
             // Same name again (re-running a step after resume): replace the old copy.
             std::fs::remove_dir_all(&final_dir).map_err(|e| TrainError::io(&final_dir, e))?;
@@ -90,6 +87,18 @@ impl Checkpoints {
         std::fs::rename(&ptr_tmp, self.dir.join(LATEST))
             .map_err(|e| TrainError::io(self.dir.join(LATEST), e))?;
         Ok(final_dir)
+    }
+
+    /// Writes a checkpoint's files into the folder `dir`.
+    fn fill(dir: &Path, nets: &Networks, optim: &ModuleOptimizer, pos: Position) -> Result<()> {
+        model::weights::save_burnpack(nets, &dir.join(NETWORKS), false)?;
+        optim
+            .save(dir.join(OPTIMIZER))
+            .map_err(|e| TrainError::io(dir.join(OPTIMIZER), format!("{e:?}")))?;
+        let state =
+            serde_json::to_string_pretty(&pos).map_err(|e| TrainError::io(dir.join(STATE), e))?;
+        std::fs::write(dir.join(STATE), state).map_err(|e| TrainError::io(dir.join(STATE), e))?;
+        checksum::write_sums(dir, &[NETWORKS, OPTIMIZER, STATE])
     }
 
     /// Deletes the oldest complete checkpoints (by position) beyond the `keep` latest; the one

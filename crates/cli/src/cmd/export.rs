@@ -126,6 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
+    let mut files = Vec::with_capacity(targets.len());
     for (name, ext, path) in &targets {
         let dict = &dicts
             .iter()
@@ -136,8 +137,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "pth" => pth_bytes(name, dict)?,
             _ => safetensors_bytes(dict)?,
         };
-        crate::output::write(path, &bytes)?;
+        files.push((path.as_path(), bytes));
     }
+    // All or nothing: a full disk leaves no half export.
+    crate::output::write_many(&files)?;
     tracing::info!(
         run = %args.run.display(),
         out = %args.out.display(),

@@ -40,9 +40,9 @@ pub struct Args {
     /// Also write a coloured point cloud (`<stem>.ply`).
     #[arg(long)]
     pub ply: bool,
-    /// Multiply the depth by this (5.4 for stereo-trained models gives metres); a positive,
-    /// finite number.
-    #[arg(long, default_value_t = 1.0, value_parser = positive_finite)]
+    /// Multiply the depth by this (5.4 for stereo-trained models gives metres); between 1e-3
+    /// and 1e3.
+    #[arg(long, default_value_t = 1.0, value_parser = depth_scale)]
     pub depth_scale: f32,
     /// Images per forward pass.
     #[arg(long, default_value_t = 4)]
@@ -52,14 +52,22 @@ pub struct Args {
     pub overwrite: bool,
 }
 
-/// Parses a positive, finite number (`--depth-scale`): 0, a negative, NaN or infinity would
-/// write all-NaN or empty outputs.
-fn positive_finite(s: &str) -> Result<f32, String> {
+/// The range of `--depth-scale`: every useful factor (5.4 for stereo weights, a unit change)
+/// lies well inside it, and outside it the depths underflow to zero or overflow (1e-45 gave
+/// an all-zero map, 0 or NaN all-NaN outputs).
+const DEPTH_SCALE_RANGE: std::ops::RangeInclusive<f32> = 1e-3..=1e3;
+
+/// Parses `--depth-scale`: a number in [`DEPTH_SCALE_RANGE`].
+fn depth_scale(s: &str) -> Result<f32, String> {
     let v: f32 = s.parse().map_err(|_| format!("{s:?} is not a number"))?;
-    if v.is_finite() && v > 0.0 {
+    if DEPTH_SCALE_RANGE.contains(&v) {
         Ok(v)
     } else {
-        Err(format!("must be a positive, finite number, got {s}"))
+        Err(format!(
+            "must be between {} and {}, got {s}",
+            DEPTH_SCALE_RANGE.start(),
+            DEPTH_SCALE_RANGE.end()
+        ))
     }
 }
 
@@ -255,10 +263,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn depth_scale_must_be_positive_and_finite() {
-        assert_eq!(positive_finite("5.4"), Ok(5.4));
-        for bad in ["0", "-1", "NaN", "inf", "abc"] {
-            assert!(positive_finite(bad).is_err(), "{bad}");
+    fn depth_scale_must_be_in_its_range() {
+        assert_eq!(depth_scale("5.4"), Ok(5.4));
+        assert_eq!(depth_scale("1e-3"), Ok(1e-3));
+        for bad in ["0", "-1", "NaN", "inf", "abc", "1e-45", "1e30"] {
+            assert!(depth_scale(bad).is_err(), "{bad}");
         }
     }
 }

@@ -219,38 +219,82 @@ fn validation_rows(
     let gt = data::gt_export::collect_gt(&c.root, &c.val_split, rules.gt)
         .with_context(|| format!("collecting the ground truth of {}", c.val_split.display()))?;
     let device = backend.device()?;
-    let request = FrameRequest {
-        offsets: vec![0],
-        stereo: false,
+    let ctx = EpochRows {
+        run,
+        config,
+        dataset: &dataset,
+        gt: &gt,
+        protocol: &rules.protocol,
+        n: n.min(dataset.len()),
+        device: &device,
     };
-    let p = &rules.protocol;
-    // Every epoch's rows on one page call, so their error maps share one colour scale.
+    // Every epoch's rows on one page call, so their error maps share one colour scale. An
+    // epoch whose checkpoint or saved maps cannot be read is listed, not fatal to the page.
     let mut examples = Vec::new();
+    let mut unreadable = Vec::new();
     for (epoch, source) in kept {
+        match ctx.rows(epoch, source) {
+            Ok(rows) => examples.extend(rows),
+            Err(e) => {
+                tracing::warn!(epoch, "skipped in the report: {e:#}");
+                unreadable.push(format!("epoch {epoch}: {e:#}"));
+            }
+        }
+    }
+    if !unreadable.is_empty() {
+        h.paragraph(&format!(
+            "Unreadable, so not shown: {}.",
+            unreadable.join("; ")
+        ));
+    }
+    h.examples(&examples)
+}
+
+/// What every epoch's validation rows share.
+struct EpochRows<'a> {
+    run: &'a RunFolder,
+    config: &'a train::TrainConfig,
+    dataset: &'a Dataset,
+    gt: &'a data::gt_export::GtDepths,
+    protocol: &'a eval::KittiProtocol,
+    n: usize,
+    device: &'a burn::prelude::Device,
+}
+
+impl EpochRows<'_> {
+    /// The first `n` validation rows of `epoch`, predicted by `source`.
+    fn rows(&self, epoch: usize, source: EpochSource) -> anyhow::Result<Vec<Example>> {
+        let c = &self.config.data;
+        let p = self.protocol;
         let pred = match source {
             EpochSource::Saved => None,
             EpochSource::Checkpoint(dir) => {
-                let mut nets = Networks::init(&config.model, &device);
+                let mut nets = Networks::init(&self.config.model, self.device);
                 train::checkpoint::Checkpoints::load_networks(&dir, &mut nets)?;
                 Some(DepthPredictor::from_model(
                     nets.depth,
-                    device.clone(),
+                    self.device.clone(),
                     c.width,
                     c.height,
                 ))
             }
         };
-        for (i, g) in gt.depths.iter().enumerate().take(n.min(dataset.len())) {
-            let sample = dataset.sample(i, &request, 0)?;
+        let request = FrameRequest {
+            offsets: vec![0],
+            stereo: false,
+        };
+        let mut rows = Vec::with_capacity(self.n);
+        for (i, g) in self.gt.depths.iter().enumerate().take(self.n) {
+            let sample = self.dataset.sample(i, &request, 0)?;
             let frame = sample
                 .frame(FrameId::Offset(0))
                 .with_context(|| format!("{}: target frame missing", sample.line))?;
             let disp = match &pred {
                 Some(pred) => pred.predict(&[&frame.color[0]])?.swap_remove(0),
-                None => saved_preview(&run.val_preview_path(epoch, i), c.width, c.height)?,
+                None => saved_preview(&self.run.val_preview_path(epoch, i), c.width, c.height)?,
             };
             let l = &sample.line;
-            let path = dataset.kitti().image_path(&l.folder, l.frame, l.side);
+            let path = self.dataset.kitti().image_path(&l.folder, l.frame, l.side);
             let rgb = data::Rgb8::load(&path)?;
             let id = format!("epoch {epoch}: {}", sample.line);
             let gt_map = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data.clone())?;
@@ -264,7 +308,7 @@ fn validation_rows(
                 (p.min_depth, p.max_depth),
             );
             let id = format!("{id} (AbsRel {:.3})", result.metrics.abs_rel);
-            examples.push(Example::new(
+            rows.push(Example::new(
                 id,
                 rgb8_to_image(&rgb)?,
                 &depth,
@@ -272,8 +316,8 @@ fn validation_rows(
                 (p.min_depth, p.max_depth),
             )?);
         }
+        Ok(rows)
     }
-    h.examples(&examples)
 }
 
 /// A scaled disparity the trainer saved (`[height, width]` float32 `.npy`).
