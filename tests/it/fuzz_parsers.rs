@@ -2,7 +2,8 @@
 //! npy, npz with pickled object arrays, safetensors ground truth, velodyne, improved-GT PNG, SYNS
 //! split, training config): each reader gets valid files from a tiny synthetic world (the npz
 //! from a numpy-made fixture), mutated (bit flips, cuts, repeats, random bytes, numbers swapped
-//! for NaN / inf / 0 / -1 / huge values, length fields set to extremes), written to disk and
+//! for NaN / inf / 0 / -1 / huge values, length fields set to extremes, zip members' declared
+//! sizes set to lies such as a zip bomb's gigabytes), written to disk and
 //! read back through the real entry point. None may panic, and every error must name the file it
 //! is about.
 //!
@@ -117,6 +118,17 @@ fn mutate(seed: &[u8], rng: &mut Rng) -> Vec<u8> {
                     b.splice(s..e, v.bytes());
                 }
             }
+            8 if n >= 30 && rng.below(2) == 0 && zip_entries(&b).next().is_some() => {
+                // A zip member that lies about its sizes (a zip bomb declares gigabytes): the
+                // compressed or uncompressed size of a local header or central directory entry.
+                let entries: Vec<(usize, usize)> = zip_entries(&b).collect();
+                let (at, offset) = entries[rng.below(entries.len())];
+                let field = at + offset + 4 * rng.below(2);
+                if field + 4 <= n {
+                    let v: u32 = [u32::MAX, 0xFFFF_FFF0, 1 << 31, 0, 1][rng.below(5)];
+                    b[field..field + 4].copy_from_slice(&v.to_le_bytes());
+                }
+            }
             8 if n >= 8 => {
                 // A length or size field set to an extreme (npy / safetensors headers).
                 let at = rng.below(n.min(128).saturating_sub(7).max(1));
@@ -131,6 +143,17 @@ fn mutate(seed: &[u8], rng: &mut Rng) -> Vec<u8> {
         }
     }
     b
+}
+
+/// Where the size fields of each zip header in `b` start: `(header offset, offset of its
+/// compressed size)`, 18 in a local header and 20 in a central directory entry (the
+/// uncompressed size follows 4 bytes later).
+fn zip_entries(b: &[u8]) -> impl Iterator<Item = (usize, usize)> + '_ {
+    b.windows(4).enumerate().filter_map(|(i, w)| match w {
+        b"PK\x03\x04" => Some((i, 18)),
+        b"PK\x01\x02" => Some((i, 20)),
+        _ => None,
+    })
 }
 
 /// A reader under test: its name, a valid file, and the call (Ok, or the error's text).

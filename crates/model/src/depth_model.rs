@@ -19,10 +19,18 @@ pub const MIN_INPUT_SIDE: usize = 2 * SIZE_MULTIPLE;
 
 /// `None` if `side` is a valid input side of both depth networks, else what is wrong with it.
 pub fn input_side_problem(side: usize) -> Option<String> {
-    (side < MIN_INPUT_SIDE || !side.is_multiple_of(SIZE_MULTIPLE)).then(|| {
-        format!("must be a multiple of {SIZE_MULTIPLE} and at least {MIN_INPUT_SIDE}, got {side}")
-    })
+    (!(MIN_INPUT_SIDE..=MAX_INPUT_SIDE).contains(&side) || !side.is_multiple_of(SIZE_MULTIPLE))
+        .then(|| {
+            format!(
+                "must be a multiple of {SIZE_MULTIPLE} in {MIN_INPUT_SIDE}..={MAX_INPUT_SIDE}, \
+                 got {side}"
+            )
+        })
 }
+
+/// The largest network input side: 4K frames fit, and a mistyped 100000 is refused before
+/// tensors of hundreds of GB are allocated.
+pub const MAX_INPUT_SIDE: usize = 4096;
 
 /// The two depth backbones (`model.backbone` of a training config; `clap` feature: a command-line
 /// value).

@@ -22,7 +22,8 @@ pub mod weights;
 
 pub use depth_decoder::{DepthDecoder, DepthDecoderConfig, MAX_SCALE};
 pub use depth_model::{
-    Backbone, DepthModel, MIN_INPUT_SIDE, MonovitDepthNet, SIZE_MULTIPLE, input_side_problem,
+    Backbone, DepthModel, MAX_INPUT_SIDE, MIN_INPUT_SIDE, MonovitDepthNet, SIZE_MULTIPLE,
+    input_side_problem,
 };
 pub use depth_net::{
     DepthNet, DepthNetConfig, MAX_DEPTH, MIN_DEPTH, depth_to_logit, disp_to_depth,

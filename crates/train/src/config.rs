@@ -967,9 +967,10 @@ mod tests {
             (field, problem.as_str()),
             (
                 "data.width",
-                "must be a multiple of 32 and at least 64, got 650"
+                "must be a multiple of 32 in 64..=4096, got 650"
             )
         );
+        assert_eq!(invalid("[data]\nwidth = 100000").0, "data.width");
         // 32 divides by 32 but leaves one pixel where the decoder reflection-pads by one.
         assert_eq!(invalid("[data]\nheight = 32").0, "data.height");
     }

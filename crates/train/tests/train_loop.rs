@@ -542,6 +542,22 @@ fn a_flipped_bit_in_a_checkpoint_is_detected_and_the_previous_one_used() {
             matches!(found, Err(train::TrainError::Corrupt { .. })),
             "{victim}: {found:?}"
         );
+        // Any other single bit, anywhere in the file, is found the same way.
+        let mut pos = 0x9E37_79B9u64;
+        for _ in 0..64 {
+            pos = pos.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            let (byte, bit) = ((pos >> 33) as usize % bytes.len(), (pos >> 29) % 8);
+            let mut other = bytes.clone();
+            other[at] ^= 0x04; // undo the first flip
+            other[byte] ^= 1 << bit;
+            std::fs::write(&file, &other).expect("flip");
+            let found = train::checksum::verify(&cps.join(latest.trim()), victim);
+            assert!(
+                matches!(found, Err(train::TrainError::Corrupt { .. })),
+                "{victim} byte {byte} bit {bit}: {found:?}"
+            );
+        }
+        std::fs::write(&file, &bytes).expect("the first flip again");
         if victim == "networks.bpk" {
             let e = e.expect_err("a damaged network file is refused");
             assert!(e.to_string().contains("SHA256SUMS"), "{e}");
