@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::error::{DataError, Result, read_text, write_file};
+use crate::error::{DataError, Result, read_text, write_atomic};
 use crate::geometry::{Mat3, Mat4, from_row_major_3x4, from_rt, to_row_major_3x4};
 
 /// Largest image side a calibration may give (KITTI's is 1242): a typo such as `100000` would
@@ -190,7 +190,7 @@ impl CamToCam {
             let _ = writeln!(s, "R_rect_0{cam}: {}", sci(&flat3(&r)));
             let _ = writeln!(s, "P_rect_0{cam}: {}", sci(&p.concat()));
         }
-        write_file(path, s.as_bytes())
+        write_atomic(path, s.as_bytes())
     }
 }
 
@@ -227,7 +227,7 @@ impl VeloToCam {
         let _ = writeln!(s, "T: {}", sci(&self.t));
         let _ = writeln!(s, "delta_f: {}", sci(&[0.0, 0.0]));
         let _ = writeln!(s, "delta_c: {}", sci(&[0.0, 0.0]));
-        write_file(path, s.as_bytes())
+        write_atomic(path, s.as_bytes())
     }
 }
 
@@ -260,7 +260,7 @@ impl OdometryCalib {
             let _ = writeln!(s, "P{cam}: {}", sci(&self.p[cam].concat()));
         }
         let _ = writeln!(s, "Tr: {}", sci(&to_row_major_3x4(&self.tr)));
-        write_file(path, s.as_bytes())
+        write_atomic(path, s.as_bytes())
     }
 }
 

@@ -156,10 +156,24 @@ pub(crate) fn read_text(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))
 }
 
-/// Writes a file, creating parent directories, mapping errors to [`DataError::Io`].
-pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
-    if let Some(parent) = path.parent() {
+/// Writes a file, creating parent directories: to a temporary sibling first, renamed into
+/// place, so a failure (a full disk) leaves the old file or none, never half of one, and a
+/// symbolic link at `path` is replaced rather than written through. Errors are
+/// [`DataError::Io`] naming `path`.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| DataError::io(parent, e))?;
     }
-    std::fs::write(path, bytes).map_err(|e| DataError::io(path, e))
+    let name = path
+        .file_name()
+        .ok_or_else(|| DataError::format(path, "names no file"))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".tmp-{}", std::process::id()));
+    let tmp = path.with_file_name(tmp_name);
+    let written = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
+    written.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        DataError::io(path, e)
+    })
 }

@@ -41,7 +41,7 @@ pub use dataset::{
     AvailableOffsets, ColorJitter, Dataset, DatasetConfig, FrameId, FrameRequest, Sample,
     SampleFrame, ScaleIntrinsics,
 };
-pub use error::{DataError, Result};
+pub use error::{DataError, Result, write_atomic};
 pub use loader::{Loader, LoaderConfig, Plan, shuffled_indices};
 pub use rgb::{Image, Rgb8};
 pub use split::{Side, SplitLine};

@@ -131,11 +131,9 @@ pub fn read_npz(path: &Path) -> Result<Vec<(String, NpyArray)>> {
 /// Writes a C-order `<f4` array of the given shape, as `np.save` does.
 pub fn write_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
     check_len(path, shape, data)?;
-    create_parent(path)?;
-    let file = File::create(path).map_err(|e| DataError::io(path, e))?;
-    let mut w = BufWriter::new(file);
-    write_array(&mut w, shape, data).map_err(|e| DataError::io(path, e))?;
-    w.flush().map_err(|e| DataError::io(path, e))
+    let mut bytes = Vec::with_capacity(128 + 4 * data.len());
+    write_array(&mut bytes, shape, data).map_err(|e| DataError::io(path, e))?;
+    crate::write_atomic(path, &bytes)
 }
 
 /// Writes `<f4` arrays into a compressed archive, as `np.savez_compressed(path, name=array, ...)`

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::error::{DataError, Result, read_text, write_file};
+use crate::error::{DataError, Result, read_text, write_atomic};
 use crate::geometry::{Mat4, from_row_major_3x4, to_row_major_3x4};
 
 /// Reads a pose file; every line must hold 12 finite numbers.
@@ -85,7 +85,7 @@ pub fn write_poses(path: &Path, poses: &[Mat4]) -> Result<()> {
             .collect();
         let _ = writeln!(s, "{}", line.join(" "));
     }
-    write_file(path, s.as_bytes())
+    write_atomic(path, s.as_bytes())
 }
 
 #[cfg(test)]

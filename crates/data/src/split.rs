@@ -5,7 +5,7 @@
 use std::fmt;
 use std::path::Path;
 
-use crate::error::{DataError, Result, read_text, write_file};
+use crate::error::{DataError, Result, read_text, write_atomic};
 
 /// Which camera of the stereo rig a split line refers to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -166,7 +166,7 @@ pub fn write_split(path: &Path, lines: &[SplitLine]) -> Result<()> {
         s.push_str(&l.to_string());
         s.push('\n');
     }
-    write_file(path, s.as_bytes())
+    write_atomic(path, s.as_bytes())
 }
 
 #[cfg(test)]

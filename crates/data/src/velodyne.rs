@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use crate::calib::{CamToCam, VeloToCam};
-use crate::error::{DataError, Result, write_file};
+use crate::error::{DataError, Result, write_atomic};
 use crate::geometry::Mat4;
 
 /// Bytes per point (4 x f32).
@@ -58,7 +58,7 @@ pub fn write_velodyne(path: &Path, points: &[VeloPoint]) -> Result<()> {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
     }
-    write_file(path, &bytes)
+    write_atomic(path, &bytes)
 }
 
 /// A dense `height x width` depth map in metres, 0 = no depth, row-major.

@@ -535,8 +535,10 @@ pub fn save_png(fig: &Figure, out: &Path) -> Result<()> {
     let r = fig.render()?;
     let img = image::RgbImage::from_raw(r.width, r.height, r.rgb)
         .ok_or_else(|| TrainError::io(out, "plot buffer has the wrong size"))?;
-    img.save_with_format(out, image::ImageFormat::Png)
-        .map_err(|e| TrainError::io(out, e))
+    let mut png = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut png, image::ImageFormat::Png)
+        .map_err(|e| TrainError::io(out, e))?;
+    Ok(data::write_atomic(out, png.get_ref())?)
 }
 
 /// Writes `fig` as a PNG at `out` and as an SVG beside it (same name, `.svg`), which scales for
@@ -544,7 +546,7 @@ pub fn save_png(fig: &Figure, out: &Path) -> Result<()> {
 pub fn save_png_and_svg(fig: &Figure, out: &Path) -> Result<()> {
     save_png(fig, out)?;
     let svg_path = out.with_extension("svg");
-    std::fs::write(&svg_path, fig.to_svg()?).map_err(|e| TrainError::io(&svg_path, e))
+    Ok(data::write_atomic(&svg_path, fig.to_svg()?.as_bytes())?)
 }
 
 /// Draws the training curves of `metrics.jsonl` ([`RunLog::training_figure`]) as a PNG at `out`

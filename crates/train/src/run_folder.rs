@@ -95,8 +95,10 @@ impl RunFolder {
     /// Creates the folder and writes `config.toml`.
     pub(crate) fn write_config(&self, config: &TrainConfig) -> Result<()> {
         std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, e))?;
-        let path = self.config_path();
-        std::fs::write(&path, config.to_toml()?).map_err(|e| TrainError::io(&path, e))
+        Ok(data::write_atomic(
+            &self.config_path(),
+            config.to_toml()?.as_bytes(),
+        )?)
     }
 
     /// The checkpoints of the run.

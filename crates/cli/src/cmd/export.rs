@@ -97,6 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let base_width = config.model.base_width;
     let depth_path = run.weights(Net::Depth, WeightsFormat::Burnpack);
     let mut depth = DepthModel::init(config.model.backbone, base_width, &device);
+    run.verify_weights(&depth_path)?;
     model::weights::load_burnpack(&mut depth, &depth_path, "depth network")?;
     let DepthModel::Resnet(depth) = depth else {
         bail!("{}: not a ResNet-18 depth network", depth_path.display());
@@ -105,6 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut pose = PoseNetConfig::new()
         .with_base_width(base_width)
         .init(&device);
+    run.verify_weights(&pose_path)?;
     model::weights::load_burnpack(&mut pose, &pose_path, "pose network")?;
 
     // What Monodepth2's trainer appends to encoder.pth (`opt.height`, `opt.width`,

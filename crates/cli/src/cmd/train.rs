@@ -276,9 +276,11 @@ fn write_depth_pngs(
             "{i:02}_{}.png",
             sample.line.to_string().replace(['/', ' '], "_")
         ));
-        canvas
-            .save(&path)
-            .with_context(|| format!("writing {}", path.display()))?;
+        crate::output::write_with(&path, |tmp| {
+            canvas
+                .save_with_format(tmp, image::ImageFormat::Png)
+                .with_context(|| format!("writing {}", path.display()))
+        })?;
     }
     Ok(())
 }

@@ -29,7 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::dataset::sample_seed;
-use crate::error::{DataError, Result, write_file};
+use crate::error::{DataError, Result, write_atomic};
 use crate::geometry::{Mat4, from_rt, rigid_inverse, rot_y};
 use crate::intrinsics::{
     Intrinsics, KITTI_STEREO_BASELINE_M, MD2_KITTI_NORMALISED, MD2_STEREO_BASELINE, SYNS_SHAPE,
@@ -492,7 +492,7 @@ fn generate(
     std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     let cfg_json =
         serde_json::to_string_pretty(config).map_err(|e| DataError::Config(e.to_string()))?;
-    write_file(&dir.join(IN_PROGRESS), cfg_json.as_bytes())?;
+    write_atomic(&dir.join(IN_PROGRESS), cfg_json.as_bytes())?;
     let kitti = KittiRaw::new(dir.join("kitti"), ImageExt::Png);
     let mut written = Written { files: 0, bytes: 0 };
     let date_dir = kitti.root().join(&config.date);
@@ -638,7 +638,7 @@ fn generate(
         let times: String = (0..config.frames)
             .map(|f| format!("{:e}\n", f as f64 * 0.1))
             .collect();
-        write_file(&sd.join("times.txt"), times.as_bytes())?;
+        write_atomic(&sd.join("times.txt"), times.as_bytes())?;
         let drive_poses = crate::poses::read_poses(&kitti.root().join(&folder).join("poses.txt"))?;
         write_poses(&odo.poses_path(seq), &drive_poses)?;
         for p in [
@@ -668,7 +668,7 @@ fn generate(
     };
     let json =
         serde_json::to_string_pretty(&manifest).map_err(|e| DataError::Config(e.to_string()))?;
-    write_file(&dir.join(MANIFEST), json.as_bytes())?;
+    write_atomic(&dir.join(MANIFEST), json.as_bytes())?;
     std::fs::remove_file(dir.join(IN_PROGRESS))
         .map_err(|e| DataError::io(dir.join(IN_PROGRESS), e))?;
     let secs = start.elapsed().as_secs_f64();
@@ -765,7 +765,7 @@ fn write_syns(dir: &Path, config: &SynthConfig, written: &mut Written) -> Result
             patch_split.push_str(&format!("{patch_scene} {item}.png\n"));
         }
         let info = patches.join(&patch_scene).join("info.txt");
-        write_file(
+        write_atomic(
             &info,
             format!("Scene: {patch_scene}\nScene Category: Urban: Synthetic street\n").as_bytes(),
         )?;
@@ -775,7 +775,7 @@ fn write_syns(dir: &Path, config: &SynthConfig, written: &mut Written) -> Result
         (bbd.join("splits").join("test_files.txt"), bbd_split),
         (patches.join("splits").join("test_files.txt"), patch_split),
     ] {
-        write_file(&p, text.as_bytes())?;
+        write_atomic(&p, text.as_bytes())?;
         written.add(&p);
     }
     Ok(())
