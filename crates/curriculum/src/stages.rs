@@ -57,8 +57,9 @@ pub const MD2_LR_MILESTONES: [usize; 1] = [15];
 /// Monodepth2's LR decay factor.
 pub const MD2_LR_GAMMA: f64 = 0.1;
 
-/// A training stage.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// A training stage (`"warm_up"` / `"boosting"` in `metrics.jsonl`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Stage {
     /// Narrow baselines, four scales.
     WarmUp,

@@ -164,6 +164,9 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// x positions of light grey vertical lines (e.g. epoch boundaries).
     pub vlines: Vec<f64>,
+    /// x positions of dark dashed vertical lines with a label at their top (e.g. where a
+    /// training stage starts).
+    pub markers: Vec<(f64, String)>,
     /// Fixed x range (`None`: the data's).
     pub x_range: Option<(f64, f64)>,
     /// Fixed y range (`None`: the data's, padded).
@@ -191,6 +194,7 @@ impl Panel {
             y_label: y_label.into(),
             series: Vec::new(),
             vlines: Vec::new(),
+            markers: Vec::new(),
             x_range: None,
             y_range: None,
             y_from_zero: false,
@@ -288,6 +292,62 @@ fn tick_label(v: f64, decimals: usize) -> String {
             s
         }
     }
+}
+
+/// The parts of a polyline inside the box `[x0, x1] x [y0, y1]` (each segment clipped by
+/// Liang-Barsky), as runs of at least two points; a non-finite point breaks the line. plotters
+/// draws paths unclipped, so a point beyond a fixed range would otherwise streak across the
+/// title and the neighbouring panels.
+fn clip_polyline(
+    points: &[(f64, f64)],
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Vec<Vec<(f64, f64)>> {
+    let clip = |(ax, ay): (f64, f64), (bx, by): (f64, f64)| {
+        let (dx, dy) = (bx - ax, by - ay);
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for (p, q) in [(-dx, ax - x0), (dx, x1 - ax), (-dy, ay - y0), (dy, y1 - ay)] {
+            if p == 0.0 {
+                if q < 0.0 {
+                    return None;
+                }
+            } else {
+                let t = q / p;
+                if p < 0.0 {
+                    t0 = t0.max(t);
+                } else {
+                    t1 = t1.min(t);
+                }
+            }
+        }
+        (t0 <= t1).then(|| {
+            (
+                (ax + t0 * dx, ay + t0 * dy),
+                (ax + t1 * dx, ay + t1 * dy),
+                t1 < 1.0,
+            )
+        })
+    };
+    let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut open = false;
+    for pair in points.windows(2) {
+        let (a, b) = (pair[0], pair[1]);
+        let finite = a.0.is_finite() && a.1.is_finite() && b.0.is_finite() && b.1.is_finite();
+        match clip(a, b).filter(|_| finite) {
+            Some((start, end, leaves)) => {
+                if !open {
+                    runs.push(vec![start]);
+                }
+                if let Some(r) = runs.last_mut() {
+                    r.push(end);
+                }
+                open = !leaves;
+            }
+            None => open = false,
+        }
+    }
+    runs.retain(|r| r.len() > 1);
+    runs
 }
 
 fn rgb(c: [u8; 3]) -> RGBColor {
@@ -439,6 +499,25 @@ impl Panel {
                     .map(|&v| PathElement::new(vec![(v, y0), (v, y1)], guide.stroke_width(1))),
             )
             .map_err(plot_error)?;
+        let dark = RGBColor(60, 60, 60);
+        for (v, label) in self.markers.iter().filter(|(v, _)| *v >= x0 && *v <= x1) {
+            // Dashes of a twentieth of the height, drawn as separate segments.
+            let dashes = (0..20).step_by(2).map(|i| {
+                let (a, b) = (f64::from(i) / 20.0, f64::from(i + 1) / 20.0);
+                PathElement::new(
+                    vec![(*v, y0 + a * (y1 - y0)), (*v, y0 + b * (y1 - y0))],
+                    dark.stroke_width(2),
+                )
+            });
+            chart.draw_series(dashes).map_err(plot_error)?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    format!(" {label}"),
+                    (*v, y1),
+                    (FAMILY, TICK_SIZE).into_font().color(&dark),
+                )))
+                .map_err(plot_error)?;
+        }
         if y0 < 0.0 && y1 > 0.0 {
             chart
                 .draw_series(std::iter::once(PathElement::new(
@@ -453,37 +532,52 @@ impl Panel {
             let anno = match s.mark {
                 Mark::Bars { width } => chart
                     .draw_series(s.finite().map(|(x, y)| {
-                        Rectangle::new(
-                            [(x - width / 2.0, 0.0), (x + width / 2.0, y)],
-                            c.mix(0.85).filled(),
-                        )
+                        // Clamped to the axes: plotters does not clip what it draws.
+                        let (l, r) = ((x - width / 2.0).max(x0), (x + width / 2.0).min(x1));
+                        let (b, t) = (0.0f64.clamp(y0, y1), y.clamp(y0, y1));
+                        Rectangle::new([(l, b), (r.max(l), t)], c.mix(0.85).filled())
                     }))
                     .map_err(plot_error)?,
                 Mark::Line | Mark::LinePoints | Mark::Points => {
-                    let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
-                    for &(x, y) in &s.points {
-                        if x.is_finite() && y.is_finite() {
-                            if let Some(r) = runs.last_mut() {
-                                r.push((x, y));
-                            }
-                        } else if runs.last().is_some_and(|r| !r.is_empty()) {
-                            runs.push(Vec::new());
-                        }
-                    }
+                    let runs = clip_polyline(&s.points, (x0, x1), (y0, y1));
+                    let inside = |&(x, y): &(f64, f64)| x >= x0 && x <= x1 && y >= y0 && y <= y1;
                     if s.mark == Mark::LinePoints {
                         chart
-                            .draw_series(s.finite().map(|p| Circle::new(p, 4, c.filled())))
+                            .draw_series(
+                                s.finite()
+                                    .filter(inside)
+                                    .map(|p| Circle::new(p, 4, c.filled())),
+                            )
                             .map_err(plot_error)?;
                     }
                     if s.mark == Mark::Points {
                         chart
-                            .draw_series(s.finite().map(|p| Circle::new(p, 4, c.filled())))
+                            .draw_series(
+                                s.finite()
+                                    .filter(inside)
+                                    .map(|p| Circle::new(p, 4, c.filled())),
+                            )
                             .map_err(plot_error)?
                     } else {
+                        // plotters joins the segments of a thick path with miters, and at
+                        // the sharp turns of a dense noisy series (one step per pixel) those
+                        // miters shoot far past the axes; such runs are drawn one segment at a
+                        // time, without joins.
+                        let dense = |r: &Vec<(f64, f64)>| r.len() as f64 > plot_px.0 / 4.0;
+                        let pieces: Vec<Vec<(f64, f64)>> = runs
+                            .into_iter()
+                            .flat_map(|r| {
+                                if dense(&r) {
+                                    r.windows(2).map(<[_]>::to_vec).collect()
+                                } else {
+                                    vec![r]
+                                }
+                            })
+                            .collect();
                         chart
                             .draw_series(
-                                runs.into_iter()
-                                    .filter(|r| r.len() > 1)
+                                pieces
+                                    .into_iter()
                                     .map(|r| PathElement::new(r, c.stroke_width(2))),
                             )
                             .map_err(plot_error)?
@@ -669,6 +763,59 @@ mod tests {
         );
         // The y label (rotated) sits at the far left, apart from the tick labels.
         assert!(count(0..MARGIN + 20, 100..220) > 20, "y label");
+    }
+
+    /// A point beyond a fixed y range (a loss spike, an automask share of 100% on a 0-70% axis)
+    /// drew its segments across the title and past the x axis.
+    #[test]
+    fn lines_beyond_a_fixed_range_are_clipped_to_the_axes() {
+        let mut p = panel(vec![
+            (0.0, 0.2),
+            (1.0, 50.0),
+            (2.0, 0.4),
+            (3.0, -50.0),
+            (4.0, 0.6),
+        ]);
+        p.y_range = Some((0.0, 1.0));
+        let r = Figure::new(480, 320, 1, vec![p]).render().expect("renders");
+        let red: Vec<(u32, u32)> = (0..r.width)
+            .flat_map(|x| (0..r.height).map(move |y| (x, y)))
+            .filter(|&(x, y)| is_red(r.pixel(x, y)))
+            .collect();
+        assert!(red.len() > 100, "line pixels: {}", red.len());
+        let title_band = MARGIN + TITLE_SIZE + 8;
+        assert!(
+            red.iter()
+                .all(|&(_, y)| y >= title_band - 2 && y < 320 - X_AREA - MARGIN + 2),
+            "a red pixel outside the axes"
+        );
+        // A dense zig-zag inside the range: plotters' miter joins at its sharp turns reached
+        // past the axes (the automask panel of a real run) until dense runs lost their joins.
+        let zigzag: Vec<(f64, f64)> = (0..800)
+            .map(|i| (f64::from(i), if i % 2 == 0 { 0.05 } else { 0.95 }))
+            .collect();
+        let mut p = panel(zigzag);
+        p.y_range = Some((0.0, 1.0));
+        let r = Figure::new(480, 320, 1, vec![p]).render().expect("renders");
+        let outside = (0..r.width)
+            .flat_map(|x| (0..r.height).map(move |y| (x, y)))
+            .filter(|&(x, y)| is_red(r.pixel(x, y)))
+            .filter(|&(_, y)| y < title_band - 2 || y >= 320 - X_AREA - MARGIN + 2)
+            .count();
+        assert_eq!(outside, 0, "red pixels beyond the axes");
+        let runs = clip_polyline(
+            &[
+                (0.0, 0.5),
+                (1.0, 2.0),
+                (2.0, 0.5),
+                (f64::NAN, 0.5),
+                (3.0, 0.5),
+            ],
+            (0.0, 3.0),
+            (0.0, 1.0),
+        );
+        assert_eq!(runs.len(), 2, "{runs:?}");
+        assert!((runs[0][1].1 - 1.0).abs() < 1e-12 && (runs[1][0].1 - 1.0).abs() < 1e-12);
     }
 
     #[test]

@@ -34,6 +34,8 @@ pub struct StepRecord {
     pub lr: f64,
     /// Curriculum threshold τ.
     pub tau: f64,
+    /// Training stage of the step.
+    pub stage: curriculum::Stage,
     /// `k_histogram[k]`: samples of the batch with selected offset k (0 = stereo only).
     pub k_histogram: Vec<usize>,
     /// Share of scale-0 pixels won by an identity term.
@@ -181,6 +183,8 @@ pub struct LoggedStep {
     pub lr: f64,
     /// Curriculum threshold τ (metres of camera travel `k·b`).
     pub tau: f64,
+    /// Training stage (`None` in logs from before it was logged).
+    pub stage: Option<curriculum::Stage>,
     /// Samples of the batch per selected offset k.
     pub k_histogram: Vec<usize>,
     /// Share of scale-0 pixels won by an identity term.
@@ -202,6 +206,7 @@ impl Default for LoggedStep {
             smoothness: Vec::new(),
             lr: f64::NAN,
             tau: f64::NAN,
+            stage: None,
             k_histogram: Vec::new(),
             automask_share: f64::NAN,
             depth_limit_share: f64::NAN,
@@ -313,9 +318,29 @@ impl RunLog {
             .collect()
     }
 
+    /// Global steps at which the boosting stage starts, labelled (the dark line of the per-step
+    /// panels; none for a log without stages or a run that never boosts).
+    fn stage_starts(&self) -> Vec<(f64, String)> {
+        self.steps
+            .windows(2)
+            .filter(|w| {
+                w[0].stage.is_some_and(|s| s != curriculum::Stage::Boosting)
+                    && w[1].stage == Some(curriculum::Stage::Boosting)
+            })
+            .map(|w| (w[1].step as f64, "boosting".to_string()))
+            .collect()
+    }
+
     fn per_step(&self, title: &str, y_label: &str) -> Panel {
-        let mut p = Panel::new(title, "step (grey lines: epoch starts)", y_label);
+        let markers = self.stage_starts();
+        let x_label = if markers.is_empty() {
+            "step (grey lines: epoch starts)"
+        } else {
+            "step (grey lines: epoch starts; dark dashed line: boosting stage starts)"
+        };
+        let mut p = Panel::new(title, x_label, y_label);
         p.vlines = self.epoch_starts();
+        p.markers = markers;
         p.x_integer = true;
         p
     }

@@ -693,6 +693,7 @@ impl Trainer {
             smoothness: scalars(&out.smoothness),
             lr,
             tau: step_plan.tau,
+            stage: step_plan.stage,
             k_histogram,
             automask_share: out.automask_share.into_scalar::<f32>(),
             signals,
