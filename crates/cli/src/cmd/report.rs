@@ -143,7 +143,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     h.figure(
         &figure(&log.training_figure())?,
         "loss per step (total and per scale), automask share and pixels at a depth limit per step, \
-         validation per epoch, loss terms (moving average) and learning rate per step",
+         validation per epoch, loss terms (moving average) and learning rate per step; a dark \
+         dashed line marks the start of the boosting stage",
     )?;
     h.heading("Curriculum");
     h.figure(
@@ -158,8 +159,35 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     h.heading("Validation predictions per epoch");
     validation_rows(&run, &config, a.images, a.backend, &mut h)?;
+    test_images(&run, &mut h)?;
     let index = h.finish()?;
     println!("report: {}", index.display());
+    Ok(())
+}
+
+/// The end-of-run test predictions `baseboost train` left in `RUN/depth/` (each image above its
+/// disparity in magma), when there are any; an unreadable one is listed, not fatal.
+fn test_images(run: &RunFolder, h: &mut HtmlReport) -> anyhow::Result<()> {
+    let dir = run.previews_dir();
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Ok(());
+    };
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    if files.is_empty() {
+        return Ok(());
+    }
+    files.sort();
+    h.heading("Test split predictions (end of run)");
+    for f in files {
+        let name = f.file_name().map(|n| n.to_string_lossy().into_owned());
+        match image::open(&f) {
+            Ok(img) => h.figure(&img.to_rgb8(), &name.unwrap_or_default())?,
+            Err(e) => h.paragraph(&format!("{}: unreadable ({e})", f.display())),
+        }
+    }
     Ok(())
 }
 
