@@ -13,7 +13,7 @@ use model::{Backbone, DepthModel, PoseNet, PoseNetConfig};
 use train::{Net, WeightsFormat};
 
 use crate::backend::Backend;
-use crate::weights_layout::{WeightsLayout, layout, md2_stored_size};
+use crate::weights_layout::{WeightsLayout, layout, md2_extras};
 
 /// Network input size when neither the weights nor the flags give one (Monodepth2's 640 x 192).
 const DEFAULT_SIZE: (usize, usize) = (640, 192);
@@ -48,6 +48,8 @@ pub(crate) struct DepthPredictor {
     pub width: usize,
     /// Network input height.
     pub height: usize,
+    /// Whether the weights say they were trained with stereo pairs (`None`: they do not say).
+    pub stereo: Option<bool>,
 }
 
 /// The network input size: the flags, else the weights' own size, else Monodepth2's; each side
@@ -80,13 +82,11 @@ impl DepthPredictor {
     /// Loads the depth network named by `w`.
     pub(crate) fn load(w: &WeightsArgs) -> anyhow::Result<Self> {
         let device = w.backend.device()?;
-        let (net, stored) = match layout(&w.weights)? {
+        let (net, stored, stereo) = match layout(&w.weights)? {
             WeightsLayout::Md2(dir) => {
                 let net = DepthModel::load_folder(&dir, &device)?;
-                (
-                    net,
-                    md2_stored_size(&model::weights::md2_file(&dir, "encoder")),
-                )
+                let extras = md2_extras(&model::weights::md2_file(&dir, "encoder"));
+                (net, extras.size, extras.stereo)
             }
             WeightsLayout::Burnpack { run, file, config } => {
                 let file = file.unwrap_or_else(|| run.weights(Net::Depth, WeightsFormat::Burnpack));
@@ -101,7 +101,8 @@ impl DepthPredictor {
                 let mut net = DepthModel::init(backbone, base, &device);
                 run.verify_weights(&file)?;
                 model::weights::load_burnpack(&mut net, &file, "depth network")?;
-                (net, config.map(|c| (c.data.width, c.data.height)))
+                let stereo = config.as_ref().map(|c| c.method.stereo);
+                (net, config.map(|c| (c.data.width, c.data.height)), stereo)
             }
         };
         let (width, height) = checked_size(w, stored)?;
@@ -110,6 +111,7 @@ impl DepthPredictor {
             device,
             width,
             height,
+            stereo,
         })
     }
 
@@ -120,6 +122,7 @@ impl DepthPredictor {
             device,
             width,
             height,
+            stereo: None,
         }
     }
 
@@ -170,7 +173,7 @@ pub(crate) fn load_pose(
     let (net, stored) = match layout(&w.weights)? {
         WeightsLayout::Md2(dir) => (
             model::weights::load_md2_pose(&dir, device)?,
-            md2_stored_size(&model::weights::md2_file(&dir, "encoder")),
+            md2_extras(&model::weights::md2_file(&dir, "encoder")).size,
         ),
         WeightsLayout::Burnpack { run, file, config } => {
             let depth = run.weights(Net::Depth, WeightsFormat::Burnpack);

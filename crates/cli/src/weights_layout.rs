@@ -79,24 +79,46 @@ pub(crate) fn layout(p: &Path) -> anyhow::Result<WeightsLayout> {
     Ok(WeightsLayout::Burnpack { run, file, config })
 }
 
-/// The weights' own network size, if they record one: the `height` and `width` entries of a
-/// Monodepth2 `encoder.pth`, or the same keys in a safetensors header's metadata (as
-/// `baseboost export` writes them).
-pub(crate) fn md2_stored_size(encoder: &Path) -> Option<(usize, usize)> {
+/// What a Monodepth2 `encoder.pth` records beside its tensors (as its trainer saves them), or
+/// the same keys in a safetensors header's metadata (as `baseboost export` writes them).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) struct Md2Extras {
+    /// `(width, height)`, the network input size it was trained at.
+    pub size: Option<(usize, usize)>,
+    /// `use_stereo`: trained with stereo pairs, so its depth is metric after × 5.4.
+    pub stereo: Option<bool>,
+}
+
+/// The extras of an encoder file; missing or unreadable ones are `None`.
+pub(crate) fn md2_extras(encoder: &Path) -> Md2Extras {
     if encoder.extension().is_some_and(|e| e == "safetensors") {
-        let bytes = std::fs::read(encoder).ok()?;
-        let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).ok()?;
-        let m = meta.metadata().as_ref()?;
+        let Ok(bytes) = std::fs::read(encoder) else {
+            return Md2Extras::default();
+        };
+        let Ok((_, meta)) = safetensors::SafeTensors::read_metadata(&bytes) else {
+            return Md2Extras::default();
+        };
+        let Some(m) = meta.metadata().as_ref() else {
+            return Md2Extras::default();
+        };
         let get = |k: &str| m.get(k)?.parse::<usize>().ok().filter(|&v| v > 0);
-        return Some((get("width")?, get("height")?));
+        return Md2Extras {
+            size: get("width").zip(get("height")),
+            stereo: m.get("use_stereo").and_then(|v| v.parse().ok()),
+        };
     }
-    let PickleValue::Dict(d) = PytorchReader::read_pickle_data(encoder, None).ok()? else {
-        return None;
+    let Ok(PickleValue::Dict(d)) = PytorchReader::read_pickle_data(encoder, None) else {
+        return Md2Extras::default();
     };
-    match (d.get("width"), d.get("height")) {
+    let size = match (d.get("width"), d.get("height")) {
         (Some(PickleValue::Int(w)), Some(PickleValue::Int(h))) if *w > 0 && *h > 0 => {
             Some((*w as usize, *h as usize))
         }
         _ => None,
-    }
+    };
+    let stereo = match d.get("use_stereo") {
+        Some(PickleValue::Bool(b)) => Some(*b),
+        _ => None,
+    };
+    Md2Extras { size, stereo }
 }

@@ -1282,3 +1282,56 @@ fn a_run_stranded_after_its_last_checkpoint_resumes_into_its_final_files() {
         .count();
     assert_eq!(validations, 1, "the last epoch's validation is back");
 }
+
+/// Issue 31 item 16: weights trained with stereo (a run's `method.stereo`, an export's
+/// `use_stereo`) get the `--depth-scale 5.4` hint from `infer`, and only those.
+#[test]
+fn stereo_weights_get_the_depth_scale_hint() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let config = tiny_run_config(&dir, "stereo_hint", "resnet18");
+    let image =
+        s(dir.join("kitti/2000_01_01/2000_01_01_drive_0001_sync/image_02/data/0000000005.png"));
+    let scratch = Path::new(env!("CARGO_TARGET_TMPDIR")).join("stereo_hint");
+    let _ = std::fs::remove_dir_all(&scratch);
+    let run = scratch.join("run");
+    let (ok, _, err) = cli(&[
+        "train",
+        "--config",
+        &s(config),
+        "--set",
+        "method.stereo=true",
+        "--out",
+        &s(run.clone()),
+        "--quiet",
+    ]);
+    assert!(ok, "{err}");
+    let export = scratch.join("export");
+    let (ok, _, err) = cli(&["export", &s(run.clone()), "--out", &s(export.clone())]);
+    assert!(ok, "{err}");
+    for (weights, scale, hint) in [
+        (s(run.clone()), "1", true),
+        (s(export), "1", true),
+        (s(run), "5.4", false),
+        (WEIGHTS.to_string(), "1", false),
+    ] {
+        let out = s(scratch.join(format!("out_{}_{scale}", hint)));
+        let (ok, _, err) = cli(&[
+            "infer",
+            "--weights",
+            &weights,
+            &image,
+            "--out",
+            &out,
+            "--depth-scale",
+            scale,
+            "--overwrite",
+        ]);
+        assert!(ok, "{err}");
+        assert_eq!(
+            err.contains("--depth-scale 5.4"),
+            hint,
+            "{weights} x{scale}: {err}"
+        );
+    }
+}

@@ -217,6 +217,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let pred = DepthPredictor::load(&args.weights)?;
+    if pred.stereo == Some(true) && args.depth_scale == 1.0 {
+        tracing::warn!(
+            "{}: trained with stereo pairs; its depth is metric after --depth-scale 5.4 \
+             (Monodepth2's STEREO_SCALE_FACTOR), which is not given",
+            args.weights.weights.display()
+        );
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let pb = progress::bar(inputs.len(), "infer");
