@@ -300,3 +300,92 @@ fn a_pose_file_with_an_absurd_entry_is_refused_by_line() {
         "{err}"
     );
 }
+
+/// Item 12's messages: a Monodepth2 folder without its encoder was reported as a missing
+/// `depth.bpk`, truncated tensor data as "wrong shape"; and a report with one unreadable epoch
+/// failed as a whole. Item 2: an empty test split is found before the first step.
+#[test]
+fn damaged_weights_and_runs_are_named_for_what_they_are() {
+    let w = world();
+    let dir = scratch("messages");
+    let image = first_file(&w.join("kitti"), ".png");
+    let infer = |weights: &Path| {
+        cli(&[
+            "infer",
+            "--weights",
+            &s(weights),
+            &s(&image),
+            "--out",
+            &s(&dir.join("out")),
+        ])
+    };
+
+    let partial = dir.join("partial");
+    copy_tree(Path::new(WEIGHTS), &partial);
+    std::fs::remove_file(partial.join("encoder.pth")).expect("remove");
+    let (ok, _, err) = infer(&partial);
+    assert!(
+        !ok && err.contains("no encoder.pth") && !err.contains("bpk"),
+        "{err}"
+    );
+
+    // encoder.pth with its first tensor's storage cut in half (the zip itself stays valid).
+    let truncated = dir.join("truncated");
+    copy_tree(Path::new(WEIGHTS), &truncated);
+    let enc = truncated.join("encoder.pth");
+    let bytes = std::fs::read(&enc).expect("encoder.pth");
+    let mut zin = zip::ZipArchive::new(std::io::Cursor::new(bytes)).expect("a zip");
+    let mut out = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let mut cut = false;
+    for i in 0..zin.len() {
+        let mut f = zin.by_index(i).expect("member");
+        let name = f.name().expect("member name").to_string();
+        let mut data = Vec::new();
+        std::io::Read::read_to_end(&mut f, &mut data).expect("read");
+        if !cut && name.contains("/data/") && data.len() > 64 {
+            data.truncate(data.len() / 2);
+            cut = true;
+        }
+        let opts = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Stored);
+        out.start_file(name, opts).expect("member");
+        std::io::Write::write_all(&mut out, &data).expect("write");
+    }
+    std::fs::write(&enc, out.finish().expect("zip").into_inner()).expect("write");
+    assert!(cut);
+    let (ok, _, err) = infer(&truncated);
+    assert!(
+        !ok && err.contains("damaged") && !err.contains("wrong shape"),
+        "{err}"
+    );
+
+    // A run whose test split is empty is refused before any folder is written.
+    let config = tiny_run_config(&w, "messages", "resnet18");
+    let empty = dir.join("empty_test.txt");
+    std::fs::write(&empty, "").expect("empty split");
+    let text = std::fs::read_to_string(&config).expect("config");
+    let test_line = text
+        .lines()
+        .find(|l| l.starts_with("test_split"))
+        .expect("test_split")
+        .to_string();
+    let bad = dir.join("empty_test.toml");
+    std::fs::write(
+        &bad,
+        text.replace(&test_line, &format!("test_split = \"{}\"", s(&empty))),
+    )
+    .expect("config");
+    let (ok, _, err) = train_fresh(&bad, &dir.join("never"));
+    assert!(!ok && err.contains("test split is empty"), "{err}");
+    assert!(!dir.join("never").exists());
+
+    // A report with one damaged epoch preview lists it and still writes the page.
+    let run = dir.join("run");
+    let (ok, _, err) = train_fresh(&config, &run);
+    assert!(ok, "{err}");
+    std::fs::write(run.join("val_previews/epoch_000/0.npy"), b"junk").expect("damage");
+    let (ok, _, err) = cli(&["report", &s(&run), "--quiet"]);
+    assert!(ok, "{err}");
+    let page = std::fs::read_to_string(run.join("report/index.html")).expect("page");
+    assert!(page.contains("Unreadable, so not shown: epoch 0"), "{page}");
+}
