@@ -3,6 +3,7 @@
 //!
 //! This facade re-exports the workspace crates; the cross-crate tests live in `tests/`.
 
+#![forbid(unsafe_code)]
 pub use curriculum;
 pub use data;
 pub use eval;

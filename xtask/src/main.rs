@@ -9,6 +9,7 @@
 //! - `cargo xtask fixtures`: reruns the PyTorch/numpy fixture scripts with the Python in
 //!   `$BASEBOOST_PYTHON` (default `python3`).
 
+#![forbid(unsafe_code)]
 use std::path::PathBuf;
 use std::process::{Command, ExitCode};
 

@@ -3,6 +3,7 @@
 //! Every subcommand lives in its own module under `cmd/`; this file only parses and dispatches.
 //! The modules beside `cmd/` hold what several commands share.
 
+#![forbid(unsafe_code)]
 mod backend;
 mod cmd;
 mod depth_eval;

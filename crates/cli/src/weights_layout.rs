@@ -1,9 +1,7 @@
 //! How a `--weights` path is laid out: a Monodepth2 / BaseBoostDepth folder (`encoder.pth`,
-//! `depth.pth`, `pose_encoder.pth`, `pose.pth`, or the same names in `.safetensors`), one of our run folders (`config.toml`,
-//! `depth.bpk`, `pose.bpk`) or a single `.bpk` file.
-//!
-//! The one place in the command line that reads a run folder for its weights, kept apart so a
-//! run-folder type in the `train` crate can replace it.
+//! `depth.pth`, `pose_encoder.pth`, `pose.pth`, or the same names in `.safetensors`), one of
+//! our run folders (`config.toml`, `depth.bpk`, `pose.bpk`, read through `train::RunFolder`) or
+//! a single `.bpk` file.
 
 use std::path::{Path, PathBuf};
 

@@ -32,6 +32,7 @@
 //! # Ok::<(), curriculum::CurriculumError>(())
 //! ```
 
+#![forbid(unsafe_code)]
 pub mod baselines;
 mod error;
 pub mod error_induced;

@@ -15,6 +15,7 @@
 //!
 //! Images in memory are [`rgb::Rgb8`] (as decoded) and [`rgb::Image`] (f32 CHW in [0, 1]).
 
+#![forbid(unsafe_code)]
 // Index loops over small matrices and colour channels read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 

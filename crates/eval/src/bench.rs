@@ -1,7 +1,7 @@
 //! Timing of the SYNS metrics on one full-size (376x1242) image, in Rust and, when a Python with
 //! numpy/scipy/OpenCV/scikit-image is at hand, with the reference recipe in the same run.
 //!
-//! Used by `examples/bench_syns.rs` and the CLI's `bench-eval` command. A benchmark, not a test:
+//! Used by `examples/bench_syns.rs` and the CLI's `bench eval` command. A benchmark, not a test:
 //! it measures speed only.
 
 use std::path::{Path, PathBuf};

@@ -24,6 +24,7 @@
 //! assert!(r.metrics.abs_rel < 1e-6);
 //! ```
 
+#![forbid(unsafe_code)]
 pub mod bench;
 pub mod canny;
 pub mod chart;

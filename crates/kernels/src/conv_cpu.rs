@@ -529,11 +529,16 @@ unsafe fn matmul_ptr(
 struct SharedMut(*mut f32);
 // SAFETY: only used for writes to disjoint blocks (distinct output columns per tile).
 unsafe impl Send for SharedMut {}
+// SAFETY: as for Send: no two tasks write the same element through it.
 unsafe impl Sync for SharedMut {}
 
 impl SharedMut {
-    fn at(self, offset: usize) -> *mut f32 {
-        // SAFETY: callers pass offsets inside the buffer the pointer came from.
+    /// The pointer `offset` floats further on.
+    ///
+    /// # Safety
+    /// `offset` must lie inside the buffer the pointer came from (`ptr::add`'s contract).
+    unsafe fn at(self, offset: usize) -> *mut f32 {
+        // SAFETY: the caller keeps `offset` inside the buffer.
         unsafe { self.0.add(offset) }
     }
 }

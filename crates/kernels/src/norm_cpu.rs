@@ -74,6 +74,7 @@ fn lane_sum2(x: &[f32], d: &[f32], f: impl Fn(f32, f32) -> (f32, f32)) -> (f64, 
 struct Planes(*mut f32);
 // SAFETY: every task writes only the planes of its own channel.
 unsafe impl Send for Planes {}
+// SAFETY: as for Send: no two tasks write the same plane through it.
 unsafe impl Sync for Planes {}
 
 impl Planes {

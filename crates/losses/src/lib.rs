@@ -58,6 +58,7 @@
 //! # }
 //! ```
 
+#![forbid(unsafe_code)]
 pub mod backproject;
 pub mod error;
 pub mod error_induced;

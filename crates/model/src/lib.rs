@@ -8,6 +8,7 @@
 //! - Weights: Monodepth2 / torchvision `.pth` files, our own checkpoints and safetensors in
 //!   [`weights`]; written back as Monodepth2 `.pth` folders by [`md2_export`] and [`torch_pth`].
 
+#![forbid(unsafe_code)]
 pub mod conv_block;
 pub mod depth_decoder;
 pub mod depth_model;

@@ -18,6 +18,7 @@
 //! | collapse signals: pixels at the depth limits, disparity spread, the floor test | `collapse.rs` |
 //! | the steppable [`Trainer`] and the loop [`train`] | `trainer.rs` |
 
+#![forbid(unsafe_code)]
 pub mod adam;
 pub mod batch;
 pub mod checkpoint;

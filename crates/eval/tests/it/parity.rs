@@ -106,8 +106,20 @@ fn close(got: f64, want: f64, what: &str) {
     );
 }
 
+/// `a` and `b` element by element, after checking that they have the same, non-zero length (a
+/// zip over an empty or shorter output would let any tolerance check pass).
+fn paired<'a, A, B>(what: &str, a: &'a [A], b: &'a [B]) -> impl Iterator<Item = (&'a A, &'a B)> {
+    assert!(
+        !b.is_empty() && a.len() == b.len(),
+        "{what}: {} values against {} expected",
+        a.len(),
+        b.len()
+    );
+    a.iter().zip(b)
+}
+
 fn mismatches(a: &[bool], b: &[bool]) -> usize {
-    a.iter().zip(b).filter(|(x, y)| x != y).count()
+    paired("edge map", a, b).filter(|(x, y)| x != y).count()
 }
 
 #[test]
@@ -117,16 +129,10 @@ fn resize_matches_cv2() {
         let gt = f.map(&format!("{name}_gt"));
         let want = f.map(&format!("{name}_resized_disp"));
         let got = resize_linear(&f.map(&format!("{name}_pred_disp")), gt.width, gt.height);
-        let worst = got
-            .data
-            .iter()
-            .zip(&want.data)
+        let worst = paired(name, &got.data, &want.data)
             .map(|(a, b)| ((a - b) / b).abs())
             .fold(0f32, f32::max);
-        let differing = got
-            .data
-            .iter()
-            .zip(&want.data)
+        let differing = paired(name, &got.data, &want.data)
             .filter(|(a, b)| a != b)
             .count();
         eprintln!(
@@ -147,9 +153,7 @@ fn gaussian_and_sobel_match_opencv() {
         let log = f.map(&format!("{name}_log_gt"));
         let g = gaussian_blur_3x3(&log.data, log.width, log.height);
         let want = f.map(&format!("{name}_gauss_gt"));
-        let worst = g
-            .iter()
-            .zip(&want.data)
+        let worst = paired(name, &g, &want.data)
             .map(|(a, b)| (a - b).abs())
             .fold(0f32, f32::max);
         assert!(
@@ -159,9 +163,7 @@ fn gaussian_and_sobel_match_opencv() {
         let mag = sobel_magnitude(&log.data, log.width, log.height);
         let want = f.f64s(&format!("{name}_sobel_mag_gt"));
         let max = want.iter().copied().fold(0f64, f64::max);
-        let worst = mag
-            .iter()
-            .zip(&want)
+        let worst = paired(name, &mag, &want)
             .map(|(a, b)| (a - b).abs())
             .fold(0f64, f64::max);
         assert!(
@@ -207,10 +209,7 @@ fn edt_equals_scipy_exactly() {
     for name in ["synth", "moto"] {
         let gt = f.map(&format!("{name}_gt"));
         let edges = f.flags(&format!("{name}_bbd-sobel_gt_edges"));
-        let valid: Vec<bool> = gt
-            .data
-            .iter()
-            .zip(&edges)
+        let valid: Vec<bool> = paired(name, &gt.data, &edges)
             .map(|(&g, &e)| e && g > 1e-3 && g < 125.0)
             .collect();
         let got = distance_to_features(&valid, gt.width, gt.height);
@@ -344,7 +343,7 @@ fn pose_matches_the_reference() {
     let (m, s) = mean_std(&ates);
     close(m, want["md2_ate_mean"].as_f64().unwrap(), "md2 ate mean");
     close(s, want["md2_ate_std"].as_f64().unwrap(), "md2 ate std");
-    for (a, b) in ates.iter().zip(want["md2_ates"].as_array().unwrap()) {
+    for (a, b) in paired("md2 ates", &ates, want["md2_ates"].as_array().unwrap()) {
         close(*a, b.as_f64().unwrap(), "md2 per-snippet ate");
     }
     // BaseBoostDepth: k = 2, track_length 1 (2-frame snippets), direct vs incremental.
@@ -374,7 +373,11 @@ fn pose_matches_the_reference() {
     );
     // Separation table.
     let rep = separation_table("synthetic", &steps, &[None, Some(direct2)], &global, 3, 5).unwrap();
-    for (row, w) in rep.rows.iter().zip(want["table"].as_array().unwrap()) {
+    for (row, w) in paired(
+        "separation table",
+        &rep.rows,
+        want["table"].as_array().unwrap(),
+    ) {
         close(
             row.incremental_mean,
             w["mean"].as_f64().unwrap(),
