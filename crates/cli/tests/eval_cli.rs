@@ -267,7 +267,7 @@ fn eval_kitti_reads_numpy_ground_truth() {
         "export-gt",
         "--data",
         &kitti,
-        "--split",
+        "--split-file",
         &s(split.clone()),
         "--gt",
         "velodyne",

@@ -67,7 +67,7 @@ fn no_output_lands_under_an_input_even_with_overwrite() {
             "export-gt".into(),
             "--data".into(),
             s(&kitti),
-            "--split".into(),
+            "--split-file".into(),
             s(&split),
             "--out".into(),
             s(&scan),

@@ -35,6 +35,7 @@ pub const GT_FORMAT: &str = "baseboost-gt-depth-v1";
 
 /// Where ground truth comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum GtSource {
     /// Projected velodyne (Eigen split protocol, velodyne x as depth).
     Velodyne,

@@ -17,6 +17,7 @@ pub const LOG_DEPTH_EPS: f32 = 1.192_092_9e-7;
 
 /// Which edge detector to use for predictions and ground truth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum EdgeRecipe {
     /// Log depth, Gaussian 3x3 σ=1, Sobel 5x5, magnitude > mean.
     #[serde(rename = "bbd-sobel")]

@@ -23,11 +23,13 @@ pub const GARG_CROP: [f64; 4] = [0.408_108_11, 0.991_891_89, 0.035_947_71, 0.964
 
 /// The test split.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum KittiSplit {
     /// Eigen test split (697 images), projected velodyne GT.
     Eigen,
     /// Improved ground truth (652 images, `proj_depth/groundtruth`).
+    #[cfg_attr(feature = "clap", value(name = "eigen_benchmark"))]
     EigenBenchmark,
 }
 
@@ -51,8 +53,9 @@ pub enum GtMask {
     Positive,
 }
 
-/// The named protocol presets.
+/// The named protocol presets (`--protocol` on the command line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Preset {
     /// Monodepth2 `evaluate_depth.py`.
@@ -62,6 +65,14 @@ pub enum Preset {
 }
 
 impl Preset {
+    /// The preset's protocol for `split` and `scaling`.
+    pub fn protocol(self, split: KittiSplit, scaling: Scaling) -> KittiProtocol {
+        match self {
+            Preset::Md2 => KittiProtocol::md2(split, scaling),
+            Preset::Bbd => KittiProtocol::bbd(split, scaling),
+        }
+    }
+
     /// `md2` or `bbd`.
     pub fn name(self) -> &'static str {
         match self {

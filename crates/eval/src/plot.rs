@@ -320,13 +320,11 @@ fn clip_polyline(
                 }
             }
         }
-        (t0 <= t1).then(|| {
-            (
-                (ax + t0 * dx, ay + t0 * dy),
-                (ax + t1 * dx, ay + t1 * dy),
-                t1 < 1.0,
-            )
-        })
+        (t0 <= t1).then_some((
+            (ax + t0 * dx, ay + t0 * dy),
+            (ax + t1 * dx, ay + t1 * dy),
+            t1 < 1.0,
+        ))
     };
     let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
     let mut open = false;

@@ -10,6 +10,7 @@ pub const STEREO_SCALE_FACTOR: f32 = 5.4;
 
 /// How predictions are brought to metric scale.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Scaling {
     /// Per-image ratio `median(gt) / median(pred)` over the valid pixels (`--eval_mono`).

@@ -22,11 +22,18 @@ pub const COLLAPSED_AFTER: usize = 2;
 /// What the disparities of a batch say about collapse.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct DispSignals {
-    /// Share of pixels whose depth is at `min_depth` or `max_depth` (within [`LIMIT_MARGIN`]).
+    /// Share of pixels whose depth is at `min_depth` or `max_depth` (within [`LIMIT_MARGIN`];
+    /// NaN when read from a log from before it was logged).
+    #[serde(default = "nan", deserialize_with = "crate::metrics::f64_or_nan")]
     pub depth_limit_share: f64,
     /// Mean over images of the coefficient of variation (std / mean) of the sigmoid disparity:
-    /// 0 for a flat map.
+    /// 0 for a flat map (NaN when read from an older log).
+    #[serde(default = "nan", deserialize_with = "crate::metrics::f64_or_nan")]
     pub disp_spread: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 impl DispSignals {

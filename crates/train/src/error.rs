@@ -84,20 +84,25 @@ pub enum TrainError {
         found: String,
     },
     /// A file of the run could not be read or written.
-    #[error("{path}: {message}")]
+    #[error("{path}: {source}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// What failed.
-        message: String,
+        /// What failed: the underlying error (an `io::Error`, a parse error), kept as the
+        /// source, or a description.
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
 impl TrainError {
-    pub(crate) fn io(path: impl Into<PathBuf>, e: impl std::fmt::Display) -> Self {
+    /// A failure about `path`; `e` is the error that caused it, or a description of it.
+    pub(crate) fn io(
+        path: impl Into<PathBuf>,
+        e: impl Into<Box<dyn std::error::Error + Send + Sync>>,
+    ) -> Self {
         TrainError::Io {
             path: path.into(),
-            message: e.to_string(),
+            source: e.into(),
         }
     }
 }

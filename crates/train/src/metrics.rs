@@ -13,16 +13,27 @@ use crate::checkpoint::Position;
 use crate::collapse::{DispSignals, at_floor, collapse_warning};
 use crate::error::{Result, TrainError};
 
-/// One training step, as logged.
-#[derive(Debug, Clone, Serialize)]
+/// One row of `metrics.jsonl`: written by the trainer and read back (figures, resume, the
+/// report) as this same type, told apart by its `"kind"`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum MetricsRow {
+    /// A training step.
+    Step(StepRecord),
+    /// A validation after an epoch.
+    Validation(ValidationRecord),
+}
+
+/// One training step, as logged. Fields missing from older logs read as empty or NaN.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default)]
 pub struct StepRecord {
-    /// `"step"`.
-    pub kind: &'static str,
     /// Run epoch.
     pub epoch: usize,
     /// Global step (1-based after the step).
     pub step: usize,
     /// Total loss.
+    #[serde(deserialize_with = "f32_or_nan")]
     pub loss: f32,
     /// Loss per active scale.
     pub loss_per_scale: Vec<f32>,
@@ -31,31 +42,62 @@ pub struct StepRecord {
     /// Weighted smoothness term per active scale.
     pub smoothness: Vec<f32>,
     /// Learning rate.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub lr: f64,
     /// Curriculum threshold τ.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub tau: f64,
-    /// Training stage of the step.
-    pub stage: curriculum::Stage,
+    /// Training stage of the step (`None` in logs from before it was logged).
+    pub stage: Option<curriculum::Stage>,
     /// `k_histogram[k]`: samples of the batch with selected offset k (0 = stereo only).
     pub k_histogram: Vec<usize>,
     /// Share of scale-0 pixels won by an identity term.
+    #[serde(deserialize_with = "f32_or_nan")]
     pub automask_share: f32,
     /// Share of scale-0 pixels at a depth limit, and the disparity spread
     /// ([`crate::collapse`]).
     #[serde(flatten)]
     pub signals: DispSignals,
     /// Wall time of the step in milliseconds.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub step_ms: f64,
     /// When the step ended, in seconds since the Unix epoch ([`wall_time`]).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub wall_time: f64,
     /// Where the step's time went (milliseconds).
     pub phase_ms: PhaseTimes,
 }
 
+impl Default for StepRecord {
+    fn default() -> Self {
+        Self {
+            epoch: 0,
+            step: 0,
+            loss: f32::NAN,
+            loss_per_scale: Vec::new(),
+            photometric: Vec::new(),
+            smoothness: Vec::new(),
+            lr: f64::NAN,
+            tau: f64::NAN,
+            stage: None,
+            k_histogram: Vec::new(),
+            automask_share: f32::NAN,
+            signals: DispSignals {
+                depth_limit_share: f64::NAN,
+                disp_spread: f64::NAN,
+            },
+            step_ms: f64::NAN,
+            wall_time: f64::NAN,
+            phase_ms: PhaseTimes::default(),
+        }
+    }
+}
+
 /// Wall time of each phase of one training step, in milliseconds (they add up to `step_ms`).
 /// CPU backends run synchronously, so each figure is that phase's own work; on a GPU backend
 /// work queued in one phase may be counted in a later one.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct PhaseTimes {
     /// Waiting for the loader's next batch (zero when prefetching keeps up).
     pub data_wait: f64,
@@ -73,19 +115,68 @@ pub struct PhaseTimes {
     pub optimizer: f64,
 }
 
+impl PhaseTimes {
+    /// The phases' names, in the order a step runs them (the keys of `phase_ms`).
+    pub const NAMES: [&'static str; 7] = [
+        "data_wait",
+        "collate",
+        "depth",
+        "pose",
+        "loss",
+        "backward",
+        "optimizer",
+    ];
+
+    /// The times in the order of [`Self::NAMES`].
+    pub fn values(&self) -> [f64; 7] {
+        [
+            self.data_wait,
+            self.collate,
+            self.depth,
+            self.pose,
+            self.loss,
+            self.backward,
+            self.optimizer,
+        ]
+    }
+}
+
 /// One validation, as logged.
-#[derive(Debug, Clone, Serialize)]
-pub struct ValidationRecord<'a> {
-    /// `"validation"`.
-    pub kind: &'static str,
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ValidationRecord {
     /// Epoch validated (after its steps).
     pub epoch: usize,
-    /// Global step of the network validated (the epoch's last).
+    /// Global step of the network validated (the epoch's last; 0 in older logs).
+    #[serde(default)]
     pub step: usize,
-    /// When the validation ended ([`wall_time`]).
+    /// When the validation ended ([`wall_time`]; NaN in older logs).
+    #[serde(default = "nan", deserialize_with = "f64_or_nan")]
     pub wall_time: f64,
-    /// The scores.
-    pub score: &'a crate::SplitScore,
+    /// The scores (without the previews, which are not logged).
+    pub score: crate::SplitScore,
+}
+
+impl ValidationRecord {
+    /// Whether the network's AbsRel sits at the constant floor ([`crate::collapse::at_floor`]).
+    pub fn at_floor(&self) -> bool {
+        at_floor(self.score.model.abs_rel, self.score.constant_floor.abs_rel)
+    }
+}
+
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// A logged number, where JSON's `null` (what serde_json writes for NaN) reads as NaN.
+pub(crate) fn f64_or_nan<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`f64_or_nan`] for single precision.
+fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
 }
 
 /// Now, in seconds since the Unix epoch (TensorBoard's `wall_time`).
@@ -126,16 +217,11 @@ impl MetricsLog {
             let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
             let kept: String = text
                 .lines()
-                .filter(|line| {
-                    let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
-                        return false;
-                    };
-                    let n = |k: &str| v[k].as_u64().map(|x| x as usize);
-                    match v["kind"].as_str() {
-                        Some("step") => n("step").is_some_and(|s| s <= pos.global_step),
-                        Some("validation") => n("epoch").is_some_and(|e| e < pos.epoch),
-                        _ => true,
-                    }
+                .filter(|line| match serde_json::from_str::<MetricsRow>(line) {
+                    Ok(MetricsRow::Step(s)) => s.step <= pos.global_step,
+                    Ok(MetricsRow::Validation(v)) => v.epoch < pos.epoch,
+                    // Another kind of record is kept; a line cut short by a kill is not.
+                    Err(_) => serde_json::from_str::<serde_json::Value>(line).is_ok(),
                 })
                 .map(|l| format!("{l}\n"))
                 .collect();
@@ -151,7 +237,7 @@ impl MetricsLog {
     }
 
     /// Writes one record as a JSON line.
-    pub fn write<T: Serialize>(&mut self, record: &T) -> Result<()> {
+    pub fn write(&mut self, record: &MetricsRow) -> Result<()> {
         let line = serde_json::to_string(record).map_err(|e| TrainError::io(&self.path, e))?;
         writeln!(self.file, "{line}").map_err(|e| TrainError::io(&self.path, e))
     }
@@ -162,85 +248,13 @@ impl MetricsLog {
     }
 }
 
-/// One step record of `metrics.jsonl`, as the figures read it back (fields missing from older
-/// logs read as empty / NaN).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default)]
-pub struct LoggedStep {
-    /// Run epoch.
-    pub epoch: usize,
-    /// Global step (1-based).
-    pub step: usize,
-    /// Total loss.
-    pub loss: f64,
-    /// Loss per active scale.
-    pub loss_per_scale: Vec<f64>,
-    /// Photometric term per active scale (empty in logs from before it was logged).
-    pub photometric: Vec<f64>,
-    /// Weighted smoothness term per active scale (empty in older logs).
-    pub smoothness: Vec<f64>,
-    /// Learning rate of the step.
-    pub lr: f64,
-    /// Curriculum threshold τ (metres of camera travel `k·b`).
-    pub tau: f64,
-    /// Training stage (`None` in logs from before it was logged).
-    pub stage: Option<curriculum::Stage>,
-    /// Samples of the batch per selected offset k.
-    pub k_histogram: Vec<usize>,
-    /// Share of scale-0 pixels won by an identity term.
-    pub automask_share: f64,
-    /// Share of scale-0 pixels at a depth limit (NaN in logs from before it was logged).
-    pub depth_limit_share: f64,
-    /// Disparity spread (NaN in older logs).
-    pub disp_spread: f64,
-}
-
-impl Default for LoggedStep {
-    fn default() -> Self {
-        Self {
-            epoch: 0,
-            step: 0,
-            loss: f64::NAN,
-            loss_per_scale: Vec::new(),
-            photometric: Vec::new(),
-            smoothness: Vec::new(),
-            lr: f64::NAN,
-            tau: f64::NAN,
-            stage: None,
-            k_histogram: Vec::new(),
-            automask_share: f64::NAN,
-            depth_limit_share: f64::NAN,
-            disp_spread: f64::NAN,
-        }
-    }
-}
-
-/// One validation record of `metrics.jsonl` (the mean metrics of the network and of the best
-/// constant prediction).
-#[derive(Debug, Clone, PartialEq)]
-pub struct LoggedValidation {
-    /// Epoch validated (after its steps).
-    pub epoch: usize,
-    /// The network's scores.
-    pub model: EigenMetrics,
-    /// The constant prediction's scores.
-    pub constant_floor: EigenMetrics,
-}
-
-impl LoggedValidation {
-    /// Whether the network's AbsRel sits at the constant floor ([`crate::collapse::at_floor`]).
-    pub fn at_floor(&self) -> bool {
-        at_floor(self.model.abs_rel, self.constant_floor.abs_rel)
-    }
-}
-
 /// The step and validation records of a run's `metrics.jsonl`, in file order.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct RunLog {
     /// Step records.
-    pub steps: Vec<LoggedStep>,
+    pub steps: Vec<StepRecord>,
     /// Validation records.
-    pub validations: Vec<LoggedValidation>,
+    pub validations: Vec<ValidationRecord>,
 }
 
 /// Steps of the moving average in the loss-terms panel.
@@ -275,25 +289,15 @@ impl RunLog {
         let mut log = Self::default();
         let lines: Vec<&str> = text.lines().collect();
         for (i, line) in lines.iter().enumerate() {
-            let v: serde_json::Value = match serde_json::from_str(line) {
-                Ok(v) => v,
+            match serde_json::from_str::<MetricsRow>(line) {
+                Ok(MetricsRow::Step(r)) => log.steps.push(r),
+                Ok(MetricsRow::Validation(r)) => log.validations.push(r),
                 Err(_) if i + 1 == lines.len() => break,
-                Err(e) => return Err(TrainError::io(path, format!("line {}: {e}", i + 1))),
-            };
-            let bad = |e: serde_json::Error| TrainError::io(path, format!("line {}: {e}", i + 1));
-            match v["kind"].as_str() {
-                Some("step") => log.steps.push(serde_json::from_value(v).map_err(bad)?),
-                Some("validation") => {
-                    let metrics = |k: &str| {
-                        serde_json::from_value::<EigenMetrics>(v["score"][k].clone()).map_err(bad)
-                    };
-                    log.validations.push(LoggedValidation {
-                        epoch: v["epoch"].as_u64().unwrap_or(0) as usize,
-                        model: metrics("model")?,
-                        constant_floor: metrics("constant_floor")?,
-                    });
-                }
-                _ => {}
+                // Other kinds of record are skipped; a known kind that does not parse is an error.
+                Err(e) => match serde_json::from_str::<serde_json::Value>(line) {
+                    Ok(v) if !matches!(v["kind"].as_str(), Some("step" | "validation")) => {}
+                    _ => return Err(TrainError::io(path, format!("line {}: {e}", i + 1))),
+                },
             }
         }
         Ok(log)
@@ -353,7 +357,10 @@ impl RunLog {
         let mut loss = self.per_step("Training loss", "loss");
         loss.series.push(Series::line(
             "total",
-            self.steps.iter().map(|s| (s.step as f64, s.loss)).collect(),
+            self.steps
+                .iter()
+                .map(|s| (s.step as f64, f64::from(s.loss)))
+                .collect(),
             [0, 0, 0],
         ));
         let scales = self
@@ -366,7 +373,7 @@ impl RunLog {
             let pts = self.steps.iter().map(|s| {
                 (
                     s.step as f64,
-                    s.loss_per_scale.get(k).copied().unwrap_or(f64::NAN),
+                    s.loss_per_scale.get(k).map_or(f64::NAN, |&v| f64::from(v)),
                 )
             });
             loss.series.push(Series::line(
@@ -377,7 +384,7 @@ impl RunLog {
         }
         let mut automask = self.per_step("Automask and collapse signals", "scale-0 pixels (%)");
         automask.legend = Legend::UpperRight;
-        let pct = |f: fn(&LoggedStep) -> f64| -> Vec<(f64, f64)> {
+        let pct = |f: fn(&StepRecord) -> f64| -> Vec<(f64, f64)> {
             self.steps
                 .iter()
                 .map(|s| (s.step as f64, 100.0 * f(s)))
@@ -385,30 +392,35 @@ impl RunLog {
         };
         automask.series.push(Series::line(
             "won by an identity term",
-            pct(|s| s.automask_share),
+            pct(|s| f64::from(s.automask_share)),
             PALETTE[2],
         ));
         automask.series.push(Series::line(
             "at a depth limit",
-            pct(|s| s.depth_limit_share),
+            pct(|s| s.signals.depth_limit_share),
             PALETTE[3],
         ));
         let val = |title: &str, y: &str, f: fn(&EigenMetrics) -> f64, legend| {
             let mut p = Panel::new(title, "epoch", y);
             p.x_integer = true;
             p.legend = legend;
-            let pts = |g: fn(&LoggedValidation) -> &EigenMetrics| {
+            let pts = |g: fn(&ValidationRecord) -> &EigenMetrics| {
                 self.validations
                     .iter()
                     .map(|v| (v.epoch as f64, f(g(v))))
                     .collect()
             };
             p.series.push(
-                Series::line("network", pts(|v| &v.model), PALETTE[0]).with_mark(Mark::LinePoints),
+                Series::line("network", pts(|v| &v.score.model), PALETTE[0])
+                    .with_mark(Mark::LinePoints),
             );
             p.series.push(
-                Series::line("constant floor", pts(|v| &v.constant_floor), PALETTE[7])
-                    .with_mark(Mark::LinePoints),
+                Series::line(
+                    "constant floor",
+                    pts(|v| &v.score.constant_floor),
+                    PALETTE[7],
+                )
+                .with_mark(Mark::LinePoints),
             );
             p
         };
@@ -445,11 +457,11 @@ impl RunLog {
             &format!("Loss terms ({SMOOTHING}-step moving average)"),
             "mean over active scales",
         );
-        let mean = |v: &[f64]| {
+        let mean = |v: &[f32]| {
             if v.is_empty() {
                 f64::NAN
             } else {
-                v.iter().sum::<f64>() / v.len() as f64
+                v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64
             }
         };
         let steps: Vec<f64> = self.steps.iter().map(|s| s.step as f64).collect();
@@ -459,7 +471,7 @@ impl RunLog {
             .iter()
             .map(|s| 1e3 * mean(&s.smoothness))
             .collect();
-        let total: Vec<f64> = self.steps.iter().map(|s| s.loss).collect();
+        let total: Vec<f64> = self.steps.iter().map(|s| f64::from(s.loss)).collect();
         for (name, v, colour) in [
             ("total", &total, [0, 0, 0]),
             ("photometric", &photometric, PALETTE[0]),
@@ -624,6 +636,64 @@ mod tests {
         path
     }
 
+    /// The rows the trainer writes read back as the same type, field for field.
+    #[test]
+    fn rows_written_read_back_as_the_same_type() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.jsonl");
+        let step = StepRecord {
+            epoch: 1,
+            step: 7,
+            loss: 0.125,
+            loss_per_scale: vec![0.1, 0.15],
+            lr: 5e-4,
+            tau: 0.6,
+            stage: Some(curriculum::Stage::Boosting),
+            k_histogram: vec![0, 1, 3],
+            automask_share: 0.25,
+            step_ms: 12.5,
+            wall_time: 1.5e9,
+            ..StepRecord::default()
+        };
+        let m = EigenMetrics {
+            abs_rel: 0.2,
+            ..EigenMetrics::default()
+        };
+        let validation = ValidationRecord {
+            epoch: 1,
+            step: 7,
+            wall_time: 1.5e9,
+            score: crate::SplitScore {
+                images: 4,
+                model: m,
+                constant_floor: m,
+                protocol: "md2".into(),
+                signals: DispSignals::default(),
+                previews: Vec::new(),
+            },
+        };
+        let mut log = MetricsLog::open(&path).unwrap();
+        log.write(&MetricsRow::Step(step.clone())).unwrap();
+        log.write(&MetricsRow::Validation(validation.clone()))
+            .unwrap();
+        let back = RunLog::read(&path).unwrap();
+        let json = |v: &dyn erased::Json| v.json();
+        assert_eq!(json(&back.steps[0]), json(&step));
+        assert_eq!(json(&back.validations[0]), json(&validation));
+    }
+
+    /// JSON text of a record, to compare records that hold NaNs.
+    mod erased {
+        pub trait Json {
+            fn json(&self) -> String;
+        }
+        impl<T: serde::Serialize> Json for T {
+            fn json(&self) -> String {
+                serde_json::to_string(self).unwrap()
+            }
+        }
+    }
+
     #[test]
     fn the_log_reads_back_and_the_figures_name_every_term() {
         let dir = std::env::temp_dir().join(format!("baseboost-metrics-{}", std::process::id()));
@@ -631,7 +701,11 @@ mod tests {
         let log = RunLog::read(&path).unwrap();
         assert_eq!((log.steps.len(), log.validations.len()), (6, 3));
         assert_eq!(log.steps[5].loss_per_scale.len(), 2);
-        assert!((log.validations[2].model.abs_rel - 0.2).abs() < 1e-12);
+        assert!((log.validations[2].score.model.abs_rel - 0.2).abs() < 1e-12);
+        // A log from before `stage`, `wall_time` and the collapse signals of validations.
+        assert_eq!(log.steps[0].stage, None);
+        assert!(log.validations[0].wall_time.is_nan());
+        assert!(log.validations[0].score.signals.depth_limit_share.is_nan());
         assert_eq!(log.epoch_starts(), vec![3.0, 5.0]);
 
         let svg = log.training_figure().to_svg().unwrap();

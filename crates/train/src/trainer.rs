@@ -30,8 +30,8 @@ use crate::config::{Optimizer, TrainConfig};
 use crate::error::{Result, TrainError};
 use crate::loss::{LossSettings, batch_loss};
 use crate::metrics::{
-    MetricsLog, PhaseTimes, RunLog, StepRecord, ValidationRecord, plot_curriculum, plot_loss_curve,
-    wall_time,
+    MetricsLog, MetricsRow, PhaseTimes, RunLog, StepRecord, ValidationRecord, plot_curriculum,
+    plot_loss_curve, wall_time,
 };
 use crate::networks::Networks;
 use crate::pose::slot_poses;
@@ -684,7 +684,6 @@ impl Trainer {
             ts.iter().map(|t| t.clone().into_scalar::<f32>()).collect()
         };
         let record = StepRecord {
-            kind: "step",
             epoch,
             step,
             loss: value,
@@ -693,7 +692,7 @@ impl Trainer {
             smoothness: scalars(&out.smoothness),
             lr,
             tau: step_plan.tau,
-            stage: step_plan.stage,
+            stage: Some(step_plan.stage),
             k_histogram,
             automask_share: out.automask_share.into_scalar::<f32>(),
             signals,
@@ -701,8 +700,12 @@ impl Trainer {
             wall_time: wall_time(),
             phase_ms,
         };
-        self.log.write(&record)?;
         self.events.step(&record, &step_plan.scales)?;
+        let record = MetricsRow::Step(record);
+        self.log.write(&record)?;
+        let MetricsRow::Step(record) = record else {
+            unreachable!("built as a step just above")
+        };
         if config
             .run
             .checkpoint_every_steps
@@ -773,16 +776,14 @@ impl Trainer {
             disp_spread = score.signals.disp_spread,
             "validation"
         );
-        let record = ValidationRecord {
-            kind: "validation",
+        let (step, at) = (self.pos.global_step, wall_time());
+        self.log.write(&MetricsRow::Validation(ValidationRecord {
             epoch,
-            step: self.pos.global_step,
-            wall_time: wall_time(),
-            score: &score,
-        };
-        self.log.write(&record)?;
-        self.events
-            .validation(record.wall_time, record.step as u64, &score)?;
+            step,
+            wall_time: at,
+            score: score.without_previews(),
+        }))?;
+        self.events.validation(at, step as u64, &score)?;
         self.run.write_val_previews(epoch, &score.previews)?;
         // Read back from the log, so that the validations before a resume count too.
         if score.at_floor()

@@ -28,7 +28,7 @@ use crate::collapse::{DispSignals, at_floor, disp_signals};
 use crate::error::{Result, TrainError};
 
 /// Scores of a split.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SplitScore {
     /// Images evaluated.
     pub images: usize,
@@ -51,6 +51,18 @@ pub struct SplitScore {
 pub const PREVIEWS: usize = 3;
 
 impl SplitScore {
+    /// The scores without the preview maps (what `metrics.jsonl` keeps).
+    pub fn without_previews(&self) -> Self {
+        Self {
+            images: self.images,
+            model: self.model,
+            constant_floor: self.constant_floor,
+            protocol: self.protocol.clone(),
+            signals: self.signals,
+            previews: Vec::new(),
+        }
+    }
+
     /// Whether the network's AbsRel sits at the constant floor ([`crate::collapse::at_floor`]).
     pub fn at_floor(&self) -> bool {
         at_floor(self.model.abs_rel, self.constant_floor.abs_rel)

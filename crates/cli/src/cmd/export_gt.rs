@@ -12,17 +12,20 @@ pub struct Args {
     /// KITTI raw root (for a synthetic dataset: `<DIR>/kitti`).
     #[arg(long)]
     pub data: PathBuf,
-    /// Split: a split file, or a name resolved as `<splits-dir>/<name>/test_files.txt`.
+    /// `eigen` or `eigen_benchmark`: names the default split file and ground truth.
+    #[arg(long, value_enum, default_value = "eigen")]
+    pub split: eval::KittiSplit,
+    /// Split file (default: `<splits-dir>/<split>/test_files.txt`; a synthetic world's is
+    /// `<DIR>/splits/synth/test_files.txt`).
     #[arg(long)]
-    pub split: String,
+    pub split_file: Option<PathBuf>,
     /// Directory holding split folders (default: `<data>/../splits`, where `baseboost synth` puts
     /// them).
     #[arg(long)]
     pub splits_dir: Option<PathBuf>,
-    /// Ground-truth source: `velodyne` (Eigen) or `improved` (Eigen benchmark PNGs). Default:
-    /// `improved` for split names containing "benchmark", `velodyne` otherwise.
+    /// Ground-truth source (default: `velodyne` for `eigen`, `improved` for `eigen_benchmark`).
     #[arg(long, value_enum)]
-    pub gt: Option<GtArg>,
+    pub gt: Option<GtSource>,
     /// Output file (`.safetensors`).
     #[arg(long)]
     pub out: PathBuf,
@@ -31,33 +34,19 @@ pub struct Args {
     pub overwrite: bool,
 }
 
-/// `--gt`: where the ground truth comes from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum GtArg {
-    /// Projected velodyne scans (Eigen split).
-    Velodyne,
-    /// KITTI's improved ground-truth PNGs (Eigen benchmark split).
-    Improved,
-}
-
 /// Runs `baseboost export-gt`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let as_file = PathBuf::from(&args.split);
-    let split_file = if as_file.is_file() {
-        as_file
-    } else {
-        let dir = args
-            .splits_dir
+    let split_file = args.split_file.clone().unwrap_or_else(|| {
+        args.splits_dir
             .clone()
-            .unwrap_or_else(|| args.data.join("..").join("splits"));
-        dir.join(&args.split).join("test_files.txt")
-    };
-    let source = match args.gt {
-        Some(GtArg::Velodyne) => GtSource::Velodyne,
-        Some(GtArg::Improved) => GtSource::Improved,
-        None if args.split.contains("benchmark") => GtSource::Improved,
-        None => GtSource::Velodyne,
-    };
+            .unwrap_or_else(|| args.data.join("..").join("splits"))
+            .join(args.split.name())
+            .join("test_files.txt")
+    });
+    let source = args.gt.unwrap_or(match args.split {
+        eval::KittiSplit::Eigen => GtSource::Velodyne,
+        eval::KittiSplit::EigenBenchmark => GtSource::Improved,
+    });
     crate::output::check(&args.out, args.overwrite, &[&split_file, &args.data])?;
     let gt = collect_gt(&args.data, &split_file, source).with_context(|| {
         format!(

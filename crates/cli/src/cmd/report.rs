@@ -45,8 +45,8 @@ fn validation_table(log: &RunLog) -> MetricsTable {
         &[EigenMetrics::headers("Epoch"), vec!["Floor Abs Rel"]].concat(),
     );
     for v in &log.validations {
-        let mut row = v.model.row(Cell::Count(v.epoch));
-        row.push(Cell::num(v.constant_floor.abs_rel, 3));
+        let mut row = v.score.model.row(Cell::Count(v.epoch));
+        row.push(Cell::num(v.score.constant_floor.abs_rel, 3));
         t.rows.push(row);
     }
     t

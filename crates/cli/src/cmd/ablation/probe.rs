@@ -104,7 +104,7 @@ fn probe_seed(
         .iter()
         .rev()
         .take(10)
-        .map(|s| s.automask_share)
+        .map(|s| f64::from(s.automask_share))
         .collect();
     let result = SeedResult {
         seed,

@@ -101,15 +101,7 @@ fn boosting(
 }
 
 /// The phases of `metrics.jsonl`'s `phase_ms`, in the order a step runs them.
-const PHASES: [&str; 7] = [
-    "data_wait",
-    "collate",
-    "depth",
-    "pose",
-    "loss",
-    "backward",
-    "optimizer",
-];
+const PHASES: [&str; 7] = train::metrics::PhaseTimes::NAMES;
 
 /// Step time (ms) and the time of each of [`PHASES`] of the steps that pass `only_k`, after the
 /// first `warmup` steps.
@@ -118,32 +110,17 @@ fn step_times(
     warmup: usize,
     only_k: Option<usize>,
 ) -> anyhow::Result<Vec<(f64, [f64; PHASES.len()])>> {
-    let text = std::fs::read_to_string(metrics)
+    let log = train::metrics::RunLog::read(metrics)
         .with_context(|| format!("reading {}", metrics.display()))?;
     let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let v: serde_json::Value = serde_json::from_str(line)
-            .with_context(|| format!("{}: line {} is not JSON", metrics.display(), i + 1))?;
-        if v["kind"] != "step" || v["step"].as_u64().unwrap_or(0) <= warmup as u64 {
-            continue;
-        }
+    for r in log.steps.iter().filter(|r| r.step > warmup) {
         if let Some(k) = only_k {
-            let hist = v["k_histogram"]
-                .as_array()
-                .context("step without k_histogram")?;
-            let samples: u64 = hist.iter().filter_map(serde_json::Value::as_u64).sum();
-            if hist.get(k).and_then(serde_json::Value::as_u64) != Some(samples) {
+            let samples: usize = r.k_histogram.iter().sum();
+            if r.k_histogram.get(k) != Some(&samples) {
                 continue;
             }
         }
-        let ms = v["step_ms"].as_f64().context("step without step_ms")?;
-        let mut phases = [0.0; PHASES.len()];
-        for (p, name) in phases.iter_mut().zip(PHASES) {
-            *p = v["phase_ms"][name]
-                .as_f64()
-                .with_context(|| format!("step without phase_ms.{name}"))?;
-        }
-        out.push((ms, phases));
+        out.push((r.step_ms, r.phase_ms.values()));
     }
     Ok(out)
 }

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context as _, bail};
 use data::gt_export::{GtSource, collect_gt, read_gt_for_split};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
-use eval::{DepthMap, KittiProtocol, KittiSplit, evaluate_kitti_image, summarize_kitti};
+use eval::{DepthMap, KittiSplit, evaluate_kitti_image, summarize_kitti};
 
-use super::{Outputs, ScalingArg, finish_depth_report, method_name};
+use super::{Outputs, finish_depth_report, method_name};
 use crate::depth_eval::same_size;
 use crate::predictor::{DepthPredictor, WeightsArgs};
 use crate::progress;
@@ -23,13 +23,13 @@ pub struct Args {
     pub data: PathBuf,
     /// `eigen` (velodyne GT) or `eigen_benchmark` (improved GT).
     #[arg(long, value_enum, default_value = "eigen")]
-    pub split: SplitArg,
+    pub split: KittiSplit,
     /// Protocol preset: `md2` or `bbd`.
     #[arg(long, value_enum, default_value = "md2")]
-    pub protocol: ProtocolArg,
+    pub protocol: eval::kitti::Preset,
     /// Scale alignment: `median`, `stereo` or `none`.
     #[arg(long, value_enum, default_value = "median")]
-    pub scaling: ScalingArg,
+    pub scaling: eval::Scaling,
     /// Split file (default: `<data>/../splits/<split>/test_files.txt`).
     #[arg(long)]
     pub split_file: Option<PathBuf>,
@@ -47,25 +47,6 @@ pub struct Args {
     pub out: Outputs,
 }
 
-/// `--split`: which KITTI test split, and so which ground truth.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum SplitArg {
-    /// Eigen test split, projected velodyne ground truth.
-    Eigen,
-    /// Eigen benchmark split, KITTI's improved ground truth.
-    #[value(name = "eigen_benchmark")]
-    EigenBenchmark,
-}
-
-/// `--protocol`: the evaluation preset.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum ProtocolArg {
-    /// Monodepth2's `evaluate_depth.py`.
-    Md2,
-    /// BaseBoostDepth's `evaluate_depth.py` (crop and 80 m cap on every split).
-    Bbd,
-}
-
 /// Runs `baseboost eval kitti`.
 pub fn run(a: Args) -> anyhow::Result<()> {
     a.out.check(
@@ -73,15 +54,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &[Some(&a.data), a.gt.as_deref(), a.split_file.as_deref()],
         &[],
     )?;
-    let (split, source) = match a.split {
-        SplitArg::Eigen => (KittiSplit::Eigen, GtSource::Velodyne),
-        SplitArg::EigenBenchmark => (KittiSplit::EigenBenchmark, GtSource::Improved),
+    let split = a.split;
+    // Each split is scored on its own ground truth.
+    let source = match split {
+        KittiSplit::Eigen => GtSource::Velodyne,
+        KittiSplit::EigenBenchmark => GtSource::Improved,
     };
-    let scaling = a.scaling.scaling();
-    let mut protocol = match a.protocol {
-        ProtocolArg::Md2 => KittiProtocol::md2(split, scaling),
-        ProtocolArg::Bbd => KittiProtocol::bbd(split, scaling),
-    };
+    let mut protocol = a.protocol.protocol(split, a.scaling);
     if let Some(crop) = a.garg_crop {
         protocol.garg_crop = crop;
     }

@@ -17,8 +17,6 @@ mod syns;
 
 use std::path::{Path, PathBuf};
 
-use eval::Scaling;
-
 use crate::output;
 use crate::predictor::WeightsArgs;
 use crate::report::{Example, HtmlReport};
@@ -48,28 +46,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Which::Kitti(a) => kitti::run(a),
         Which::Syns(a) => syns::run(a),
         Which::Pose(a) => pose::run(a),
-    }
-}
-
-/// `--scaling`: how predictions are scaled to the ground truth.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum ScalingArg {
-    /// Per-image median ratio (monocular models).
-    Median,
-    /// Multiply by the stereo scale factor, no median (stereo-trained models).
-    Stereo,
-    /// The prediction as it is (metric models).
-    None,
-}
-
-impl ScalingArg {
-    /// The `eval` crate's scaling.
-    fn scaling(self) -> Scaling {
-        match self {
-            Self::Median => Scaling::Median,
-            Self::Stereo => Scaling::Stereo,
-            Self::None => Scaling::None,
-        }
     }
 }
 

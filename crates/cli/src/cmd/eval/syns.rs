@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::bail;
 use eval::{EdgeRecipe, SynsProtocol};
 
-use super::{Outputs, ScalingArg, finish_depth_report, method_name};
+use super::{Outputs, finish_depth_report, method_name};
 use crate::depth_eval::SynsScenes;
 use crate::predictor::{DepthPredictor, WeightsArgs};
 use crate::report::EXAMPLE_ROWS;
@@ -23,13 +23,13 @@ pub struct Args {
     pub split_file: Option<PathBuf>,
     /// Edge recipe: `bbd-sobel` or `mdb-canny` (which uses the devkit's GT edges when present).
     #[arg(long, value_enum, default_value = "bbd-sobel")]
-    pub edges: EdgesArg,
+    pub edges: EdgeRecipe,
     /// Depth cap in metres: 125 (BaseBoostDepth) or 100 (monodepth_benchmark).
     #[arg(long, default_value_t = eval::syns::SYNS_MAX_DEPTH_BBD)]
     pub cap: f32,
     /// Scale alignment: `median`, `stereo` or `none`.
     #[arg(long, value_enum, default_value = "median")]
-    pub scaling: ScalingArg,
+    pub scaling: eval::Scaling,
     /// Skip the (expensive) point-cloud metrics.
     #[arg(long)]
     pub no_point_cloud: bool,
@@ -37,30 +37,11 @@ pub struct Args {
     pub out: Outputs,
 }
 
-/// `--edges`: how depth edges are found.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum EdgesArg {
-    /// BaseBoostDepth's: log depth, Gaussian blur, Sobel magnitude above its mean.
-    BbdSobel,
-    /// monodepth_benchmark's: log depth, Canny (the devkit's ground-truth edges when present).
-    MdbCanny,
-}
-
-impl EdgesArg {
-    /// The `eval` crate's edge recipe.
-    fn recipe(self) -> EdgeRecipe {
-        match self {
-            Self::BbdSobel => EdgeRecipe::BbdSobel,
-            Self::MdbCanny => EdgeRecipe::MdbCanny,
-        }
-    }
-}
-
 /// Runs `baseboost eval syns`.
 pub fn run(a: Args) -> anyhow::Result<()> {
     a.out
         .check(&a.weights, &[Some(&a.data), a.split_file.as_deref()], &[])?;
-    let edges = a.edges.recipe();
+    let edges = a.edges;
     if a.cap.is_nan() || a.cap <= eval::syns::SYNS_MIN_DEPTH {
         bail!(
             "--cap must be above {} m, got {}",
@@ -69,7 +50,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
     }
     let protocol = SynsProtocol {
-        scaling: a.scaling.scaling(),
+        scaling: a.scaling,
         max_depth: a.cap,
         edges,
         point_cloud: !a.no_point_cloud,
