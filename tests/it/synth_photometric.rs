@@ -62,7 +62,7 @@ fn valid_mask(
     let mut m = vec![false; w * h];
     for y in 0..h {
         for x in 0..w {
-            let d = f64::from(depth.get(x, y));
+            let d = f64::from(depth.at(x, y));
             if d <= 0.0 || dyn_t[y * w + x] {
                 continue;
             }
@@ -78,7 +78,7 @@ fn valid_mask(
                 continue;
             }
             let (ui, vi) = (u.round() as usize, v.round() as usize);
-            let ds = f64::from(src_depth.get(ui, vi));
+            let ds = f64::from(src_depth.at(ui, vi));
             if ds > 0.0 && (ds - q[2]).abs() < 0.03 * q[2] && !dyn_s[vi * w + ui] {
                 m[y * w + x] = true;
             }

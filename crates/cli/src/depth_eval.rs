@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::{Context as _, bail};
 use data::syns::{SynsLayout, read_syns_split};
-use eval::{DepthMap, EdgeMap, EdgeRecipe, SynsProtocol, evaluate_syns_image, summarize_syns};
+use eval::{EdgeMap, EdgeRecipe, SynsProtocol, evaluate_syns_image, summarize_syns};
 
 use crate::predictor::DepthPredictor;
 use crate::progress;
@@ -78,7 +78,7 @@ impl SynsScenes {
             let g = layout.load_depth(it)?;
             let depth_file = layout.depth_path(it).display().to_string();
             same_size(&layout.image_path(it), (g.width, g.height), &depth_file)?;
-            let gt = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data)?;
+            let gt = &g;
             let gt_edges = match (protocol.edges, layout.load_edges(it)?) {
                 (EdgeRecipe::MdbCanny, Some(e)) => Some(EdgeMap::new(
                     &format!("{id} gt edges"),
@@ -88,7 +88,7 @@ impl SynsScenes {
                 )?),
                 _ => None,
             };
-            let result = evaluate_syns_image(&id, &disp, &gt, gt_edges.as_ref(), protocol, None)?;
+            let result = evaluate_syns_image(&id, &disp, gt, gt_edges.as_ref(), protocol, None)?;
             if examples.len() < keep_examples {
                 // The prediction as the metrics scored it, at the input's size.
                 let factor = protocol.scaling.factor(result.ratio);
@@ -103,7 +103,7 @@ impl SynsScenes {
                     id,
                     rgb8_to_image(&rgb)?,
                     &depth,
-                    &gt,
+                    gt,
                     (protocol.min_depth, protocol.max_depth),
                 )?);
             }

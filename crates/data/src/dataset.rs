@@ -13,7 +13,9 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::color_jitter::JitterParams;
 use crate::error::{DataError, Result};
-use crate::intrinsics::{Intrinsics, MD2_KITTI_NORMALISED, stereo_t};
+use eval::Intrinsics;
+
+use crate::intrinsics::{MD2_KITTI_NORMALISED, stereo_t};
 use crate::kitti_raw::{ImageExt, KittiRaw};
 use crate::lanczos::resize_chain;
 use crate::rgb::{Image, Rgb8};

@@ -1,5 +1,5 @@
 //! SYNS test data in both layouts (docs/reference.md §1.8 and §4), with the SYNS virtual intrinsics
-//! ([`crate::intrinsics::Intrinsics::syns`]).
+//! ([`eval::Intrinsics::syns`]).
 //!
 //! BaseBoostDepth layout (split lines `<scene> <NN>`, e.g. `syns-scene-5 05`):
 //! ```text

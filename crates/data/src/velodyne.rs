@@ -3,6 +3,8 @@
 
 use std::path::Path;
 
+pub use eval::DepthMap;
+
 use crate::calib::{CamToCam, VeloToCam};
 use crate::error::{DataError, Result, write_atomic};
 use crate::geometry::Mat4;
@@ -61,33 +63,6 @@ pub fn write_velodyne(path: &Path, points: &[VeloPoint]) -> Result<()> {
     write_atomic(path, &bytes)
 }
 
-/// A dense `height x width` depth map in metres, 0 = no depth, row-major.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DepthMap {
-    /// Width.
-    pub width: usize,
-    /// Height.
-    pub height: usize,
-    /// `height * width` depths.
-    pub data: Vec<f32>,
-}
-
-impl DepthMap {
-    /// All-zero map.
-    pub fn zeros(width: usize, height: usize) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![0.0; width * height],
-        }
-    }
-
-    /// Depth at (`x`, `y`).
-    pub fn get(&self, x: usize, y: usize) -> f32 {
-        self.data[y * self.width + x]
-    }
-}
-
 /// Monodepth2 `generate_depth_map(calib_dir, velo_filename, cam, vel_depth)`:
 /// `P = P_rect_0{cam} · R_rect_00 · [R|T]`, keep points with x ≥ 0, project, pixel =
 /// `round(u) − 1, round(v) − 1` (numpy rounds half to even; the −1 is MD2's MATLAB compatibility),
@@ -115,7 +90,7 @@ pub fn generate_depth_map(
     let p = p_rect * cam2cam.r_rect_4x4() * velo2cam.to_4x4();
     // MD2 always takes the image shape from S_rect_02, whatever `cam` is.
     let (w, h) = cam2cam.image_size(2);
-    let mut depth = DepthMap::zeros(w, h);
+    let mut depth = DepthMap::filled(w, h, 0.0);
     let mut seen = vec![false; w * h];
     for pt in points.iter().filter(|pt| pt.x >= 0.0) {
         let v = [f64::from(pt.x), f64::from(pt.y), f64::from(pt.z), 1.0];
@@ -285,8 +260,8 @@ mod tests {
             pt(2.0, 2.0, 0.0),  // u = -5 -> out of bounds
         ];
         let d = generate_depth_map(&c2c, &v2c, &pts, 2, false);
-        assert_eq!(d.get(4, 3), 1.0);
-        assert_eq!(d.get(1, 3), 2.0);
+        assert_eq!(d.at(4, 3), 1.0);
+        assert_eq!(d.at(1, 3), 2.0);
         assert_eq!(d.data.iter().filter(|&&v| v > 0.0).count(), 2);
     }
 }

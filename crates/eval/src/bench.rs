@@ -9,7 +9,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use crate::depth_map::DepthMap;
-use crate::point_cloud::{SYNS_HEIGHT, SYNS_WIDTH};
+use crate::intrinsics::{SYNS_HEIGHT, SYNS_WIDTH};
 use crate::syns::{SynsImageResult, SynsProtocol, evaluate_syns_image};
 
 /// Network output size of the benchmark's prediction (640x192, as BaseBoostDepth).
@@ -259,7 +259,8 @@ pub fn time_python(
 pub fn stage_breakdown(scene: &SynsScene) -> Vec<(&'static str, f64)> {
     use crate::edge_metrics::edge_accuracy_completeness;
     use crate::edges::{EdgeRecipe, extract_edges};
-    use crate::point_cloud::{Intrinsics, backproject, nearest_distances};
+    use crate::intrinsics::Intrinsics;
+    use crate::point_cloud::{backproject, nearest_distances};
     let (w, h) = (scene.gt.width, scene.gt.height);
     let mut out = Vec::new();
     let mut t = Instant::now();

@@ -35,6 +35,7 @@ pub mod edge_metrics;
 pub mod edges;
 pub mod error;
 pub mod image_metrics;
+pub mod intrinsics;
 pub mod kitti;
 pub mod nearest;
 pub mod opencv_filters;
@@ -50,10 +51,11 @@ pub use depth_map::{DepthMap, EdgeMap};
 pub use edges::EdgeRecipe;
 pub use error::{EvalError, Result};
 pub use image_metrics::{EigenMetrics, SynsImageMetrics};
+pub use intrinsics::Intrinsics;
 pub use kitti::{
     KittiProtocol, KittiReport, KittiSplit, Preset, evaluate_kitti_image, summarize_kitti,
 };
-pub use point_cloud::{Intrinsics, PointCloudMetrics};
+pub use point_cloud::PointCloudMetrics;
 pub use pose::{Pose, PoseReport, separation_table};
 pub use scaling::Scaling;
 pub use syns::{SynsProtocol, SynsReport, evaluate_syns_image, summarize_syns};

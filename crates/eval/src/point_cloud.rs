@@ -12,52 +12,13 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::depth_map::DepthMap;
+use crate::intrinsics::Intrinsics;
 use crate::nearest::KdTree3;
 
 /// Default correctness threshold of precision / recall (m).
 pub const POINT_THRESHOLD_M: f64 = 0.1;
 /// Below this both P and R count as "no point correct".
 const NONE_CORRECT: f64 = 1e-3;
-
-/// SYNS full-resolution width.
-pub const SYNS_WIDTH: usize = 1242;
-/// SYNS full-resolution height.
-pub const SYNS_HEIGHT: usize = 376;
-/// SYNS virtual camera field of view `(vertical, horizontal)` in degrees.
-pub const SYNS_FOV_DEG: (f64, f64) = (25.46, 84.10);
-
-/// Pinhole intrinsics in pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Intrinsics {
-    /// Focal length x.
-    pub fx: f64,
-    /// Focal length y.
-    pub fy: f64,
-    /// Principal point x.
-    pub cx: f64,
-    /// Principal point y.
-    pub cy: f64,
-}
-
-impl Intrinsics {
-    /// SYNS intrinsics at 376x1242 (`cx = w // 2 = 621`, `cy = h // 2 = 188`,
-    /// `fx = cx / tan(84.10°/2) = 688.48`, `fy = cy / tan(25.46°/2) = 832.19`), scaled
-    /// linearly for another `width x height`.
-    pub fn syns(width: usize, height: usize) -> Self {
-        let cx0 = (SYNS_WIDTH / 2) as f64;
-        let cy0 = (SYNS_HEIGHT / 2) as f64;
-        let fx0 = cx0 / (SYNS_FOV_DEG.1.to_radians() / 2.0).tan();
-        let fy0 = cy0 / (SYNS_FOV_DEG.0.to_radians() / 2.0).tan();
-        let sx = width as f64 / SYNS_WIDTH as f64;
-        let sy = height as f64 / SYNS_HEIGHT as f64;
-        Self {
-            fx: fx0 * sx,
-            fy: fy0 * sy,
-            cx: cx0 * sx,
-            cy: cy0 * sy,
-        }
-    }
-}
 
 /// Back-projects the pixels where `mask` is true: `X = d · K⁻¹ [u, v, 1]ᵀ`.
 ///
@@ -156,6 +117,7 @@ pub fn metrics_from_distances(pred_nn: &[f64], gt_nn: &[f64], threshold: f64) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::intrinsics::{SYNS_HEIGHT, SYNS_WIDTH};
 
     #[test]
     fn syns_intrinsics_match_the_reference() {

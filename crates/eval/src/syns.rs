@@ -19,9 +19,8 @@ use crate::edge_metrics::{EdgeMetrics, edge_accuracy_completeness};
 use crate::edges::{EdgeRecipe, extract_edges};
 use crate::error::{EvalError, Result};
 use crate::image_metrics::{SynsImageMetrics, median_f32, syns_image_metrics};
-use crate::point_cloud::{
-    Intrinsics, POINT_THRESHOLD_M, PointCloudMetrics, backproject, point_cloud_metrics,
-};
+use crate::intrinsics::Intrinsics;
+use crate::point_cloud::{POINT_THRESHOLD_M, PointCloudMetrics, backproject, point_cloud_metrics};
 use crate::resize::resize_linear;
 use crate::scaling::{Scaling, apply_scaling, clamp_depth};
 

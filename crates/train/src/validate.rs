@@ -162,16 +162,10 @@ pub fn score_split(
         if previews.len() < PREVIEWS {
             previews.push(map(values.clone())?);
         }
-        let g = &gt.depths[i];
-        let gt_map = DepthMap::new("ground truth", g.width, g.height, g.data.clone())?;
-        model_results.push(evaluate_kitti_image(
-            &id,
-            &map(values)?,
-            &gt_map,
-            &protocol,
-        )?);
+        let gt_map = &gt.depths[i];
+        model_results.push(evaluate_kitti_image(&id, &map(values)?, gt_map, &protocol)?);
         let flat = map(vec![1.0; img.width * img.height])?;
-        floor_results.push(evaluate_kitti_image(&id, &flat, &gt_map, &floor_protocol)?);
+        floor_results.push(evaluate_kitti_image(&id, &flat, gt_map, &floor_protocol)?);
     }
     let model = summarize_kitti(&protocol, model_results).mean;
     let constant_floor = summarize_kitti(&floor_protocol, floor_results).mean;

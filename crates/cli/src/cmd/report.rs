@@ -325,8 +325,8 @@ impl EpochRows<'_> {
             let path = self.dataset.kitti().image_path(&l.folder, l.frame, l.side);
             let rgb = data::Rgb8::load(&path)?;
             let id = format!("epoch {epoch}: {}", sample.line);
-            let gt_map = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data.clone())?;
-            let result = eval::evaluate_kitti_image(&id, &disp, &gt_map, p)?;
+            let gt_map = g;
+            let result = eval::evaluate_kitti_image(&id, &disp, gt_map, p)?;
             let factor = result.scale_factor(p.scaling);
             let depth = eval::kitti::scaled_depth(
                 &disp,
@@ -340,7 +340,7 @@ impl EpochRows<'_> {
                 id,
                 rgb8_to_image(&rgb)?,
                 &depth,
-                &gt_map,
+                gt_map,
                 (p.min_depth, p.max_depth),
             )?);
         }

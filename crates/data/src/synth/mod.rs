@@ -31,9 +31,10 @@ use rayon::prelude::*;
 use crate::dataset::sample_seed;
 use crate::error::{DataError, Result, write_atomic};
 use crate::geometry::{Mat4, from_rt, rigid_inverse, rot_y};
-use crate::intrinsics::{
-    Intrinsics, KITTI_STEREO_BASELINE_M, MD2_KITTI_NORMALISED, MD2_STEREO_BASELINE, SYNS_SHAPE,
-};
+use eval::Intrinsics;
+use eval::intrinsics::{SYNS_HEIGHT, SYNS_WIDTH};
+
+use crate::intrinsics::{KITTI_STEREO_BASELINE_M, MD2_KITTI_NORMALISED, MD2_STEREO_BASELINE};
 use crate::kitti_raw::{CAM_TO_CAM, ImageExt, KittiRaw, VELO_TO_CAM, drive_folder};
 use crate::npy;
 use crate::poses::write_poses;
@@ -102,7 +103,7 @@ impl Default for SynthConfig {
             odometry_drives: 2,
             syns_scenes: 2,
             syns_patches: 4,
-            syns_size: (SYNS_SHAPE.1, SYNS_SHAPE.0),
+            syns_size: (SYNS_WIDTH, SYNS_HEIGHT),
         }
     }
 }
@@ -294,7 +295,7 @@ impl Drive {
         let view = View {
             cam_to_world: to_view(&m),
             k: rig::intrinsics(self.width, self.height)
-                .fx_fy_cx_cy
+                .as_array()
                 .map(|v| v as f32),
             width: self.width,
             height: self.height,
@@ -345,7 +346,7 @@ pub fn depth_edges(d: &DepthMap) -> Vec<bool> {
     let mut out = vec![false; w * h];
     for y in 0..h {
         for x in 0..w {
-            let v = d.get(x, y);
+            let v = d.at(x, y);
             if v <= 0.0 {
                 continue;
             }
@@ -355,7 +356,7 @@ pub fn depth_edges(d: &DepthMap) -> Vec<bool> {
                 if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
                     continue;
                 }
-                let n = d.get(nx as usize, ny as usize);
+                let n = d.at(nx as usize, ny as usize);
                 if n <= 0.0 || (v.ln() - n.ln()).abs() > thr {
                     edge = true;
                 }
@@ -686,11 +687,8 @@ fn generate(
 fn write_syns(dir: &Path, config: &SynthConfig, written: &mut Written) -> Result<()> {
     let (w, h) = config.syns_size;
     // The SYNS virtual camera, scaled if a smaller size was asked for.
-    let s = Intrinsics::syns().fx_fy_cx_cy;
-    let (sx, sy) = (
-        w as f64 / SYNS_SHAPE.1 as f64,
-        h as f64 / SYNS_SHAPE.0 as f64,
-    );
+    let s = Intrinsics::syns(SYNS_WIDTH, SYNS_HEIGHT).as_array();
+    let (sx, sy) = (w as f64 / SYNS_WIDTH as f64, h as f64 / SYNS_HEIGHT as f64);
     let k = [s[0] * sx, s[1] * sy, s[2] * sx, s[3] * sy].map(|v| v as f32);
     let bbd = dir.join("syns_bbd");
     let patches = dir.join("syns_patches");

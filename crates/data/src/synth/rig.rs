@@ -10,7 +10,9 @@
 
 use crate::calib::{CamToCam, NUM_CAMERAS, OdometryCalib, VeloToCam};
 use crate::geometry::{Mat3, Mat4, from_rt, rot_x, rot_y};
-use crate::intrinsics::{Intrinsics, MD2_KITTI_NORMALISED};
+use eval::Intrinsics;
+
+use crate::intrinsics::MD2_KITTI_NORMALISED;
 
 /// Camera centres along the rig's x axis (metres), cameras 0..3 as KITTI: 1 is 0.54 m right of 0,
 /// 2 is 6 cm left of 0 and 3 is 0.54 m right of 2.
@@ -33,7 +35,7 @@ pub fn intrinsics(width: usize, height: usize) -> Intrinsics {
 
 /// `calib_cam_to_cam.txt` content for the rig.
 pub fn cam_to_cam(width: usize, height: usize) -> CamToCam {
-    let [fx, fy, cx, cy] = intrinsics(width, height).fx_fy_cx_cy;
+    let [fx, fy, cx, cy] = intrinsics(width, height).as_array();
     let p = |cam: usize| {
         [
             [fx, 0.0, cx + 1.0, -fx * CAMERA_X[cam]],
@@ -86,7 +88,7 @@ mod tests {
     #[test]
     fn calibration_chain_is_pixel_exact() {
         let (w, h) = (64usize, 32usize);
-        let [fx, fy, cx, cy] = intrinsics(w, h).fx_fy_cx_cy;
+        let [fx, fy, cx, cy] = intrinsics(w, h).as_array();
         let rig_to_velo = rigid_inverse(&velo_to_rig());
         let cam2_to_rig = camera_to_rig(2);
         let mut pts = Vec::new();
@@ -109,9 +111,9 @@ mod tests {
         let depth = generate_depth_map(&cam_to_cam(w, h), &velo_to_cam(), &pts, 2, false);
         for &(c, r, d) in &targets {
             assert!(
-                (f64::from(depth.get(c, r)) - d).abs() < 1e-4,
+                (f64::from(depth.at(c, r)) - d).abs() < 1e-4,
                 "pixel ({c}, {r}): {} vs {d}",
-                depth.get(c, r)
+                depth.at(c, r)
             );
         }
         assert_eq!(

@@ -114,7 +114,7 @@ fn velodyne_projects_onto_rendered_depth() {
         let (w, h) = (dense.width, dense.height);
         for y in 0..h {
             for x in 0..w {
-                let (l, d) = (lidar.get(x, y), dense.get(x, y));
+                let (l, d) = (lidar.at(x, y), dense.at(x, y));
                 if l <= 0.0 {
                     continue;
                 }
@@ -127,10 +127,10 @@ fn velodyne_projects_onto_rendered_depth() {
                 // the depths differ by at most half the local depth step ("within rounding"), plus
                 // the 1/256 m quantisation of the PNG and 1 % slack.
                 let step = |a: Option<f32>| a.filter(|v| *v > 0.0).map_or(0.0, |v| (v - d).abs());
-                let gx = step((x > 0).then(|| dense.get(x - 1, y)))
-                    .max(step((x + 1 < w).then(|| dense.get(x + 1, y))));
-                let gy = step((y > 0).then(|| dense.get(x, y - 1)))
-                    .max(step((y + 1 < h).then(|| dense.get(x, y + 1))));
+                let gx = step((x > 0).then(|| dense.at(x - 1, y)))
+                    .max(step((x + 1 < w).then(|| dense.at(x + 1, y))));
+                let gy = step((y > 0).then(|| dense.at(x, y - 1)))
+                    .max(step((y + 1 < h).then(|| dense.at(x, y + 1))));
                 if (l - d).abs() <= 0.6 * (gx + gy) + 0.01 * d + 1.0 / 256.0 {
                     close += 1;
                 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context as _, bail};
 use data::gt_export::{GtSource, collect_gt, read_gt_for_split};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
-use eval::{DepthMap, KittiSplit, evaluate_kitti_image, summarize_kitti};
+use eval::{KittiSplit, evaluate_kitti_image, summarize_kitti};
 
 use super::{Outputs, finish_depth_report, method_name};
 use crate::depth_eval::same_size;
@@ -126,8 +126,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     f.display().to_string()
                 });
         same_size(&image, (g.width, g.height), &format!("{gt_file} ({id})"))?;
-        let gt_map = DepthMap::new(&format!("{id} gt"), g.width, g.height, g.data.clone())?;
-        let result = evaluate_kitti_image(&id, &disp, &gt_map, &protocol)?;
+        let gt_map = g;
+        let result = evaluate_kitti_image(&id, &disp, gt_map, &protocol)?;
         if html.is_some() && examples.len() < EXAMPLE_ROWS {
             // The input at its own size, and the prediction as the metrics scored it.
             let input = rgb8_to_image(&data::Rgb8::load(&image)?)?;
@@ -142,7 +142,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 id,
                 input,
                 &depth,
-                &gt_map,
+                gt_map,
                 (protocol.min_depth, protocol.max_depth),
             )?);
         }
