@@ -15,7 +15,9 @@ use burn::module::ParamGroup;
 use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
-use curriculum::{Curriculum, SampleContext, SamplePlan, SequenceRoom, SourceMode, Stage};
+use curriculum::{
+    Curriculum, EpochPlan, SampleContext, SamplePlan, SequenceRoom, SourceMode, Stage,
+};
 use data::{Dataset, DatasetConfig, FrameRequest, Loader, LoaderConfig, shuffled_indices};
 use losses::InverseWarp;
 use model::DepthModel;
@@ -23,12 +25,12 @@ use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 
 use crate::adam::Adam;
-use crate::batch::collate;
+use crate::batch::{Batch, PoseImages, collate};
 use crate::checkpoint::{Checkpoints, Position};
 use crate::collapse::{DispSignals, disp_signals};
 use crate::config::{Optimizer, TrainConfig};
 use crate::error::{Result, TrainError};
-use crate::loss::{LossSettings, batch_loss};
+use crate::loss::{LossOutput, LossSettings, batch_loss};
 use crate::metrics::{
     MetricsLog, MetricsRow, PhaseTimes, RunLog, StepRecord, ValidationRecord, plot_curriculum,
     plot_loss_curve, wall_time,
@@ -156,6 +158,100 @@ fn check_splits(config: &TrainConfig, curriculum: &Curriculum, train: &Dataset) 
         }
     }
     Ok(())
+}
+
+/// The training split, loaded with the run's size, augmentation and colour-jitter mode.
+fn training_dataset(config: &TrainConfig) -> Result<Dataset> {
+    let d = &config.data;
+    let mut data_cfg = DatasetConfig::train(d.width, d.height, config.run.seed);
+    data_cfg.augment = d.augment;
+    data_cfg.jitter_mode = config.method.color_jitter;
+    Ok(Dataset::new(&d.root, &d.train_split, data_cfg)?)
+}
+
+/// Steps of one epoch: full batches of the split, at most `schedule.max_steps_per_epoch`.
+fn steps_per_epoch(config: &TrainConfig, dataset: &Dataset) -> Result<usize> {
+    let full_batches = dataset.len() / config.run.batch_size;
+    let steps = config
+        .schedule
+        .max_steps_per_epoch
+        .map_or(full_batches, |m| m.min(full_batches));
+    if steps == 0 {
+        return Err(TrainError::Config(format!(
+            "{}: {} samples make no batch of {}",
+            config.data.train_split.display(),
+            dataset.len(),
+            config.run.batch_size
+        )));
+    }
+    Ok(steps)
+}
+
+/// Where a run starts: fresh networks at the schedule's first epoch, another run's checkpoint
+/// (`start_from`), or this run's latest readable checkpoint (`resume`).
+struct Start {
+    nets: Networks,
+    optim: ModuleOptimizer,
+    pos: Position,
+    /// The checkpoint started or resumed from, if any.
+    resumed_from: Option<PathBuf>,
+}
+
+impl Start {
+    fn new(
+        config: &TrainConfig,
+        opts: &TrainOptions,
+        curriculum: &Curriculum,
+        checkpoints: &Checkpoints,
+    ) -> Result<Self> {
+        let mut start = Self {
+            nets: init_networks(config, &opts.device)?,
+            optim: optimizer(config),
+            pos: Position {
+                epoch: curriculum.epochs().start,
+                step_in_epoch: 0,
+                global_step: 0,
+            },
+            resumed_from: None,
+        };
+        if let Some(dir) = &opts.start_from {
+            if opts.resume {
+                return Err(TrainError::Config(
+                    "a run is either resumed or started from a checkpoint, not both".into(),
+                ));
+            }
+            (start.optim, start.pos) = Checkpoints::load(dir, &mut start.nets, optimizer(config))?;
+            tracing::info!(checkpoint = %dir.display(), epoch = start.pos.epoch, step = start.pos.global_step, "started from a checkpoint");
+            start.resumed_from = Some(dir.clone());
+        }
+        if opts.resume {
+            start.resume(config, checkpoints)?;
+        }
+        Ok(start)
+    }
+
+    /// Loads the first readable of the run's checkpoints (latest first): a damaged one falls
+    /// back to the one before it.
+    fn resume(&mut self, config: &TrainConfig, checkpoints: &Checkpoints) -> Result<()> {
+        let mut first_error = None;
+        for dir in checkpoints.resume_candidates()? {
+            let mut trial = self.nets.clone();
+            match Checkpoints::load(&dir, &mut trial, optimizer(config)) {
+                Ok((optim, pos)) => {
+                    tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "resumed");
+                    (self.nets, self.optim, self.pos) = (trial, optim, pos);
+                    self.resumed_from = Some(dir);
+                    return Ok(());
+                }
+                Err(e) => {
+                    tracing::warn!(checkpoint = %dir.display(), error = %e, "checkpoint unreadable; trying an older one");
+                    first_error.get_or_insert(e);
+                }
+            }
+        }
+        // Every checkpoint failed: say why the latest did rather than start over silently.
+        first_error.map_or(Ok(()), Err)
+    }
 }
 
 /// burn's parameter initialisation draws from the backend's global generator; holding this lock
@@ -314,6 +410,16 @@ impl Progress {
     }
 }
 
+/// The forward half of a step ([`Trainer::forward_loss`]).
+struct Forward {
+    out: LossOutput,
+    /// The total loss, read back.
+    value: f32,
+    signals: DispSignals,
+    /// Milliseconds of the depth forward, the pose forwards and the loss.
+    times: (f64, f64, f64),
+}
+
 /// One epoch being trained: its loader and sample plans.
 struct EpochRun {
     epoch: usize,
@@ -358,79 +464,21 @@ impl Trainer {
         let resume_lock = if opts.resume { Some(run.lock()?) } else { None };
         let curriculum = Curriculum::new(config.curriculum()?)?;
         let device = &opts.device;
-        let (w, h) = (config.data.width, config.data.height);
-        let mut data_cfg = DatasetConfig::train(w, h, config.run.seed);
-        data_cfg.augment = config.data.augment;
-        data_cfg.jitter_mode = config.method.color_jitter;
-        let dataset = Arc::new(Dataset::new(
-            &config.data.root,
-            &config.data.train_split,
-            data_cfg,
-        )?);
-
-        let mut nets = init_networks(config, device)?;
-        let mut optim = optimizer(config);
+        let dataset = Arc::new(training_dataset(config)?);
         let checkpoints = run.checkpoints();
-        let mut pos = Position {
-            epoch: curriculum.epochs().start,
-            step_in_epoch: 0,
-            global_step: 0,
-        };
-        // The checkpoint resumed (or started) from, if any.
-        let mut resumed_from = None;
-        if let Some(dir) = &opts.start_from {
-            if opts.resume {
-                return Err(TrainError::Config(
-                    "a run is either resumed or started from a checkpoint, not both".into(),
-                ));
-            }
-            let (o, p) = Checkpoints::load(dir, &mut nets, optimizer(config))?;
-            (optim, pos) = (o, p);
-            tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "started from a checkpoint");
-            resumed_from = Some(dir.clone());
-        }
-        if opts.resume {
-            let candidates = checkpoints.resume_candidates()?;
-            let mut first_error = None;
-            for dir in &candidates {
-                let mut trial = nets.clone();
-                match Checkpoints::load(dir, &mut trial, optimizer(config)) {
-                    Ok((o, p)) => {
-                        (nets, optim, pos) = (trial, o, p);
-                        tracing::info!(checkpoint = %dir.display(), epoch = pos.epoch, step = pos.global_step, "resumed");
-                        resumed_from = Some(dir.clone());
-                        break;
-                    }
-                    Err(e) => {
-                        tracing::warn!(checkpoint = %dir.display(), error = %e, "checkpoint unreadable; trying an older one");
-                        first_error.get_or_insert(e);
-                    }
-                }
-            }
-            if let (None, Some(e)) = (&resumed_from, first_error) {
-                // Every checkpoint failed: say why the latest did rather than start over silently.
-                return Err(e);
-            }
-        }
+        let Start {
+            nets,
+            optim,
+            pos,
+            resumed_from,
+        } = Start::new(config, opts, &curriculum, &checkpoints)?;
         // Parameter ids survive optimiser steps, so the encoder's group is built once.
         let encoder_group = config
             .schedule
             .encoder_learning_rate
             .map(|_| nets.depth.encoder_params());
-        let warper = InverseWarp::new(h, w, device)?;
-        let full_batches = dataset.len() / config.run.batch_size;
-        let steps_per_epoch = config
-            .schedule
-            .max_steps_per_epoch
-            .map_or(full_batches, |m| m.min(full_batches));
-        if steps_per_epoch == 0 {
-            return Err(TrainError::Config(format!(
-                "{}: {} samples make no batch of {}",
-                config.data.train_split.display(),
-                dataset.len(),
-                config.run.batch_size
-            )));
-        }
+        let warper = InverseWarp::new(config.data.height, config.data.width, device)?;
+        let steps_per_epoch = steps_per_epoch(config, &dataset)?;
         if let Some(dir) = &resumed_from {
             check_position(pos, curriculum.epochs(), steps_per_epoch, dir)?;
         }
@@ -629,44 +677,22 @@ impl Trainer {
             .nets
             .take()
             .expect("networks are back after every step");
-        let disps = nets.depth.forward(batch.target_aug.clone());
-        let (min_depth, max_depth) = (config.loss.min_depth as f32, config.loss.max_depth as f32);
-        let signals = disp_signals(disps[0].clone(), min_depth, max_depth);
-        phase_ms.depth = clock.lap();
-        let poses = slot_poses(&nets.pose, &batch, &images, &device)?;
-        phase_ms.pose = clock.lap();
-        let settings = LossSettings {
-            scales: step_plan.scales.clone(),
-            smoothness: config.loss.smoothness,
-            min_depth,
-            max_depth,
-            identity_noise: config.method.identity_noise,
-            noise_seed: mix(
-                config.run.seed,
-                epoch as u64,
-                (1 << 32) + step_in_epoch as u64,
-            ),
-        };
-        let out = batch_loss(&disps, &batch, &poses, &self.warper, &settings);
-        let out = match out {
-            Ok(out) => out,
+        let step = self.pos.global_step + 1;
+        let forward = self.forward_loss(&nets, &batch, &images, &step_plan, step, &mut clock);
+        let Forward {
+            out,
+            value,
+            signals,
+            times,
+        } = match forward {
+            Ok(f) => f,
             Err(e) => {
+                // The one place a failed step hands the networks back.
                 self.nets = Some(nets);
                 return Err(e);
             }
         };
-        let value = out.total.clone().into_scalar::<f32>();
-        phase_ms.loss = clock.lap();
-        let step = self.pos.global_step + 1;
-        if !value.is_finite() {
-            self.nets = Some(nets);
-            return Err(TrainError::NonFinite {
-                value,
-                epoch,
-                step,
-                frames: batch.names.join(", "),
-            });
-        }
+        (phase_ms.depth, phase_ms.pose, phase_ms.loss) = times;
         let grads = GradientsParams::from_grads(out.total.backward(), &nets);
         phase_ms.backward = clock.lap();
         // The ramp of the run's first steps, by global step (0-based).
@@ -701,12 +727,9 @@ impl Trainer {
             phase_ms,
         };
         self.events.step(&record, &step_plan.scales)?;
-        let record = MetricsRow::Step(record);
-        self.log.write(&record)?;
-        let MetricsRow::Step(record) = record else {
-            unreachable!("built as a step just above")
-        };
-        if config
+        self.log.write(&MetricsRow::Step(record.clone()))?;
+        if self
+            .config
             .run
             .checkpoint_every_steps
             .is_some_and(|n| step.is_multiple_of(n))
@@ -714,6 +737,56 @@ impl Trainer {
             self.checkpoint_now()?;
         }
         Ok(Some(record))
+    }
+
+    /// The depth and pose forwards and the loss of one batch (global step `step`), with the
+    /// collapse signals of the scale-0 disparity and the time of each phase (depth, pose,
+    /// loss); a loss that is not finite is an error naming the batch's frames.
+    fn forward_loss(
+        &self,
+        nets: &Networks,
+        batch: &Batch,
+        images: &PoseImages,
+        step_plan: &EpochPlan,
+        step: usize,
+        clock: &mut PhaseClock,
+    ) -> Result<Forward> {
+        let (config, device) = (&self.config, &self.opts.device);
+        let disps = nets.depth.forward(batch.target_aug.clone());
+        let (min_depth, max_depth) = (config.loss.min_depth as f32, config.loss.max_depth as f32);
+        let signals = disp_signals(disps[0].clone(), min_depth, max_depth);
+        let depth_ms = clock.lap();
+        let poses = slot_poses(&nets.pose, batch, images, device)?;
+        let pose_ms = clock.lap();
+        let settings = LossSettings {
+            scales: step_plan.scales.clone(),
+            smoothness: config.loss.smoothness,
+            min_depth,
+            max_depth,
+            identity_noise: config.method.identity_noise,
+            noise_seed: mix(
+                config.run.seed,
+                step_plan.epoch as u64,
+                (1 << 32) + self.pos.step_in_epoch as u64,
+            ),
+        };
+        let out = batch_loss(&disps, batch, &poses, &self.warper, &settings)?;
+        let value = out.total.clone().into_scalar::<f32>();
+        let loss_ms = clock.lap();
+        if !value.is_finite() {
+            return Err(TrainError::NonFinite {
+                value,
+                epoch: step_plan.epoch,
+                step,
+                frames: batch.names.join(", "),
+            });
+        }
+        Ok(Forward {
+            out,
+            value,
+            signals,
+            times: (depth_ms, pose_ms, loss_ms),
+        })
     }
 
     /// Writes a checkpoint of where the run stands now (`step-NNNNNNN`), so a resume starts
