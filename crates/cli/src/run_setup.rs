@@ -59,17 +59,8 @@ pub(crate) fn test_score(
     net: &model::DepthModel,
     device: &Device,
 ) -> anyhow::Result<Option<train::SplitScore>> {
-    let Some(split) = &config.data.test_split else {
+    let Some(scoring) = train::Scoring::test(config) else {
         return Ok(None);
     };
-    Ok(Some(train::score_split(
-        net,
-        &config.data.root,
-        split,
-        &train::ScoreRules::for_run(config, true),
-        (config.data.width, config.data.height),
-        (config.loss.min_depth as f32, config.loss.max_depth as f32),
-        None,
-        device,
-    )?))
+    Ok(Some(train::score_split(net, &scoring, device)?))
 }

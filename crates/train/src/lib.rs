@@ -44,4 +44,4 @@ pub use networks::Networks;
 pub use overrides::Override;
 pub use run_folder::{Net, RunFolder, WeightsFormat};
 pub use trainer::{Progress, TrainOptions, TrainSummary, Trainer, train};
-pub use validate::{ScoreRules, SplitScore, score_split};
+pub use validate::{ScoreRules, Scoring, SplitScore, score_split};

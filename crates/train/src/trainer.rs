@@ -39,7 +39,7 @@ use crate::networks::Networks;
 use crate::pose::slot_poses;
 use crate::run_folder::RunFolder;
 use crate::tensorboard::EventWriter;
-use crate::validate::{ScoreRules, SplitScore, score_split};
+use crate::validate::{Scoring, SplitScore, score_split};
 
 /// Largest offset the histogram of selected `k` tracks.
 const MAX_K: usize = 7;
@@ -832,12 +832,7 @@ impl Trainer {
         let c = &self.config;
         let score = score_split(
             &self.networks().depth.valid(),
-            &c.data.root,
-            &c.data.val_split,
-            &ScoreRules::for_run(c, false),
-            (c.data.width, c.data.height),
-            (c.loss.min_depth as f32, c.loss.max_depth as f32),
-            c.run.val_images,
+            &Scoring::validation(c),
             &self.opts.device.clone().inner(),
         )?;
         tracing::info!(

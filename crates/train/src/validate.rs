@@ -102,19 +102,53 @@ impl ScoreRules {
     }
 }
 
-/// Runs `net` (in eval mode, on `device`) over `split` of the KITTI-layout tree `root` and scores
-/// it by `rules`; `limit` caps the number of images (validation during training).
-#[allow(clippy::too_many_arguments)]
-pub fn score_split(
-    net: &DepthModel,
-    root: &Path,
-    split: &Path,
-    rules: &ScoreRules,
-    (width, height): (usize, usize),
-    depth_range: (f32, f32),
-    limit: Option<usize>,
-    device: &Device,
-) -> Result<SplitScore> {
+/// What scoring a split needs besides the network: where the split is, its rules, the network's
+/// input size and depth range, and how many images to score.
+#[derive(Debug, Clone)]
+pub struct Scoring<'a> {
+    /// The KITTI-layout tree.
+    pub root: &'a Path,
+    /// The split file.
+    pub split: &'a Path,
+    /// Ground truth and protocol.
+    pub rules: ScoreRules,
+    /// Network input `(width, height)`.
+    pub size: (usize, usize),
+    /// `(min_depth, max_depth)` of the disparity-to-depth conversion (m).
+    pub depth_range: (f32, f32),
+    /// At most this many images (`None`: the whole split).
+    pub limit: Option<usize>,
+}
+
+impl<'a> Scoring<'a> {
+    /// A run's validation: its validation split, `run.val_images` of it.
+    pub fn validation(config: &'a TrainConfig) -> Self {
+        Self::of(config, &config.data.val_split, false, config.run.val_images)
+    }
+
+    /// A run's end-of-run test on its whole test split (`None` when it names none).
+    pub fn test(config: &'a TrainConfig) -> Option<Self> {
+        let split = config.data.test_split.as_ref()?;
+        Some(Self::of(config, split, true, None))
+    }
+
+    fn of(config: &'a TrainConfig, split: &'a Path, test: bool, limit: Option<usize>) -> Self {
+        let (d, l) = (&config.data, &config.loss);
+        Self {
+            root: &d.root,
+            split,
+            rules: ScoreRules::for_run(config, test),
+            size: (d.width, d.height),
+            depth_range: (l.min_depth as f32, l.max_depth as f32),
+            limit,
+        }
+    }
+}
+
+/// Runs `net` (in eval mode, on `device`) over the split `s` names and scores it by its rules.
+pub fn score_split(net: &DepthModel, s: &Scoring<'_>, device: &Device) -> Result<SplitScore> {
+    let (root, split, rules, depth_range) = (s.root, s.split, &s.rules, s.depth_range);
+    let (width, height) = s.size;
     let dataset = Dataset::new(root, split, DatasetConfig::eval(width, height))?;
     let gt = collect_gt(root, split, rules.gt)?;
     let protocol = rules.protocol.clone();
@@ -122,7 +156,7 @@ pub fn score_split(
         scaling: Scaling::Median,
         ..rules.protocol.clone()
     };
-    let n = limit.map_or(dataset.len(), |l| l.min(dataset.len()));
+    let n = s.limit.map_or(dataset.len(), |l| l.min(dataset.len()));
     if n == 0 {
         return Err(TrainError::Config(format!(
             "{}: the split is empty",

@@ -445,17 +445,11 @@ fn kitti_runs_are_scored_on_velodyne_with_the_garg_crop_the_synthetic_world_on_i
     // on a world with scans in the cli tests).
     let device = Device::flex();
     let nets = train::Networks::init(&cfg.model, &device);
-    let e = score_split(
-        &nets.depth,
-        &cfg.data.root,
-        &cfg.data.val_split,
-        &ScoreRules::for_run(&cfg, false),
-        (96, 64),
-        (0.1, 100.0),
-        Some(2),
-        &device,
-    )
-    .expect_err("no scans in this world");
+    let scoring = train::Scoring {
+        limit: Some(2),
+        ..train::Scoring::validation(&cfg)
+    };
+    let e = score_split(&nets.depth, &scoring, &device).expect_err("no scans in this world");
     assert!(
         e.to_string().contains("velodyne_points") && e.to_string().contains(".bin"),
         "{e}"

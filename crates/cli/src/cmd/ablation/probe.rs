@@ -90,12 +90,7 @@ fn probe_seed(
     let c = &config;
     let score = train::score_split(
         &summary.networks.depth.valid(),
-        &c.data.root,
-        &c.data.val_split,
-        &train::ScoreRules::for_run(c, false),
-        (c.data.width, c.data.height),
-        (c.loss.min_depth as f32, c.loss.max_depth as f32),
-        c.run.val_images,
+        &train::Scoring::validation(c),
         &args.backend.device()?,
     )?;
     let log = train::metrics::RunLog::read(&train::RunFolder::new(&dir).metrics_path())?;
