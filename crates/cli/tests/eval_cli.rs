@@ -20,8 +20,10 @@ fn first_row_numbers(table: &str) -> Vec<f64> {
         .collect()
 }
 
+/// `eval kitti` on the world's test split: both protocols and splits, `--garg-crop`, `--json`
+/// and its output policy.
 #[test]
-fn eval_and_infer_run_on_the_synthetic_world() {
+fn eval_kitti_scores_the_synthetic_world() {
     let dir = world();
     let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
     let kitti = s(dir.join("kitti"));
@@ -88,7 +90,13 @@ fn eval_and_infer_run_on_the_synthetic_world() {
         std::fs::read(weights_file).expect("weights"),
         weights_before
     );
+}
 
+/// `eval syns` on the world's SYNS scenes; a transposed ground-truth map is refused.
+#[test]
+fn eval_syns_scores_the_synthetic_scenes() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
     let (ok, out, err) = cli(&[
         "eval",
         "syns",
@@ -125,7 +133,13 @@ fn eval_and_infer_run_on_the_synthetic_world() {
         !ok && err.contains(".npy") && err.contains("ground truth is 376x1242"),
         "{err}"
     );
+}
 
+/// `eval pose` on the world's odometry sequence; a snippet longer than it is refused.
+#[test]
+fn eval_pose_scores_the_synthetic_sequence() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
     let odometry = s(dir.join("odometry"));
     let pose = [
         "eval",
@@ -146,7 +160,15 @@ fn eval_and_infer_run_on_the_synthetic_world() {
         !ok && err.contains("--snippet-frames 1000") && err.contains("frames"),
         "{err}"
     );
+}
 
+/// `infer` on a folder of the world's images (PNG, npy, PLY each), and its output policy.
+#[test]
+fn infer_writes_outputs_and_follows_the_output_policy() {
+    let dir = world();
+    let s = |p: PathBuf| p.to_str().expect("utf-8").to_string();
+    let split = s(dir.join("splits/synth/test_files.txt"));
+    let out_dir = s(dir.join("infer_out"));
     let img = s(dir.join("kitti").join(
         std::fs::read_to_string(&split)
             .expect("split")
@@ -155,7 +177,6 @@ fn eval_and_infer_run_on_the_synthetic_world() {
             .expect("line"),
     ));
     let folder = format!("{img}/image_02/data");
-    let out_dir = s(dir.join("infer_out"));
     let _ = std::fs::remove_dir_all(&out_dir);
     let (ok, _, err) = cli(&[
         "infer",
