@@ -17,9 +17,9 @@ const WARMUP: usize = 2;
 /// Timed forwards unless given on the command line.
 const DEFAULT_RUNS: usize = 8;
 
-fn median_ms(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2] * 1e3
+/// The median of seconds `v`, in milliseconds (the benchmarks' one median).
+fn median_ms(v: Vec<f64>) -> f64 {
+    eval::bench::median_ms(&v) * 1e3
 }
 
 fn main() {

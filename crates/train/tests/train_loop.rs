@@ -15,10 +15,6 @@ fn train(config: &TrainConfig, opts: &TrainOptions) -> train::Result<TrainSummar
     train::train(config, opts, &mut |_| {})
 }
 
-#[cfg(feature = "wgpu")]
-#[path = "../../../tests/support/wgpu_device.rs"]
-mod wgpu_device;
-
 /// One tiny dataset for all tests of this binary (generated once; tests run in parallel).
 fn dataset() -> &'static (PathBuf, data::Manifest) {
     static DATA: OnceLock<(PathBuf, data::Manifest)> = OnceLock::new();
@@ -399,7 +395,7 @@ fn trains_a_few_steps_on_wgpu() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let cfg = tiny_config(2, 1);
     let mut opts = options(&tmp.path().join("run"));
-    opts.device = wgpu_device::wgpu_device().autodiff();
+    opts.device = test_support::wgpu_device(|| Device::wgpu(Default::default())).autodiff();
     let summary = train(&cfg, &opts).expect("training on wgpu");
     assert_eq!(summary.steps, 2);
     assert!(

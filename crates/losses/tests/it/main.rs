@@ -6,6 +6,3 @@ mod common;
 mod motorcycle;
 mod parity;
 mod wgpu;
-#[cfg(feature = "wgpu")]
-#[path = "../../../../tests/support/wgpu_device.rs"]
-mod wgpu_device;

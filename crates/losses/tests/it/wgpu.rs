@@ -7,7 +7,6 @@
 #![cfg(feature = "wgpu")]
 
 use crate::common::{Fixture, PARITY_TOL, assert_close};
-use crate::wgpu_device;
 use burn::prelude::*;
 use losses::{
     inverse_warp, photometric_error, ssim, transformation_from_parameters, upsample_bilinear,
@@ -15,7 +14,7 @@ use losses::{
 
 #[test]
 fn warp_ssim_and_upsample_match_torch_on_wgpu() {
-    let dev = wgpu_device::wgpu_device().autodiff();
+    let dev = test_support::wgpu_device(|| Device::wgpu(Default::default())).autodiff();
     let host = Device::flex();
 
     let f = Fixture::load("warp.safetensors");

@@ -5,11 +5,9 @@
 //! saves them as a Monodepth2 weights folder and writes inputs/outputs as safetensors.
 //! Tolerance: |rust - torch| <= 1e-4 + 1e-4 * |torch| for every element.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
-use burn::tensor::TensorData;
 use model::weights::{self, Md2File};
 use model::{
     DepthDecoderConfig, DepthNetConfig, PoseDecoderConfig, PoseNetConfig, ResnetEncoderConfig,
@@ -22,58 +20,40 @@ fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/model")
 }
 
-struct Golden(HashMap<String, (Vec<usize>, Vec<f32>)>);
+/// A fixture file and the tolerance its comparisons use.
+struct Golden {
+    file: test_support::Fixture,
+    tol: (f32, f32),
+}
 
 impl Golden {
     fn load(name: &str) -> Self {
-        let bytes = std::fs::read(fixtures().join(name)).expect("fixture present");
-        let st = safetensors::SafeTensors::deserialize(&bytes).expect("valid safetensors");
-        let map = st
-            .tensors()
-            .into_iter()
-            .map(|(k, v)| {
-                let data = v
-                    .data()
-                    .chunks_exact(4)
-                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                    .collect();
-                (k, (v.shape().to_vec(), data))
-            })
-            .collect();
-        Golden(map)
+        Self {
+            file: test_support::Fixture::load(&fixtures().join(name)),
+            tol: (ATOL, RTOL),
+        }
     }
 
     fn tensor<const D: usize>(&self, key: &str, device: &Device) -> Tensor<D> {
-        let (shape, data) = self
-            .0
-            .get(key)
-            .unwrap_or_else(|| panic!("no {key} in fixture"));
-        Tensor::from_data(TensorData::new(data.clone(), shape.clone()), device)
+        self.file.tensor(key, device)
     }
 
     fn assert_close<const D: usize>(&self, key: &str, actual: Tensor<D>) {
-        let (shape, want) = &self.0[key];
-        assert_eq!(&actual.dims().to_vec(), shape, "{key}: shape");
-        let got = actual.into_data().try_to_vec::<f32>().expect("f32 data");
-        let mut worst = (0.0f32, 0usize);
-        for (i, (g, w)) in got.iter().zip(want).enumerate() {
-            let excess = (g - w).abs() - (ATOL + RTOL * w.abs());
-            if excess > worst.0 {
-                worst = (excess, i);
-            }
-        }
-        assert!(
-            worst.0 <= 0.0,
-            "{key}: element {} is {} but PyTorch gives {}",
-            worst.1,
-            got[worst.1],
-            want[worst.1]
-        );
+        let (shape, want) = self.file.f32(key);
+        assert_eq!(actual.dims().to_vec(), shape, "{key}: shape");
+        let got = test_support::values(actual);
+        test_support::assert_close(key, &got, &want, self.tol.0, self.tol.1);
     }
 }
 
-fn check_depth_and_pose(device: &Device) {
-    let g = Golden::load("md2_w8_io.safetensors");
+/// The depth and pose networks of the Monodepth2 fixture folder against PyTorch on `device`,
+/// within `tol` (absolute, relative): every encoder feature, disparity and pose output. The
+/// wgpu test runs the same body.
+pub(crate) fn check_depth_and_pose(device: &Device, tol: (f32, f32)) {
+    let g = Golden {
+        tol,
+        ..Golden::load("md2_w8_io.safetensors")
+    };
     let folder = fixtures().join("md2_w8");
     let depth = weights::load_md2_depth(&folder, device).expect("depth weights load");
     let x = g.tensor::<4>("depth_input", device);
@@ -99,20 +79,20 @@ fn check_depth_and_pose(device: &Device) {
     g.assert_close("axisangle", aa);
     g.assert_close("translation", t);
     let (aa0, t0) = pose.forward(pair);
-    let (want_aa, _) = &g.0["axisangle"];
+    let (want_aa, _) = g.file.f32("axisangle");
     assert_eq!(aa0.dims(), [want_aa[0], 3]);
     assert_eq!(t0.dims(), [want_aa[0], 3]);
 }
 
 #[test]
 fn md2_networks_match_pytorch_on_flex() {
-    check_depth_and_pose(&Device::flex());
+    check_depth_and_pose(&Device::flex(), (ATOL, RTOL));
 }
 
 /// burn's own ops (the path every backend but flex takes) on the CPU.
 #[test]
 fn md2_networks_match_pytorch_with_burn_ops() {
-    kernels::with_burn_ops(|| check_depth_and_pose(&Device::flex()));
+    kernels::with_burn_ops(|| check_depth_and_pose(&Device::flex(), (ATOL, RTOL)));
 }
 
 #[test]

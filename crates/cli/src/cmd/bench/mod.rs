@@ -5,9 +5,6 @@
 
 mod eval;
 mod layers;
-// The loss benchmark stays at `cmd/bench_loss.rs`: `crates/losses/examples/bench_loss.rs`
-// compiles the same file by that path.
-#[path = "../bench_loss.rs"]
 mod loss;
 mod reference;
 mod train;

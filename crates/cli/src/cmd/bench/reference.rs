@@ -71,13 +71,9 @@ impl Paired {
     }
 }
 
-/// The median of `v` (`NaN` when empty).
-pub fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+/// The median of `v` (`NaN` when empty), the one median of the benchmarks.
+pub fn median(v: Vec<f64>) -> f64 {
+    eval::bench::median_ms(&v)
 }
 
 impl Reference {

@@ -104,9 +104,9 @@ fn loss(inp: &Inputs, warper: &InverseWarp, seed: u64) -> anyhow::Result<Tensor<
     Ok(min.mean() + smooth * DISPARITY_SMOOTHNESS)
 }
 
-fn median(mut v: Vec<Duration>) -> Duration {
-    v.sort();
-    v[v.len() / 2]
+fn median(v: Vec<Duration>) -> Duration {
+    let ms: Vec<f64> = v.iter().map(|d| d.as_secs_f64() * 1e3).collect();
+    Duration::from_secs_f64(eval::bench::median_ms(&ms) / 1e3)
 }
 
 fn time(reps: usize, mut f: impl FnMut(u64) -> anyhow::Result<()>) -> anyhow::Result<Duration> {
