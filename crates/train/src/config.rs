@@ -382,6 +382,17 @@ impl Default for TrainConfig {
     }
 }
 
+/// A broken rule: the field and what is wrong with it.
+type Violation = (&'static str, String);
+
+/// The outcome of one group of rules.
+type Checked = std::result::Result<(), Violation>;
+
+/// A broken rule (the checks read `return bad(field, problem)`).
+fn bad(field: &'static str, problem: String) -> Checked {
+    Err((field, problem))
+}
+
 impl TrainConfig {
     /// Reads, parses and validates a TOML config; errors name the file.
     pub fn load(path: &Path) -> Result<Self> {
@@ -437,20 +448,23 @@ impl TrainConfig {
     }
 
     fn check(&self, origin: &str) -> Result<()> {
-        let bad = |field: &'static str, problem: String| {
-            Err(ConfigError::Invalid {
+        self.check_method()
+            .and_then(|()| self.check_model())
+            .and_then(|()| self.check_name_and_validation())
+            .and_then(|()| self.check_data())
+            .and_then(|()| self.check_schedule())
+            .and_then(|()| self.check_loss())
+            .and_then(|()| self.check_run())
+            .map_err(|(field, problem)| ConfigError::Invalid {
                 origin: origin.to_string(),
                 field,
                 problem,
             })
-        };
-        let (m, d, s, l, r) = (
-            &self.method,
-            &self.data,
-            &self.schedule,
-            &self.loss,
-            &self.run,
-        );
+    }
+
+    /// The method's switches: what needs the curriculum, and their numbers.
+    fn check_method(&self) -> Checked {
+        let m = &self.method;
         if m.sources != SourcesName::Curriculum {
             for (on, field) in [
                 (m.trimin, "method.trimin"),
@@ -484,6 +498,12 @@ impl TrainConfig {
                 format!("must be in [0, 1], got {}", m.random_cap_probability),
             );
         }
+        Ok(())
+    }
+
+    /// The network: its width and starting depth.
+    fn check_model(&self) -> Checked {
+        let l = &self.loss;
         if !(1..=MAX_BASE_WIDTH).contains(&self.model.base_width) {
             return bad(
                 "model.base_width",
@@ -504,6 +524,12 @@ impl TrainConfig {
                 ),
             );
         }
+        Ok(())
+    }
+
+    /// The run's name (a folder name) and the validation size.
+    fn check_name_and_validation(&self) -> Checked {
+        let r = &self.run;
         if let Some(problem) = run_name_problem(&self.name) {
             return bad("name", problem);
         }
@@ -513,11 +539,23 @@ impl TrainConfig {
                 "must be at least 1 when set (leave it out for the whole split)".into(),
             );
         }
+        Ok(())
+    }
+
+    /// The input size.
+    fn check_data(&self) -> Checked {
+        let d = &self.data;
         for (v, field) in [(d.width, "data.width"), (d.height, "data.height")] {
             if let Some(problem) = input_side_problem(v) {
                 return bad(field, problem);
             }
         }
+        Ok(())
+    }
+
+    /// Epochs, stages, learning rates and scales.
+    fn check_schedule(&self) -> Checked {
+        let s = &self.schedule;
         if s.epochs == 0 {
             return bad("schedule.epochs", "must be at least 1".into());
         }
@@ -606,6 +644,12 @@ impl TrainConfig {
                 "must be at least 1 when set".into(),
             );
         }
+        Ok(())
+    }
+
+    /// The loss weights and the depth range.
+    fn check_loss(&self) -> Checked {
+        let l = &self.loss;
         if !(l.smoothness.is_finite() && l.smoothness >= 0.0) {
             return bad(
                 "loss.smoothness",
@@ -621,6 +665,12 @@ impl TrainConfig {
                 ),
             );
         }
+        Ok(())
+    }
+
+    /// Batch size and checkpoints.
+    fn check_run(&self) -> Checked {
+        let r = &self.run;
         if r.batch_size == 0 {
             return bad("run.batch_size", "must be at least 1".into());
         }
