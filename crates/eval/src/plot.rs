@@ -348,6 +348,20 @@ fn clip_polyline(
     runs
 }
 
+/// A panel's chart: f64 axes.
+type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Where a panel draws: its axis ranges and the plot area's size in pixels.
+struct Bounds {
+    x: (f64, f64),
+    y: (f64, f64),
+    plot_px: (f64, f64),
+}
+
 fn rgb(c: [u8; 3]) -> RGBColor {
     RGBColor(c[0], c[1], c[2])
 }
@@ -454,6 +468,41 @@ impl Panel {
         let mut chart = builder
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(plot_error)?;
+        let b = Bounds {
+            x: (x0, x1),
+            y: (y0, y1),
+            plot_px,
+        };
+        self.draw_mesh(&mut chart, &b)?;
+        self.draw_guides(&mut chart, &b)?;
+        let mut labelled = false;
+        for s in &self.series {
+            labelled |= self.draw_series(&mut chart, s, &b)?;
+        }
+        if self.ranges().is_none() {
+            let (px, py) = (w as i32 / 2, h as i32 / 2);
+            area.draw(&Text::new(
+                "no data",
+                (px - 28, py - 8),
+                (FAMILY, LABEL_SIZE)
+                    .into_font()
+                    .color(&RGBColor(120, 120, 120)),
+            ))
+            .map_err(plot_error)?;
+        }
+        if labelled {
+            self.draw_legend(&mut chart)?;
+        }
+        Ok(())
+    }
+
+    /// The grid, ticks and axis labels.
+    fn draw_mesh<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        b: &Bounds,
+    ) -> Result<()> {
+        let ((x0, x1), (y0, y1)) = (b.x, b.y);
         let (xd, yd) = (decimals(x1 - x0, X_TICKS), decimals(y1 - y0, Y_TICKS));
         let x_integer = self.x_integer;
         let x_fmt = move |v: &f64| {
@@ -488,6 +537,16 @@ impl Panel {
             .bold_line_style(RGBColor(215, 215, 215))
             .draw()
             .map_err(plot_error)?;
+        Ok(())
+    }
+
+    /// The grey vertical lines, the labelled dashed markers and the zero line.
+    fn draw_guides<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        b: &Bounds,
+    ) -> Result<()> {
+        let ((x0, x1), (y0, y1)) = (b.x, b.y);
         let guide = RGBColor(170, 170, 170);
         chart
             .draw_series(
@@ -524,128 +583,128 @@ impl Panel {
                 )))
                 .map_err(plot_error)?;
         }
-        let mut labelled = false;
-        for s in &self.series {
-            let c = rgb(s.color);
-            let anno = match s.mark {
-                Mark::Bars { width } => chart
-                    .draw_series(s.finite().map(|(x, y)| {
-                        // Clamped to the axes: plotters does not clip what it draws.
-                        let (l, r) = ((x - width / 2.0).max(x0), (x + width / 2.0).min(x1));
-                        let (b, t) = (0.0f64.clamp(y0, y1), y.clamp(y0, y1));
-                        Rectangle::new([(l, b), (r.max(l), t)], c.mix(0.85).filled())
-                    }))
-                    .map_err(plot_error)?,
-                Mark::Line | Mark::LinePoints | Mark::Points => {
-                    let runs = clip_polyline(&s.points, (x0, x1), (y0, y1));
-                    let inside = |&(x, y): &(f64, f64)| x >= x0 && x <= x1 && y >= y0 && y <= y1;
-                    if s.mark == Mark::LinePoints {
-                        chart
-                            .draw_series(
-                                s.finite()
-                                    .filter(inside)
-                                    .map(|p| Circle::new(p, 4, c.filled())),
-                            )
-                            .map_err(plot_error)?;
-                    }
-                    if s.mark == Mark::Points {
-                        chart
-                            .draw_series(
-                                s.finite()
-                                    .filter(inside)
-                                    .map(|p| Circle::new(p, 4, c.filled())),
-                            )
-                            .map_err(plot_error)?
-                    } else {
-                        // plotters joins the segments of a thick path with miters, and at
-                        // the sharp turns of a dense noisy series (one step per pixel) those
-                        // miters shoot far past the axes; such runs are drawn one segment at a
-                        // time, without joins.
-                        let dense = |r: &Vec<(f64, f64)>| r.len() as f64 > plot_px.0 / 4.0;
-                        let pieces: Vec<Vec<(f64, f64)>> = runs
-                            .into_iter()
-                            .flat_map(|r| {
-                                if dense(&r) {
-                                    r.windows(2).map(<[_]>::to_vec).collect()
-                                } else {
-                                    vec![r]
-                                }
-                            })
-                            .collect();
-                        chart
-                            .draw_series(
-                                pieces
-                                    .into_iter()
-                                    .map(|r| PathElement::new(r, c.stroke_width(2))),
-                            )
-                            .map_err(plot_error)?
-                    }
+        Ok(())
+    }
+
+    /// One series (bars, points or a clipped line, its legend entry and its error whiskers);
+    /// whether it has a legend entry.
+    fn draw_series<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        s: &Series,
+        b: &Bounds,
+    ) -> Result<bool> {
+        let ((x0, x1), (y0, y1), plot_px) = (b.x, b.y, b.plot_px);
+        let c = rgb(s.color);
+        let anno = match s.mark {
+            Mark::Bars { width } => chart
+                .draw_series(s.finite().map(|(x, y)| {
+                    // Clamped to the axes: plotters does not clip what it draws.
+                    let (l, r) = ((x - width / 2.0).max(x0), (x + width / 2.0).min(x1));
+                    let (b, t) = (0.0f64.clamp(y0, y1), y.clamp(y0, y1));
+                    Rectangle::new([(l, b), (r.max(l), t)], c.mix(0.85).filled())
+                }))
+                .map_err(plot_error)?,
+            Mark::Line | Mark::LinePoints | Mark::Points => {
+                let runs = clip_polyline(&s.points, (x0, x1), (y0, y1));
+                let inside = |&(x, y): &(f64, f64)| x >= x0 && x <= x1 && y >= y0 && y <= y1;
+                if s.mark == Mark::LinePoints {
+                    chart
+                        .draw_series(
+                            s.finite()
+                                .filter(inside)
+                                .map(|p| Circle::new(p, 4, c.filled())),
+                        )
+                        .map_err(plot_error)?;
                 }
-            };
-            if !s.label.is_empty() && self.legend != Legend::Hidden {
-                labelled = true;
-                let mark = s.mark;
-                anno.label(s.label.as_str())
-                    .legend(move |(x, y)| match mark {
-                        Mark::Bars { .. } => {
-                            Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.filled()).into_dyn()
-                        }
-                        Mark::Points => Circle::new((x + 8, y), 4, c.filled()).into_dyn(),
-                        _ => PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3))
-                            .into_dyn(),
-                    });
-            }
-            let whiskers: Vec<Vec<(f64, f64)>> = s
-                .points
-                .iter()
-                .zip(&s.errors)
-                .filter(|((x, y), e)| x.is_finite() && y.is_finite() && e.is_finite())
-                .flat_map(|(&(x, y), &e)| {
-                    let cap = 0.012 * (x1 - x0);
-                    [
-                        vec![(x, y - e), (x, y + e)],
-                        vec![(x - cap, y - e), (x + cap, y - e)],
-                        vec![(x - cap, y + e), (x + cap, y + e)],
-                    ]
-                })
-                .collect();
-            chart
-                .draw_series(
-                    whiskers
+                if s.mark == Mark::Points {
+                    chart
+                        .draw_series(
+                            s.finite()
+                                .filter(inside)
+                                .map(|p| Circle::new(p, 4, c.filled())),
+                        )
+                        .map_err(plot_error)?
+                } else {
+                    // plotters joins the segments of a thick path with miters, and at
+                    // the sharp turns of a dense noisy series (one step per pixel) those
+                    // miters shoot far past the axes; such runs are drawn one segment at a
+                    // time, without joins.
+                    let dense = |r: &Vec<(f64, f64)>| r.len() as f64 > plot_px.0 / 4.0;
+                    let pieces: Vec<Vec<(f64, f64)>> = runs
                         .into_iter()
-                        .map(|p| PathElement::new(p, c.stroke_width(1))),
-                )
-                .map_err(plot_error)?;
-        }
-        if self.ranges().is_none() {
-            let (px, py) = (w as i32 / 2, h as i32 / 2);
-            area.draw(&Text::new(
-                "no data",
-                (px - 28, py - 8),
-                (FAMILY, LABEL_SIZE)
-                    .into_font()
-                    .color(&RGBColor(120, 120, 120)),
-            ))
-            .map_err(plot_error)?;
-        }
+                        .flat_map(|r| {
+                            if dense(&r) {
+                                r.windows(2).map(<[_]>::to_vec).collect()
+                            } else {
+                                vec![r]
+                            }
+                        })
+                        .collect();
+                    chart
+                        .draw_series(
+                            pieces
+                                .into_iter()
+                                .map(|r| PathElement::new(r, c.stroke_width(2))),
+                        )
+                        .map_err(plot_error)?
+                }
+            }
+        };
+        let labelled = !s.label.is_empty() && self.legend != Legend::Hidden;
         if labelled {
-            let pos = match self.legend {
-                Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
-                Legend::LowerRight => SeriesLabelPosition::LowerRight,
-                Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
-                Legend::UpperRight | Legend::Hidden => SeriesLabelPosition::UpperRight,
-            };
-            chart
-                .configure_series_labels()
-                .position(pos)
-                .margin(8)
-                .legend_area_size(26)
-                .label_font((FAMILY, TICK_SIZE))
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(150, 150, 150))
-                .draw()
-                .map_err(plot_error)?;
+            let mark = s.mark;
+            anno.label(s.label.as_str())
+                .legend(move |(x, y)| match mark {
+                    Mark::Bars { .. } => {
+                        Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.filled()).into_dyn()
+                    }
+                    Mark::Points => Circle::new((x + 8, y), 4, c.filled()).into_dyn(),
+                    _ => PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)).into_dyn(),
+                });
         }
+        let whiskers: Vec<Vec<(f64, f64)>> = s
+            .points
+            .iter()
+            .zip(&s.errors)
+            .filter(|((x, y), e)| x.is_finite() && y.is_finite() && e.is_finite())
+            .flat_map(|(&(x, y), &e)| {
+                let cap = 0.012 * (x1 - x0);
+                [
+                    vec![(x, y - e), (x, y + e)],
+                    vec![(x - cap, y - e), (x + cap, y - e)],
+                    vec![(x - cap, y + e), (x + cap, y + e)],
+                ]
+            })
+            .collect();
+        chart
+            .draw_series(
+                whiskers
+                    .into_iter()
+                    .map(|p| PathElement::new(p, c.stroke_width(1))),
+            )
+            .map_err(plot_error)?;
+        Ok(labelled)
+    }
+
+    /// The legend box of the labelled series.
+    fn draw_legend<'a, DB: DrawingBackend + 'a>(&self, chart: &mut Chart<'a, DB>) -> Result<()> {
+        let pos = match self.legend {
+            Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
+            Legend::LowerRight => SeriesLabelPosition::LowerRight,
+            Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
+            Legend::UpperRight | Legend::Hidden => SeriesLabelPosition::UpperRight,
+        };
+        chart
+            .configure_series_labels()
+            .position(pos)
+            .margin(8)
+            .legend_area_size(26)
+            .label_font((FAMILY, TICK_SIZE))
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(150, 150, 150))
+            .draw()
+            .map_err(plot_error)?;
         Ok(())
     }
 }
