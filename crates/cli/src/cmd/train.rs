@@ -63,41 +63,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     crate::progress::capture_run_log();
     // The invocation that finishes the run (a resumed run: the last resume).
     let provenance = crate::provenance::Provenance::now();
-    let (config, run_dir, resume) = match &args.resume {
-        Some(run) => (
-            train::RunFolder::new(run)
-                .read_config()
-                .with_context(|| format!("resuming {}", run.display()))?,
-            run.clone(),
-            true,
-        ),
-        None => {
-            let mut config = load_config(&args)?;
-            resolve_data(&mut config, args.data.as_deref())?;
-            let out = args
-                .out
-                .clone()
-                .unwrap_or_else(|| PathBuf::from("runs").join(&config.name));
-            // The run folder is an output: never a link, never inside the data.
-            crate::output::check_dir(&out, &[&config.data.root])?;
-            (config, out, false)
-        }
-    };
-    if resume && matches!(config.data.dataset, DatasetKind::Synthetic) {
-        // The dataset must still be there, finished, in this format.
-        let dir = config
-            .data
-            .root
-            .parent()
-            .map(Path::to_path_buf)
-            .context("dataset root has no parent")?;
-        data::read_manifest(&dir)?.with_context(|| {
-            format!(
-                "{}: the synthetic dataset of this run is gone (no manifest.json)",
-                dir.display()
-            )
-        })?;
-    }
+    let (config, run_dir, resume) = resolve_run(&args)?;
     let device = args.backend.autodiff_device()?;
     stop_on_signals();
     tracing::info!(config = %config.name, run = %run_dir.display(), backend = args.backend.name(), "training");
@@ -165,14 +131,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         run_dir.display(),
         summary.steps
     );
-    let Some(score) = score else {
-        return Ok(());
-    };
+    if let Some(score) = &score {
+        print_test(&config, score, rules.gt.as_str());
+    }
+    Ok(())
+}
+
+/// The end-of-run test as a Markdown table: the network and the constant floor.
+fn print_test(config: &TrainConfig, score: &train::SplitScore, gt: &str) {
     println!(
-        "test split: {} images, {} ground truth, protocol: {}",
-        score.images,
-        rules.gt.as_str(),
-        score.protocol
+        "test split: {} images, {gt} ground truth, protocol: {}",
+        score.images, score.protocol
     );
     println!("| prediction | AbsRel | SqRel | RMSE | RMSE log | δ<1.25 | δ<1.25² | δ<1.25³ |");
     println!("|---|---|---|---|---|---|---|---|");
@@ -185,7 +154,48 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             m.abs_rel, m.sq_rel, m.rmse, m.rmse_log, m.a1, m.a2, m.a3
         );
     }
-    Ok(())
+}
+
+/// The configuration, run folder and whether it is a resume: a resumed run's own
+/// `config.toml` (its synthetic dataset must still be there), or the file / embedded default
+/// with `--set` and `--data` applied and the output folder checked.
+fn resolve_run(args: &Args) -> anyhow::Result<(TrainConfig, PathBuf, bool)> {
+    let (config, run_dir, resume) = match &args.resume {
+        Some(run) => (
+            train::RunFolder::new(run)
+                .read_config()
+                .with_context(|| format!("resuming {}", run.display()))?,
+            run.clone(),
+            true,
+        ),
+        None => {
+            let mut config = load_config(args)?;
+            resolve_data(&mut config, args.data.as_deref())?;
+            let out = args
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("runs").join(&config.name));
+            // The run folder is an output: never a link, never inside the data.
+            crate::output::check_dir(&out, &[&config.data.root])?;
+            (config, out, false)
+        }
+    };
+    if resume && matches!(config.data.dataset, DatasetKind::Synthetic) {
+        // The dataset must still be there, finished, in this format.
+        let dir = config
+            .data
+            .root
+            .parent()
+            .map(Path::to_path_buf)
+            .context("dataset root has no parent")?;
+        data::read_manifest(&dir)?.with_context(|| {
+            format!(
+                "{}: the synthetic dataset of this run is gone (no manifest.json)",
+                dir.display()
+            )
+        })?;
+    }
+    Ok((config, run_dir, resume))
 }
 
 /// Ctrl-C / SIGTERM: the first asks the loop to stop after its step and checkpoint
