@@ -54,26 +54,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &[Some(&a.data), a.gt.as_deref(), a.split_file.as_deref()],
         &[],
     )?;
-    let split = a.split;
-    // Each split is scored on its own ground truth.
-    let source = match split {
-        KittiSplit::Eigen => GtSource::Velodyne,
-        KittiSplit::EigenBenchmark => GtSource::Improved,
-    };
-    let mut protocol = a.protocol.protocol(split, a.scaling);
-    if let Some(crop) = a.garg_crop {
-        protocol.garg_crop = crop;
-    }
-    let split_file = a.split_file.clone().unwrap_or_else(|| {
-        a.data
-            .join("..")
-            .join("splits")
-            .join(split.name())
-            .join("test_files.txt")
-    });
-    if a.split_file.is_none() && !split_file.is_file() {
-        bail!("{}", missing_split_hint(&split_file));
-    }
+    let (split_file, source, protocol) = resolve_protocol(&a)?;
     let gt = match &a.gt {
         Some(f) => read_gt_for_split(f, &split_file, source)
             .with_context(|| format!("reading ground truth {}", f.display()))?,
@@ -155,6 +136,32 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     println!("{}", table.markdown());
     a.out.write_json(&report)?;
     finish_depth_report(html, &table, &examples)
+}
+
+/// The split file (the flag, else `<data>/../splits/<split>/test_files.txt`, which must
+/// exist), the ground truth the split is scored on and the protocol with `--garg-crop` applied.
+fn resolve_protocol(a: &Args) -> anyhow::Result<(PathBuf, GtSource, eval::KittiProtocol)> {
+    let split = a.split;
+    // Each split is scored on its own ground truth.
+    let source = match split {
+        KittiSplit::Eigen => GtSource::Velodyne,
+        KittiSplit::EigenBenchmark => GtSource::Improved,
+    };
+    let mut protocol = a.protocol.protocol(split, a.scaling);
+    if let Some(crop) = a.garg_crop {
+        protocol.garg_crop = crop;
+    }
+    let split_file = a.split_file.clone().unwrap_or_else(|| {
+        a.data
+            .join("..")
+            .join("splits")
+            .join(split.name())
+            .join("test_files.txt")
+    });
+    if a.split_file.is_none() && !split_file.is_file() {
+        bail!("{}", missing_split_hint(&split_file));
+    }
+    Ok((split_file, source, protocol))
 }
 
 /// The message for a default split file that is not there: the splits beside it, so a
