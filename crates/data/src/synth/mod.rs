@@ -508,7 +508,78 @@ fn generate(
     let mut infos = Vec::new();
     let mut split_lines: [Vec<SplitLine>; 4] = Default::default(); // train, val, test, baselines
     let mut rendered_frames = 0usize;
+    let drives = DriveWriter {
+        kitti: &kitti,
+        config,
+        frames_done: &frames_done,
+        total_frames,
+        progress,
+    };
     for (d, &role) in roles.iter().enumerate() {
+        infos.push(drives.write(d, role, &mut written, &mut split_lines)?);
+        rendered_frames += 2 * config.frames;
+    }
+    write_splits(dir, &split_lines, &mut written)?;
+    write_odometry(dir, config, &kitti, &mut infos, &mut written)?;
+    write_syns(dir, config, &mut written)?;
+    let manifest = Manifest {
+        format_version: FORMAT_VERSION,
+        config: config.clone(),
+        normalised_k: MD2_KITTI_NORMALISED,
+        stereo_baseline_m: KITTI_STEREO_BASELINE_M,
+        stereo_baseline_units: MD2_STEREO_BASELINE,
+        drives: infos,
+        kitti_root: "kitti".into(),
+        split_dir: format!("splits/{SPLIT_NAME}"),
+        odometry_root: "odometry".into(),
+        syns_bbd_root: "syns_bbd".into(),
+        syns_patches_root: "syns_patches".into(),
+        files: written.files,
+        bytes: written.bytes,
+    };
+    let json =
+        serde_json::to_string_pretty(&manifest).map_err(|e| DataError::Config(e.to_string()))?;
+    write_atomic(&dir.join(MANIFEST), json.as_bytes())?;
+    std::fs::remove_file(dir.join(IN_PROGRESS))
+        .map_err(|e| DataError::io(dir.join(IN_PROGRESS), e))?;
+    let secs = start.elapsed().as_secs_f64();
+    tracing::info!(
+        dir = %dir.display(),
+        files = manifest.files,
+        mbytes = manifest.bytes as f64 / 1e6,
+        seconds = secs,
+        camera_frames_per_s = rendered_frames as f64 / secs,
+        "synthetic dataset written"
+    );
+    Ok(manifest)
+}
+
+/// What writing one drive needs: the tree, the config and the shared progress count.
+struct DriveWriter<'a> {
+    kitti: &'a KittiRaw,
+    config: &'a SynthConfig,
+    frames_done: &'a std::sync::atomic::AtomicUsize,
+    total_frames: usize,
+    progress: &'a (dyn Fn(usize, usize) + Sync),
+}
+
+impl DriveWriter<'_> {
+    /// Renders drive `d` (both cameras, improved ground truth, scans), writes its poses and
+    /// adds its split lines (train, val, test, train with baselines) for its `role`.
+    fn write(
+        &self,
+        d: usize,
+        role: Role,
+        written: &mut Written,
+        split_lines: &mut [Vec<SplitLine>; 4],
+    ) -> Result<DriveInfo> {
+        let (kitti, config, frames_done, total_frames, progress) = (
+            self.kitti,
+            self.config,
+            self.frames_done,
+            self.total_frames,
+            self.progress,
+        );
         let drive = Drive::new(config, d);
         let folder = drive_folder(&config.date, d as u32 + 1);
         let results: Vec<Result<Vec<PathBuf>>> = (0..config.frames)
@@ -539,7 +610,6 @@ fn generate(
                 written.add(&p);
             }
         }
-        rendered_frames += 2 * config.frames;
         let rel: Vec<Mat4> = {
             let p0 = rigid_inverse(&drive.trajectory.rig_to_world[0]);
             drive
@@ -594,15 +664,23 @@ fn generate(
                 }
             }
         }
-        infos.push(DriveInfo {
+        Ok(DriveInfo {
             folder,
             frames: config.frames,
             role,
             odometry_sequence: None,
             has_stop: drive.trajectory.has_stop,
             length_m: drive.trajectory.length(),
-        });
+        })
     }
+}
+
+/// The four split files of the world.
+fn write_splits(
+    dir: &Path,
+    split_lines: &[Vec<SplitLine>; 4],
+    written: &mut Written,
+) -> Result<()> {
     let split_dir = dir.join("splits").join(SPLIT_NAME);
     for (name, lines) in [
         "train_files.txt",
@@ -611,13 +689,24 @@ fn generate(
         "train_files_baselines.txt",
     ]
     .iter()
-    .zip(&split_lines)
+    .zip(split_lines)
     {
         let p = split_dir.join(name);
         write_split(&p, lines)?;
         written.add(&p);
     }
-    // KITTI odometry copies of the last drives as sequences 09, 10, ...
+    Ok(())
+}
+
+/// KITTI odometry copies of the last drives as sequences 09, 10, ... (images, calibration,
+/// times, poses); each copied drive's info records its sequence.
+fn write_odometry(
+    dir: &Path,
+    config: &SynthConfig,
+    kitti: &KittiRaw,
+    infos: &mut [DriveInfo],
+    written: &mut Written,
+) -> Result<()> {
     let odo = crate::odometry::KittiOdometry::new(dir.join("odometry"));
     for k in 0..config.odometry_drives {
         let d = config.drives - 1 - k;
@@ -651,37 +740,7 @@ fn generate(
         }
         infos[d].odometry_sequence = Some(seq);
     }
-    write_syns(dir, config, &mut written)?;
-    let manifest = Manifest {
-        format_version: FORMAT_VERSION,
-        config: config.clone(),
-        normalised_k: MD2_KITTI_NORMALISED,
-        stereo_baseline_m: KITTI_STEREO_BASELINE_M,
-        stereo_baseline_units: MD2_STEREO_BASELINE,
-        drives: infos,
-        kitti_root: "kitti".into(),
-        split_dir: format!("splits/{SPLIT_NAME}"),
-        odometry_root: "odometry".into(),
-        syns_bbd_root: "syns_bbd".into(),
-        syns_patches_root: "syns_patches".into(),
-        files: written.files,
-        bytes: written.bytes,
-    };
-    let json =
-        serde_json::to_string_pretty(&manifest).map_err(|e| DataError::Config(e.to_string()))?;
-    write_atomic(&dir.join(MANIFEST), json.as_bytes())?;
-    std::fs::remove_file(dir.join(IN_PROGRESS))
-        .map_err(|e| DataError::io(dir.join(IN_PROGRESS), e))?;
-    let secs = start.elapsed().as_secs_f64();
-    tracing::info!(
-        dir = %dir.display(),
-        files = manifest.files,
-        mbytes = manifest.bytes as f64 / 1e6,
-        seconds = secs,
-        camera_frames_per_s = rendered_frames as f64 / secs,
-        "synthetic dataset written"
-    );
-    Ok(manifest)
+    Ok(())
 }
 
 fn write_syns(dir: &Path, config: &SynthConfig, written: &mut Written) -> Result<()> {
