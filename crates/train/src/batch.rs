@@ -73,6 +73,48 @@ fn frame<'a>(sample: &'a Sample, id: FrameId, name: &str) -> Result<&'a data::Sa
     })
 }
 
+/// The source images of every slot, `[B, 3, H, W]` each, and per slot which samples have a
+/// source there: a sample with fewer sources repeats its target in the rest (masked out).
+fn source_slots(
+    samples: &[Sample],
+    plans: &[SamplePlan],
+    targets: &[&data::SampleFrame],
+    names: &[String],
+    device: &Device,
+) -> Result<(Vec<Tensor<4>>, Vec<Vec<bool>>)> {
+    let num_slots = plans
+        .iter()
+        .map(|p| p.sources.sources.len())
+        .max()
+        .unwrap_or(0);
+    let mut slots = Vec::with_capacity(num_slots);
+    let mut valid = Vec::with_capacity(num_slots);
+    for slot in 0..num_slots {
+        let mut imgs = Vec::with_capacity(samples.len());
+        let mut ok = Vec::with_capacity(samples.len());
+        for (b, (sample, plan)) in samples.iter().zip(plans).enumerate() {
+            match plan.sources.sources.get(slot) {
+                Some(src) => {
+                    let id = match src {
+                        Source::Mono(j) => FrameId::Offset(*j),
+                        Source::Stereo => FrameId::Stereo,
+                    };
+                    imgs.push(&frame(sample, id, &names[b])?.color[0]);
+                    ok.push(true);
+                }
+                None => {
+                    imgs.push(&targets[b].color[0]);
+                    ok.push(false);
+                }
+            }
+        }
+        slots.push(stack(&imgs, device));
+        valid.push(ok);
+    }
+
+    Ok((slots, valid))
+}
+
 /// Stacks `samples` (with their `plans`) into a [`Batch`] on `device`, and keeps the augmented
 /// frames on the host for the pose network.
 pub fn collate(
@@ -100,35 +142,7 @@ pub fn collate(
         device,
     );
 
-    let num_slots = plans
-        .iter()
-        .map(|p| p.sources.sources.len())
-        .max()
-        .unwrap_or(0);
-    let mut slots = Vec::with_capacity(num_slots);
-    let mut valid = Vec::with_capacity(num_slots);
-    for slot in 0..num_slots {
-        let mut imgs = Vec::with_capacity(samples.len());
-        let mut ok = Vec::with_capacity(samples.len());
-        for (b, (sample, plan)) in samples.iter().zip(&plans).enumerate() {
-            match plan.sources.sources.get(slot) {
-                Some(src) => {
-                    let id = match src {
-                        Source::Mono(j) => FrameId::Offset(*j),
-                        Source::Stereo => FrameId::Stereo,
-                    };
-                    imgs.push(&frame(sample, id, &names[b])?.color[0]);
-                    ok.push(true);
-                }
-                None => {
-                    imgs.push(&targets[b].color[0]);
-                    ok.push(false);
-                }
-            }
-        }
-        slots.push(stack(&imgs, device));
-        valid.push(ok);
-    }
+    let (slots, valid) = source_slots(samples, &plans, &targets, &names, device)?;
 
     let k = mat_batch(
         &samples
