@@ -410,6 +410,15 @@ impl Progress {
     }
 }
 
+/// `k_histogram[k]`: the samples of a batch whose selected offset is `k` (0 = stereo only).
+fn k_histogram(plans: &[SamplePlan]) -> Vec<usize> {
+    let mut h = vec![0usize; MAX_K + 1];
+    for p in plans {
+        h[p.selection.k.min(MAX_K)] += 1;
+    }
+    h
+}
+
 /// The forward half of a step ([`Trainer::forward_loss`]).
 struct Forward {
     out: LossOutput,
@@ -666,10 +675,7 @@ impl Trainer {
         let step_plan = self
             .curriculum
             .epoch_plan(epoch, step_in_epoch as f64 / self.steps_per_epoch as f64);
-        let mut k_histogram = vec![0usize; MAX_K + 1];
-        for p in &batch_plans {
-            k_histogram[p.selection.k.min(MAX_K)] += 1;
-        }
+        let k_histogram = k_histogram(&batch_plans);
         let num_scales = model::depth_decoder::NUM_SCALES;
         let (batch, images) = collate(&samples, batch_plans, num_scales, &device)?;
         phase_ms.collate = clock.lap();
@@ -726,17 +732,24 @@ impl Trainer {
             wall_time: wall_time(),
             phase_ms,
         };
-        self.events.step(&record, &step_plan.scales)?;
+        self.log_step(&record, &step_plan.scales)?;
+        Ok(Some(record))
+    }
+
+    /// Logs a step (TensorBoard, `metrics.jsonl`) and writes the checkpoint the schedule asks
+    /// for after it.
+    fn log_step(&mut self, record: &StepRecord, scales: &[usize]) -> Result<()> {
+        self.events.step(record, scales)?;
         self.log.write(&MetricsRow::Step(record.clone()))?;
         if self
             .config
             .run
             .checkpoint_every_steps
-            .is_some_and(|n| step.is_multiple_of(n))
+            .is_some_and(|n| record.step.is_multiple_of(n))
         {
             self.checkpoint_now()?;
         }
-        Ok(Some(record))
+        Ok(())
     }
 
     /// The depth and pose forwards and the loss of one batch (global step `step`), with the
