@@ -608,23 +608,16 @@ impl Panel {
             Mark::Line | Mark::LinePoints | Mark::Points => {
                 let runs = clip_polyline(&s.points, (x0, x1), (y0, y1));
                 let inside = |&(x, y): &(f64, f64)| x >= x0 && x <= x1 && y >= y0 && y <= y1;
+                let circles = || {
+                    s.finite()
+                        .filter(inside)
+                        .map(|p| Circle::new(p, 4, c.filled()))
+                };
                 if s.mark == Mark::LinePoints {
-                    chart
-                        .draw_series(
-                            s.finite()
-                                .filter(inside)
-                                .map(|p| Circle::new(p, 4, c.filled())),
-                        )
-                        .map_err(plot_error)?;
+                    chart.draw_series(circles()).map_err(plot_error)?;
                 }
                 if s.mark == Mark::Points {
-                    chart
-                        .draw_series(
-                            s.finite()
-                                .filter(inside)
-                                .map(|p| Circle::new(p, 4, c.filled())),
-                        )
-                        .map_err(plot_error)?
+                    chart.draw_series(circles()).map_err(plot_error)?
                 } else {
                     // plotters joins the segments of a thick path with miters, and at
                     // the sharp turns of a dense noisy series (one step per pixel) those

@@ -144,49 +144,11 @@ const HOW: &str = "the wgpu tests need a Vulkan driver; without a GPU install la
 /// How long the first kernel may take (lavapipe compiles it on the CPU).
 const FIRST_OP_TIMEOUT: Duration = Duration::from_secs(600);
 
-/// Why Vulkan cannot work here, if that can be told without starting it.
-fn vulkan_missing() -> Option<String> {
-    let loader = [
-        "/usr/lib/x86_64-linux-gnu/libvulkan.so.1",
-        "/usr/lib/aarch64-linux-gnu/libvulkan.so.1",
-        "/usr/lib64/libvulkan.so.1",
-        "/usr/lib/libvulkan.so.1",
-        "/usr/local/lib/libvulkan.so.1",
-    ];
-    if std::env::var_os("LD_LIBRARY_PATH").is_none()
-        && !loader.iter().any(|p| Path::new(p).exists())
-    {
-        return Some(format!("no Vulkan loader (libvulkan.so.1) found; {HOW}"));
-    }
-    let icd_env = ["VK_ICD_FILENAMES", "VK_DRIVER_FILES"]
-        .iter()
-        .any(|v| std::env::var_os(v).is_some());
-    let icd_dirs = [
-        "/usr/share/vulkan/icd.d",
-        "/etc/vulkan/icd.d",
-        "/usr/local/share/vulkan/icd.d",
-    ];
-    let has_icd = icd_dirs.iter().any(|d| {
-        std::fs::read_dir(d).is_ok_and(|mut e| {
-            e.any(|f| f.is_ok_and(|f| f.path().extension().is_some_and(|x| x == "json")))
-        })
-    });
-    if !icd_env && !has_icd {
-        return Some(format!(
-            "no Vulkan driver manifest (icd.d/*.json) found; {HOW}"
-        ));
-    }
-    None
-}
-
 /// The wgpu device `open` returns (`|| Device::wgpu(Default::default())` in a crate built
 /// with burn's `wgpu` feature), once it has run one operation; a machine without a Vulkan
-/// driver, or a driver that never answers, fails with a message saying so instead of crashing
-/// inside wgpu or hanging the test run.
+/// driver (wgpu panics opening it) or with a driver that never answers fails with a message
+/// saying what to install, instead of a bare panic inside wgpu or a hung test run.
 pub fn wgpu_device(open: fn() -> Device) -> Device {
-    if let Some(why) = vulkan_missing() {
-        panic!("{why}");
-    }
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let started = std::panic::catch_unwind(|| {
