@@ -394,20 +394,7 @@ impl Dataset {
         // Draw order is fixed: flip, jitter decision, then jitter params.
         let flipped = c.augment && rng.random::<f32>() < c.flip_prob;
         let jittered = c.augment && rng.random::<f32>() < c.jitter_prob;
-        let mut ids = vec![FrameId::Offset(0)];
-        for &o in &request.offsets {
-            if !(-MAX_OFFSET..=MAX_OFFSET).contains(&o) {
-                return Err(DataError::Config(format!(
-                    "offset {o} outside −{MAX_OFFSET}..{MAX_OFFSET}"
-                )));
-            }
-            if o != 0 && !ids.contains(&FrameId::Offset(o)) {
-                ids.push(FrameId::Offset(o));
-            }
-        }
-        if request.stereo {
-            ids.push(FrameId::Stereo);
-        }
+        let ids = frame_ids(request)?;
         let shared = JitterParams::sample(&mut rng);
         let mut frames = Vec::with_capacity(ids.len());
         let mut full_size = (0, 0);
@@ -428,30 +415,13 @@ impl Dataset {
             if flipped {
                 full = full.flip_horizontal();
             }
-            let scales = resize_chain(&full, c.width, c.height, c.num_scales);
-            let color: Vec<Image> = scales.iter().map(Rgb8::to_image).collect();
             let params = match c.jitter_mode {
                 ColorJitter::PerSample => shared,
                 // Frame 0 keeps the shared draw so PerFrame differs only in the other frames.
                 ColorJitter::PerFrame if fi == 0 => shared,
                 ColorJitter::PerFrame => JitterParams::sample(&mut rng),
             };
-            let color_aug = color
-                .iter()
-                .take(c.aug_scales.min(c.num_scales))
-                .map(|im| {
-                    if jittered {
-                        params.apply(im)
-                    } else {
-                        im.clone()
-                    }
-                })
-                .collect();
-            frames.push(SampleFrame {
-                id,
-                color,
-                color_aug,
-            });
+            frames.push(self.scaled_frame(id, &full, jittered.then_some(params)));
         }
         let intrinsics = (0..c.num_scales)
             .map(|s| {
@@ -475,4 +445,45 @@ impl Dataset {
             full_size,
         })
     }
+
+    /// Frame `id` at every scale from its full-size image, and its augmented copies
+    /// (colour-jittered with `jitter`, or plain copies without).
+    fn scaled_frame(&self, id: FrameId, full: &Rgb8, jitter: Option<JitterParams>) -> SampleFrame {
+        let c = &self.config;
+        let scales = resize_chain(full, c.width, c.height, c.num_scales);
+        let color: Vec<Image> = scales.iter().map(Rgb8::to_image).collect();
+        let color_aug = color
+            .iter()
+            .take(c.aug_scales.min(c.num_scales))
+            .map(|im| match &jitter {
+                Some(params) => params.apply(im),
+                None => im.clone(),
+            })
+            .collect();
+        SampleFrame {
+            id,
+            color,
+            color_aug,
+        }
+    }
+}
+
+/// The frames a request loads, in order: the target, each distinct non-zero offset, then the
+/// stereo frame.
+fn frame_ids(request: &FrameRequest) -> Result<Vec<FrameId>> {
+    let mut ids = vec![FrameId::Offset(0)];
+    for &o in &request.offsets {
+        if !(-MAX_OFFSET..=MAX_OFFSET).contains(&o) {
+            return Err(DataError::Config(format!(
+                "offset {o} outside −{MAX_OFFSET}..{MAX_OFFSET}"
+            )));
+        }
+        if o != 0 && !ids.contains(&FrameId::Offset(o)) {
+            ids.push(FrameId::Offset(o));
+        }
+    }
+    if request.stereo {
+        ids.push(FrameId::Stereo);
+    }
+    Ok(ids)
 }

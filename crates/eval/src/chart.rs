@@ -4,7 +4,7 @@
 use plotters::prelude::*;
 
 use crate::error::Result;
-use crate::plot::{FAMILY, Raster, plot_error, register_font};
+use crate::plot::{Chart, FAMILY, Raster, plot_error, register_font};
 
 /// One bar: a labelled value with a symmetric error (NaN: no whisker).
 #[derive(Debug, Clone, PartialEq)]
@@ -32,12 +32,8 @@ pub struct BarChart<'a> {
 }
 
 impl BarChart<'_> {
-    /// Renders the chart.
-    pub fn render(&self) -> Result<Raster> {
-        register_font()?;
-        let (w, h) = self.size;
-        let mut rgb = vec![255u8; (w * h * 3) as usize];
-        // The y range holds 0, every bar with its whisker, and every dot.
+    /// The y range: 0, every bar with its whisker and every dot, padded by 12%.
+    fn y_range(&self) -> (f64, f64) {
         let (mut lo, mut hi) = (0.0f64, 0.0f64);
         for b in self.bars {
             let e = if b.error.is_finite() { b.error } else { 0.0 };
@@ -52,7 +48,15 @@ impl BarChart<'_> {
             }
         }
         let pad = if hi > lo { 0.12 * (hi - lo) } else { 1.0 };
-        let (lo, hi) = (if lo < 0.0 { lo - pad } else { 0.0 }, hi + pad);
+        (if lo < 0.0 { lo - pad } else { 0.0 }, hi + pad)
+    }
+
+    /// Renders the chart.
+    pub fn render(&self) -> Result<Raster> {
+        register_font()?;
+        let (w, h) = self.size;
+        let mut rgb = vec![255u8; (w * h * 3) as usize];
+        let (lo, hi) = self.y_range();
         // Enough decimals for ticks about a tenth of the range apart.
         let decimals = (1.0 - ((hi - lo) / 10.0).log10().floor()).clamp(0.0, 8.0) as usize;
         {
@@ -99,40 +103,8 @@ impl BarChart<'_> {
                     )))
                     .map_err(plot_error)?;
             }
-            let fill = RGBColor(70, 110, 190);
             for (i, b) in self.bars.iter().enumerate() {
-                let x = i as f64;
-                if b.value.is_finite() {
-                    chart
-                        .draw_series(std::iter::once(Rectangle::new(
-                            [(x - 0.3, 0.0), (x + 0.3, b.value)],
-                            fill.mix(0.8).filled(),
-                        )))
-                        .map_err(plot_error)?;
-                }
-                if b.value.is_finite() && b.error.is_finite() {
-                    let (lo, hi) = (b.value - b.error, b.value + b.error);
-                    let whisker = [
-                        vec![(x, lo), (x, hi)],
-                        vec![(x - 0.08, lo), (x + 0.08, lo)],
-                        vec![(x - 0.08, hi), (x + 0.08, hi)],
-                    ];
-                    chart
-                        .draw_series(
-                            whisker
-                                .into_iter()
-                                .map(|p| PathElement::new(p, BLACK.stroke_width(2))),
-                        )
-                        .map_err(plot_error)?;
-                }
-                chart
-                    .draw_series(
-                        b.points
-                            .iter()
-                            .filter(|v| v.is_finite())
-                            .map(|&v| Circle::new((x, v), 4, RGBColor(230, 120, 30).filled())),
-                    )
-                    .map_err(plot_error)?;
+                draw_bar(&mut chart, i as f64, b)?;
             }
             root.present().map_err(plot_error)?;
         }
@@ -142,6 +114,43 @@ impl BarChart<'_> {
             rgb,
         })
     }
+}
+
+/// Bar `b` at x position `x`: the bar, its whisker and its dots.
+fn draw_bar(chart: &mut Chart<'_, BitMapBackend<'_>>, x: f64, b: &Bar) -> Result<()> {
+    let fill = RGBColor(70, 110, 190);
+    if b.value.is_finite() {
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x - 0.3, 0.0), (x + 0.3, b.value)],
+                fill.mix(0.8).filled(),
+            )))
+            .map_err(plot_error)?;
+    }
+    if b.value.is_finite() && b.error.is_finite() {
+        let (lo, hi) = (b.value - b.error, b.value + b.error);
+        let whisker = [
+            vec![(x, lo), (x, hi)],
+            vec![(x - 0.08, lo), (x + 0.08, lo)],
+            vec![(x - 0.08, hi), (x + 0.08, hi)],
+        ];
+        chart
+            .draw_series(
+                whisker
+                    .into_iter()
+                    .map(|p| PathElement::new(p, BLACK.stroke_width(2))),
+            )
+            .map_err(plot_error)?;
+    }
+    chart
+        .draw_series(
+            b.points
+                .iter()
+                .filter(|v| v.is_finite())
+                .map(|&v| Circle::new((x, v), 4, RGBColor(230, 120, 30).filled())),
+        )
+        .map_err(plot_error)?;
+    Ok(())
 }
 
 #[cfg(test)]

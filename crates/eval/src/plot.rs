@@ -348,8 +348,41 @@ fn clip_polyline(
     runs
 }
 
+/// The runs of a clipped line as plotters should draw them. plotters joins the segments of a
+/// thick path with miters, and at the sharp turns of a dense noisy series (one step per pixel)
+/// those miters shoot far past the axes; runs with more than one point per 4 of the `plot_width`
+/// pixels are drawn one segment at a time, without joins.
+fn unjoined_where_dense(runs: Vec<Vec<(f64, f64)>>, plot_width: f64) -> Vec<Vec<(f64, f64)>> {
+    let dense = |r: &Vec<(f64, f64)>| r.len() as f64 > plot_width / 4.0;
+    runs.into_iter()
+        .flat_map(|r| {
+            if dense(&r) {
+                r.windows(2).map(<[_]>::to_vec).collect()
+            } else {
+                vec![r]
+            }
+        })
+        .collect()
+}
+
+/// The error whiskers of a series: a vertical bar and two caps `cap` wide per finite point.
+fn whisker_paths(s: &Series, cap: f64) -> Vec<Vec<(f64, f64)>> {
+    s.points
+        .iter()
+        .zip(&s.errors)
+        .filter(|((x, y), e)| x.is_finite() && y.is_finite() && e.is_finite())
+        .flat_map(|(&(x, y), &e)| {
+            [
+                vec![(x, y - e), (x, y + e)],
+                vec![(x - cap, y - e), (x + cap, y - e)],
+                vec![(x - cap, y + e), (x + cap, y + e)],
+            ]
+        })
+        .collect()
+}
+
 /// A panel's chart: f64 axes.
-type Chart<'a, DB> = ChartContext<
+pub(crate) type Chart<'a, DB> = ChartContext<
     'a,
     DB,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
@@ -619,24 +652,9 @@ impl Panel {
                 if s.mark == Mark::Points {
                     chart.draw_series(circles()).map_err(plot_error)?
                 } else {
-                    // plotters joins the segments of a thick path with miters, and at
-                    // the sharp turns of a dense noisy series (one step per pixel) those
-                    // miters shoot far past the axes; such runs are drawn one segment at a
-                    // time, without joins.
-                    let dense = |r: &Vec<(f64, f64)>| r.len() as f64 > plot_px.0 / 4.0;
-                    let pieces: Vec<Vec<(f64, f64)>> = runs
-                        .into_iter()
-                        .flat_map(|r| {
-                            if dense(&r) {
-                                r.windows(2).map(<[_]>::to_vec).collect()
-                            } else {
-                                vec![r]
-                            }
-                        })
-                        .collect();
                     chart
                         .draw_series(
-                            pieces
+                            unjoined_where_dense(runs, plot_px.0)
                                 .into_iter()
                                 .map(|r| PathElement::new(r, c.stroke_width(2))),
                         )
@@ -656,20 +674,7 @@ impl Panel {
                     _ => PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)).into_dyn(),
                 });
         }
-        let whiskers: Vec<Vec<(f64, f64)>> = s
-            .points
-            .iter()
-            .zip(&s.errors)
-            .filter(|((x, y), e)| x.is_finite() && y.is_finite() && e.is_finite())
-            .flat_map(|(&(x, y), &e)| {
-                let cap = 0.012 * (x1 - x0);
-                [
-                    vec![(x, y - e), (x, y + e)],
-                    vec![(x - cap, y - e), (x + cap, y - e)],
-                    vec![(x - cap, y + e), (x + cap, y + e)],
-                ]
-            })
-            .collect();
+        let whiskers = whisker_paths(s, 0.012 * (x1 - x0));
         chart
             .draw_series(
                 whiskers

@@ -99,22 +99,13 @@ pub struct SynsImageResult {
     pub valid_pixels: usize,
 }
 
-/// Evaluates one SYNS image.
-///
-/// `gt_edges`: precomputed GT edges (e.g. a dataset's `gt_edges.npz`); when `None` they are
-/// extracted from `gt` with the protocol's recipe. `intrinsics`: defaults to
-/// [`Intrinsics::syns`] at the GT size.
-///
-/// # Shapes
-/// `pred_disp`: `[h_pred, w_pred]` disparity; `gt`: `[h, w]` depth (m); `gt_edges`: `[h, w]`.
-pub fn evaluate_syns_image(
+/// The sizes of a SYNS image's inputs agree and the prediction holds no NaN.
+fn check_inputs(
     id: &str,
     pred_disp: &DepthMap,
     gt: &DepthMap,
     gt_edges: Option<&EdgeMap>,
-    protocol: &SynsProtocol,
-    intrinsics: Option<Intrinsics>,
-) -> Result<SynsImageResult> {
+) -> Result<()> {
     check_dims(&format!("{id} gt"), gt.width, gt.height, gt.data.len())?;
     check_dims(
         &format!("{id} pred"),
@@ -137,6 +128,26 @@ pub fn evaluate_syns_image(
             value: pred_disp.data[i],
         });
     }
+    Ok(())
+}
+
+/// Evaluates one SYNS image.
+///
+/// `gt_edges`: precomputed GT edges (e.g. a dataset's `gt_edges.npz`); when `None` they are
+/// extracted from `gt` with the protocol's recipe. `intrinsics`: defaults to
+/// [`Intrinsics::syns`] at the GT size.
+///
+/// # Shapes
+/// `pred_disp`: `[h_pred, w_pred]` disparity; `gt`: `[h, w]` depth (m); `gt_edges`: `[h, w]`.
+pub fn evaluate_syns_image(
+    id: &str,
+    pred_disp: &DepthMap,
+    gt: &DepthMap,
+    gt_edges: Option<&EdgeMap>,
+    protocol: &SynsProtocol,
+    intrinsics: Option<Intrinsics>,
+) -> Result<SynsImageResult> {
+    check_inputs(id, pred_disp, gt, gt_edges)?;
     let (w, h) = (gt.width, gt.height);
     let mut depth = resize_linear(pred_disp, w, h).reciprocal();
     let (pred_edges, gt_edge_map) = rayon::join(

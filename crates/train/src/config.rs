@@ -581,6 +581,44 @@ impl TrainConfig {
                     .into(),
             );
         }
+        self.check_rates()?;
+        if s.lr_milestones.first() == Some(&0) || s.lr_milestones.windows(2).any(|w| w[0] >= w[1]) {
+            return bad(
+                "schedule.lr_milestones",
+                format!(
+                    "must be strictly increasing and ≥ 1, got {:?}",
+                    s.lr_milestones
+                ),
+            );
+        }
+        for (scales, field) in [
+            (&s.scales, "schedule.scales"),
+            (&s.boosting_scales, "schedule.boosting_scales"),
+        ] {
+            if scales.first() != Some(&0)
+                || scales.windows(2).any(|w| w[0] >= w[1])
+                || scales.iter().any(|&x| x > MAX_SCALE)
+            {
+                return bad(
+                    field,
+                    format!(
+                        "must be strictly increasing from 0, each ≤ {MAX_SCALE}, got {scales:?}"
+                    ),
+                );
+            }
+        }
+        if s.max_steps_per_epoch == Some(0) {
+            return bad(
+                "schedule.max_steps_per_epoch",
+                "must be at least 1 when set".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// The learning rates, the optimizer's constants and the decay factor.
+    fn check_rates(&self) -> Checked {
+        let s = &self.schedule;
         if !(s.learning_rate.is_finite() && s.learning_rate > 0.0) {
             return bad(
                 "schedule.learning_rate",
@@ -611,37 +649,6 @@ impl TrainConfig {
             return bad(
                 "schedule.lr_gamma",
                 format!("must be in (0, 1], got {}", s.lr_gamma),
-            );
-        }
-        if s.lr_milestones.first() == Some(&0) || s.lr_milestones.windows(2).any(|w| w[0] >= w[1]) {
-            return bad(
-                "schedule.lr_milestones",
-                format!(
-                    "must be strictly increasing and ≥ 1, got {:?}",
-                    s.lr_milestones
-                ),
-            );
-        }
-        for (scales, field) in [
-            (&s.scales, "schedule.scales"),
-            (&s.boosting_scales, "schedule.boosting_scales"),
-        ] {
-            if scales.first() != Some(&0)
-                || scales.windows(2).any(|w| w[0] >= w[1])
-                || scales.iter().any(|&x| x > MAX_SCALE)
-            {
-                return bad(
-                    field,
-                    format!(
-                        "must be strictly increasing from 0, each ≤ {MAX_SCALE}, got {scales:?}"
-                    ),
-                );
-            }
-        }
-        if s.max_steps_per_epoch == Some(0) {
-            return bad(
-                "schedule.max_steps_per_epoch",
-                "must be at least 1 when set".into(),
             );
         }
         Ok(())

@@ -61,6 +61,54 @@ fn planned(batch: &Batch, kind: CandidateKind, slot: usize) -> Vec<bool> {
         .collect()
 }
 
+/// The candidates of one scale: the identity terms first, as Monodepth2 concatenates them
+/// (ties go to the identity), then per slot its reprojection and error-induced reprojection,
+/// each where planned.
+///
+/// # Shapes
+/// `points`: `[B, 4, H·W]`, the target pixels back-projected by `warper`; each candidate is
+/// `[B, 1, H, W]`.
+fn candidates(
+    batch: &Batch,
+    poses: &SlotPoses,
+    warper: &InverseWarp,
+    target: &PhotometricTarget,
+    identity: &[(Tensor<4>, Vec<bool>)],
+    points: Tensor<3>,
+    settings: &LossSettings,
+) -> Result<CandidateStack> {
+    let mut stack = CandidateStack::new();
+    for (slot, (pe, valid)) in identity.iter().enumerate() {
+        if valid.iter().any(|&v| v) {
+            let noise_map = settings.identity_noise.map_of(slot);
+            stack.push_identity(noise_map, pe.clone(), valid)?;
+        }
+    }
+    for slot in 0..batch.slots.len() {
+        let valid = planned(batch, CandidateKind::Reprojection, slot);
+        if valid.iter().any(|&v| v) {
+            let warped = warper.warp_points(
+                batch.slots[slot].clone(),
+                points.clone(),
+                poses.reprojection[slot].clone(),
+                batch.k.clone(),
+            )?;
+            stack.push(target.error(warped)?, &valid)?;
+        }
+        let valid = planned(batch, CandidateKind::ErrorInduced, slot);
+        if valid.iter().any(|&v| v) {
+            let warped = warper.warp_points(
+                batch.slots[slot].clone(),
+                points.clone(),
+                poses.error_induced[slot].clone(),
+                batch.k.clone(),
+            )?;
+            stack.push(target.error(warped)?, &valid)?;
+        }
+    }
+    Ok(stack)
+}
+
 /// Computes the loss from the depth network's disparities.
 ///
 /// # Shapes
@@ -96,36 +144,7 @@ pub fn batch_loss(
         let (_, depth) = model::disp_to_depth(full, settings.min_depth, settings.max_depth);
         let points = warper.points(depth, batch.inv_k.clone())?;
 
-        let mut stack = CandidateStack::new();
-        // Identity terms first, as Monodepth2 concatenates them (ties go to the identity).
-        for (slot, (pe, valid)) in identity.iter().enumerate() {
-            if valid.iter().any(|&v| v) {
-                let noise_map = settings.identity_noise.map_of(slot);
-                stack.push_identity(noise_map, pe.clone(), valid)?;
-            }
-        }
-        for slot in 0..batch.slots.len() {
-            let valid = planned(batch, CandidateKind::Reprojection, slot);
-            if valid.iter().any(|&v| v) {
-                let warped = warper.warp_points(
-                    batch.slots[slot].clone(),
-                    points.clone(),
-                    poses.reprojection[slot].clone(),
-                    batch.k.clone(),
-                )?;
-                stack.push(target.error(warped)?, &valid)?;
-            }
-            let valid = planned(batch, CandidateKind::ErrorInduced, slot);
-            if valid.iter().any(|&v| v) {
-                let warped = warper.warp_points(
-                    batch.slots[slot].clone(),
-                    points.clone(),
-                    poses.error_induced[slot].clone(),
-                    batch.k.clone(),
-                )?;
-                stack.push(target.error(warped)?, &valid)?;
-            }
-        }
+        let stack = candidates(batch, poses, warper, &target, &identity, points, settings)?;
         let noise = NoiseSource::Seeded {
             seed: settings.noise_seed.wrapping_mul(31).wrapping_add(s as u64),
         };

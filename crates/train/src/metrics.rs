@@ -349,11 +349,8 @@ impl RunLog {
         p
     }
 
-    /// The training curves, 3x2 panels: total and per-scale loss per step; the automask share
-    /// and the share of pixels at a depth limit per step; validation AbsRel and δ < 1.25 per
-    /// epoch (network and constant floor); the photometric and smoothness terms (moving
-    /// averages) and the learning rate per step.
-    pub fn training_figure(&self) -> Figure {
+    /// The total loss and the loss of each scale, per step.
+    fn loss_panel(&self) -> Panel {
         let mut loss = self.per_step("Training loss", "loss");
         loss.series.push(Series::line(
             "total",
@@ -382,6 +379,11 @@ impl RunLog {
                 PALETTE[k % PALETTE.len()],
             ));
         }
+        loss
+    }
+
+    /// The share of scale-0 pixels won by an identity term and at a depth limit, per step.
+    fn signals_panel(&self) -> Panel {
         let mut automask = self.per_step("Automask and collapse signals", "scale-0 pixels (%)");
         automask.legend = Legend::UpperRight;
         let pct = |f: fn(&StepRecord) -> f64| -> Vec<(f64, f64)> {
@@ -400,37 +402,54 @@ impl RunLog {
             pct(|s| s.signals.depth_limit_share),
             PALETTE[3],
         ));
-        let val = |title: &str, y: &str, f: fn(&EigenMetrics) -> f64, legend| {
-            let mut p = Panel::new(title, "epoch", y);
-            p.x_integer = true;
-            p.legend = legend;
-            let pts = |g: fn(&ValidationRecord) -> &EigenMetrics| {
-                self.validations
-                    .iter()
-                    .map(|v| (v.epoch as f64, f(g(v))))
-                    .collect()
-            };
-            p.series.push(
-                Series::line("network", pts(|v| &v.score.model), PALETTE[0])
-                    .with_mark(Mark::LinePoints),
-            );
-            p.series.push(
-                Series::line(
-                    "constant floor",
-                    pts(|v| &v.score.constant_floor),
-                    PALETTE[7],
-                )
-                .with_mark(Mark::LinePoints),
-            );
-            p
+        automask
+    }
+
+    /// A per-epoch validation panel of metric `f`: the network and the constant floor.
+    fn validation_panel(
+        &self,
+        title: &str,
+        y: &str,
+        f: fn(&EigenMetrics) -> f64,
+        legend: Legend,
+    ) -> Panel {
+        let mut p = Panel::new(title, "epoch", y);
+        p.x_integer = true;
+        p.legend = legend;
+        let pts = |g: fn(&ValidationRecord) -> &EigenMetrics| {
+            self.validations
+                .iter()
+                .map(|v| (v.epoch as f64, f(g(v))))
+                .collect()
         };
-        let abs_rel = val(
+        p.series.push(
+            Series::line("network", pts(|v| &v.score.model), PALETTE[0])
+                .with_mark(Mark::LinePoints),
+        );
+        p.series.push(
+            Series::line(
+                "constant floor",
+                pts(|v| &v.score.constant_floor),
+                PALETTE[7],
+            )
+            .with_mark(Mark::LinePoints),
+        );
+        p
+    }
+
+    /// The training curves, 3x2 panels: total and per-scale loss per step; the automask share
+    /// and the share of pixels at a depth limit per step; validation AbsRel and δ < 1.25 per
+    /// epoch (network and constant floor); the photometric and smoothness terms (moving
+    /// averages) and the learning rate per step.
+    pub fn training_figure(&self) -> Figure {
+        let (loss, automask) = (self.loss_panel(), self.signals_panel());
+        let abs_rel = self.validation_panel(
             "Validation AbsRel",
             "AbsRel (lower is better)",
             |m| m.abs_rel,
             Legend::UpperRight,
         );
-        let a1 = val(
+        let a1 = self.validation_panel(
             "Validation δ < 1.25",
             "δ < 1.25 (fraction, higher is better)",
             |m| m.a1,

@@ -410,6 +410,20 @@ impl Progress {
     }
 }
 
+/// The plans of the batch at `step_in_epoch` (batches of `b` in the epoch's list; empty past
+/// its end).
+fn batch_plans(plans: &[SamplePlan], step_in_epoch: usize, b: usize) -> Vec<SamplePlan> {
+    plans
+        .get(step_in_epoch * b..(step_in_epoch + 1) * b)
+        .map(<[SamplePlan]>::to_vec)
+        .unwrap_or_default()
+}
+
+/// The values of one-element tensors `ts` (each `[1]`).
+fn scalars(ts: &[Tensor<1>]) -> Vec<f32> {
+    ts.iter().map(|t| t.clone().into_scalar::<f32>()).collect()
+}
+
 /// `k_histogram[k]`: the samples of a batch whose selected offset is `k` (0 = stereo only).
 fn k_histogram(plans: &[SamplePlan]) -> Vec<usize> {
     let mut h = vec![0usize; MAX_K + 1];
@@ -667,11 +681,7 @@ impl Trainer {
         let samples = samples?;
         phase_ms.data_wait = clock.lap();
         let b = config.run.batch_size;
-        let batch_plans = run
-            .plans
-            .get(step_in_epoch * b..(step_in_epoch + 1) * b)
-            .map(<[SamplePlan]>::to_vec)
-            .unwrap_or_default();
+        let batch_plans = batch_plans(&run.plans, step_in_epoch, b);
         let step_plan = self
             .curriculum
             .epoch_plan(epoch, step_in_epoch as f64 / self.steps_per_epoch as f64);
@@ -699,22 +709,15 @@ impl Trainer {
             }
         };
         (phase_ms.depth, phase_ms.pose, phase_ms.loss) = times;
-        let grads = GradientsParams::from_grads(out.total.backward(), &nets);
-        phase_ms.backward = clock.lap();
         // The ramp of the run's first steps, by global step (0-based).
         let lr = lr * self.curriculum.lr_ramp(step - 1);
-        let lrs = learning_rates(config, self.encoder_group.as_ref(), lr);
-        self.nets = Some(self.optim.step(lrs, nets, grads));
-        phase_ms.optimizer = clock.lap();
+        self.update(nets, out.total, lr, &mut clock, &mut phase_ms);
         self.pos = Position {
             epoch,
             step_in_epoch: step_in_epoch + 1,
             global_step: step,
         };
         self.losses.push(value);
-        let scalars = |ts: &[Tensor<1>]| -> Vec<f32> {
-            ts.iter().map(|t| t.clone().into_scalar::<f32>()).collect()
-        };
         let record = StepRecord {
             epoch,
             step,
@@ -734,6 +737,23 @@ impl Trainer {
         };
         self.log_step(&record, &step_plan.scales)?;
         Ok(Some(record))
+    }
+
+    /// Backward from `total`, then one optimizer step at `lr` (the encoder's group at its own
+    /// rate); the networks are back in `self.nets` afterwards.
+    fn update(
+        &mut self,
+        nets: Networks,
+        total: Tensor<1>,
+        lr: f64,
+        clock: &mut PhaseClock,
+        phase_ms: &mut PhaseTimes,
+    ) {
+        let grads = GradientsParams::from_grads(total.backward(), &nets);
+        phase_ms.backward = clock.lap();
+        let lrs = learning_rates(&self.config, self.encoder_group.as_ref(), lr);
+        self.nets = Some(self.optim.step(lrs, nets, grads));
+        phase_ms.optimizer = clock.lap();
     }
 
     /// Logs a step (TensorBoard, `metrics.jsonl`) and writes the checkpoint the schedule asks

@@ -6,10 +6,12 @@
 use std::path::PathBuf;
 
 use anyhow::{Context as _, bail};
-use curriculum::baselines::{Baselines, FrameKey, Side, baseline_pairs};
+use burn::tensor::Device;
+use curriculum::baselines::{BaselinePair, Baselines, FrameKey, Side, baseline_pairs};
 use data::Rgb8;
 use data::kitti_raw::KittiRaw;
 use data::split::read_split;
+use model::PoseNet;
 
 use crate::backend::Backend;
 use crate::predictor::{WeightsArgs, load_pose, stack_images};
@@ -42,6 +44,44 @@ pub struct Args {
     /// Backend to run on.
     #[arg(long, value_enum, default_value = "flex")]
     pub backend: Backend,
+}
+
+/// The pose network's translation for each pair, `batch` pairs per forward pass; `load`
+/// gives frame `frame` of a key's camera at the network's input size.
+fn translations(
+    net: &PoseNet,
+    pairs: &[BaselinePair],
+    load: &dyn Fn(&FrameKey, u32) -> anyhow::Result<data::Image>,
+    batch: usize,
+    device: &Device,
+) -> anyhow::Result<Vec<[f64; 3]>> {
+    let pb = progress::bar(pairs.len(), "baselines");
+    let mut translations = Vec::with_capacity(pairs.len());
+    for chunk in pairs.chunks(batch) {
+        let mut earlier = Vec::with_capacity(chunk.len());
+        let mut later = Vec::with_capacity(chunk.len());
+        for p in chunk {
+            earlier.push(load(&p.key, p.earlier)?);
+            later.push(load(&p.key, p.later)?);
+        }
+        let (earlier, later): (Vec<&data::Image>, Vec<&data::Image>) =
+            (earlier.iter().collect(), later.iter().collect());
+        let (_, t) = net.forward_pair(stack_images(&earlier, device), stack_images(&later, device));
+        let v = t
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| anyhow::anyhow!("reading the translations: {e:?}"))?;
+        for c in v.chunks(3) {
+            let t = [f64::from(c[0]), f64::from(c[1]), f64::from(c[2])];
+            if !t.iter().all(|x| x.is_finite()) {
+                bail!("the pose network predicted a non-finite translation {t:?}");
+            }
+            translations.push(t);
+        }
+        pb.inc(chunk.len() as u64);
+    }
+    pb.finish_and_clear();
+    Ok(translations)
 }
 
 /// Runs `baseboost baselines`.
@@ -95,35 +135,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let rgb = Rgb8::load(&p)?;
         Ok(data::lanczos::resize_lanczos(&rgb, w, h).to_image())
     };
-    let pb = progress::bar(pairs.len(), "baselines");
-    let mut translations = Vec::with_capacity(pairs.len());
-    for chunk in pairs.chunks(a.batch) {
-        let mut earlier = Vec::with_capacity(chunk.len());
-        let mut later = Vec::with_capacity(chunk.len());
-        for p in chunk {
-            earlier.push(load(&p.key, p.earlier)?);
-            later.push(load(&p.key, p.later)?);
-        }
-        let (earlier, later): (Vec<&data::Image>, Vec<&data::Image>) =
-            (earlier.iter().collect(), later.iter().collect());
-        let (_, t) = net.forward_pair(
-            stack_images(&earlier, &device),
-            stack_images(&later, &device),
-        );
-        let v = t
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| anyhow::anyhow!("reading the translations: {e:?}"))?;
-        for c in v.chunks(3) {
-            let t = [f64::from(c[0]), f64::from(c[1]), f64::from(c[2])];
-            if !t.iter().all(|x| x.is_finite()) {
-                bail!("the pose network predicted a non-finite translation {t:?}");
-            }
-            translations.push(t);
-        }
-        pb.inc(chunk.len() as u64);
-    }
-    pb.finish_and_clear();
+    let translations = translations(&net, &pairs, &load, a.batch, &device)?;
     let table = Baselines::from_translations(&pairs, &translations, "kt")?;
     table
         .write_new(&a.out)

@@ -14,8 +14,8 @@ use model::md2_export::{
     md2_pose_decoder_state_dict, safetensors_bytes,
 };
 use model::torch_pth::{StateDict, pth_bytes};
-use model::{Backbone, DepthModel, PoseNetConfig};
-use train::{Net, RunFolder, WeightsFormat};
+use model::{Backbone, DepthModel, DepthNet, PoseNet, PoseNetConfig};
+use train::{Net, RunFolder, TrainConfig, WeightsFormat};
 
 use crate::backend::Backend;
 
@@ -59,6 +59,26 @@ impl Format {
 /// The four files of a Monodepth2 folder, in the order they are written.
 const FILES: [&str; 4] = ["encoder", "depth", "pose_encoder", "pose"];
 
+/// The run's final depth and pose networks, their checksums verified.
+fn load_networks(run: &RunFolder, config: &TrainConfig) -> anyhow::Result<(DepthNet, PoseNet)> {
+    let device = Backend::Flex.device()?;
+    let base_width = config.model.base_width;
+    let depth_path = run.weights(Net::Depth, WeightsFormat::Burnpack);
+    let mut depth = DepthModel::init(config.model.backbone, base_width, &device);
+    run.verify_weights(&depth_path)?;
+    model::weights::load_burnpack(&mut depth, &depth_path, "depth network")?;
+    let DepthModel::Resnet(depth) = depth else {
+        bail!("{}: not a ResNet-18 depth network", depth_path.display());
+    };
+    let pose_path = run.weights(Net::Pose, WeightsFormat::Burnpack);
+    let mut pose = PoseNetConfig::new()
+        .with_base_width(base_width)
+        .init(&device);
+    run.verify_weights(&pose_path)?;
+    model::weights::load_burnpack(&mut pose, &pose_path, "pose network")?;
+    Ok((depth, pose))
+}
+
 /// Runs `baseboost export`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let run = RunFolder::new(&args.run);
@@ -93,21 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         crate::output::check(path, args.overwrite, &[run.dir()])?;
     }
 
-    let device = Backend::Flex.device()?;
-    let base_width = config.model.base_width;
-    let depth_path = run.weights(Net::Depth, WeightsFormat::Burnpack);
-    let mut depth = DepthModel::init(config.model.backbone, base_width, &device);
-    run.verify_weights(&depth_path)?;
-    model::weights::load_burnpack(&mut depth, &depth_path, "depth network")?;
-    let DepthModel::Resnet(depth) = depth else {
-        bail!("{}: not a ResNet-18 depth network", depth_path.display());
-    };
-    let pose_path = run.weights(Net::Pose, WeightsFormat::Burnpack);
-    let mut pose = PoseNetConfig::new()
-        .with_base_width(base_width)
-        .init(&device);
-    run.verify_weights(&pose_path)?;
-    model::weights::load_burnpack(&mut pose, &pose_path, "pose network")?;
+    let (depth, pose) = load_networks(&run, &config)?;
 
     // What Monodepth2's trainer appends to encoder.pth (`opt.height`, `opt.width`,
     // `opt.use_stereo`); the pose encoder gets no extras, as there.

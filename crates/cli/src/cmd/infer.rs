@@ -159,15 +159,13 @@ fn write_ply(path: &Path, depth: &DepthMap, rgb: &Rgb8) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `baseboost infer`.
-pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.batch_size == 0 {
-        bail!("--batch-size must be at least 1");
-    }
-    let inputs = collect_inputs(&args.paths)?;
+/// The outputs of each input (named after its stem, which must be unique), checked against
+/// the output policy of every command (`crate::output`): an existing output only with
+/// --overwrite, never a symbolic link, never one of the inputs (the images, the weights).
+fn plan_outputs(args: &Args, inputs: &[PathBuf]) -> anyhow::Result<Vec<Outputs>> {
     let mut stems = HashSet::new();
     let mut outputs = Vec::with_capacity(inputs.len());
-    for p in &inputs {
+    for p in inputs {
         let stem = p
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -178,15 +176,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 p.display()
             );
         }
-        let o = Outputs {
+        outputs.push(Outputs {
             disp_png: args.out.join(format!("{stem}_disp.png")),
             depth_npy: args.out.join(format!("{stem}_depth.npy")),
             ply: args.ply.then(|| args.out.join(format!("{stem}.ply"))),
-        };
-        outputs.push(o);
+        });
     }
-    // The output policy of every command (`crate::output`): an existing output only with
-    // --overwrite, never a symbolic link, never one of the inputs (the images, the weights).
     let mut input_paths: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     input_paths.push(&args.weights.weights);
     output::check_dir(&args.out, &[&args.weights.weights])?;
@@ -202,8 +197,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         })?;
     }
-    // Every input is decoded once before anything is written: a bad image found halfway
-    // would leave outputs behind that refuse the rerun.
+    Ok(outputs)
+}
+
+/// Decodes every input once before anything is written: a bad image found halfway would
+/// leave outputs behind that refuse the rerun.
+fn check_readable(inputs: &[PathBuf]) -> anyhow::Result<()> {
     let unreadable: Vec<String> = inputs
         .iter()
         .filter_map(|p| Rgb8::load(p).err().map(|e| format!("  {e}")))
@@ -216,6 +215,41 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             unreadable.join("\n")
         );
     }
+    Ok(())
+}
+
+/// Writes the outputs `o` of the image `rgb` from its predicted disparity (any size): each
+/// file beside its target, then renamed into place.
+fn write_outputs(o: &Outputs, rgb: &Rgb8, disp: &DepthMap, depth_scale: f32) -> anyhow::Result<()> {
+    let disp = eval::resize::resize_linear(disp, rgb.width, rgb.height);
+    let depth_data: Vec<f32> = disp.data.iter().map(|d| depth_scale / d).collect();
+    output::write_with(&o.disp_png, |tmp| {
+        colorize(&disp)
+            .save_with_format(tmp, image::ImageFormat::Png)
+            .with_context(|| format!("writing {}", o.disp_png.display()))
+    })?;
+    output::write_with(&o.depth_npy, |tmp| {
+        Ok(data::npy::write_f32(
+            tmp,
+            &[rgb.height, rgb.width],
+            &depth_data,
+        )?)
+    })?;
+    if let Some(ply) = &o.ply {
+        let depth = DepthMap::new("depth", rgb.width, rgb.height, depth_data)?;
+        output::write_with(ply, |tmp| write_ply(tmp, &depth, rgb))?;
+    }
+    Ok(())
+}
+
+/// Runs `baseboost infer`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.batch_size == 0 {
+        bail!("--batch-size must be at least 1");
+    }
+    let inputs = collect_inputs(&args.paths)?;
+    let outputs = plan_outputs(&args, &inputs)?;
+    check_readable(&inputs)?;
     let pred = DepthPredictor::load(&args.weights)?;
     if pred.stereo == Some(true) && args.depth_scale == 1.0 {
         tracing::warn!(
@@ -238,25 +272,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let prepared: Vec<_> = rgbs.iter().map(|r| pred.prepare(r)).collect();
         let disps = pred.predict(&prepared.iter().collect::<Vec<_>>())?;
         for ((rgb, disp), o) in rgbs.iter().zip(disps).zip(outs) {
-            let disp = eval::resize::resize_linear(&disp, rgb.width, rgb.height);
-            let depth_data: Vec<f32> = disp.data.iter().map(|d| args.depth_scale / d).collect();
-            // Each file is written beside its target and renamed into place.
-            output::write_with(&o.disp_png, |tmp| {
-                colorize(&disp)
-                    .save_with_format(tmp, image::ImageFormat::Png)
-                    .with_context(|| format!("writing {}", o.disp_png.display()))
-            })?;
-            output::write_with(&o.depth_npy, |tmp| {
-                Ok(data::npy::write_f32(
-                    tmp,
-                    &[rgb.height, rgb.width],
-                    &depth_data,
-                )?)
-            })?;
-            if let Some(ply) = &o.ply {
-                let depth = DepthMap::new("depth", rgb.width, rgb.height, depth_data)?;
-                output::write_with(ply, |tmp| write_ply(tmp, &depth, rgb))?;
-            }
+            write_outputs(o, rgb, &disp, args.depth_scale)?;
             pb.inc(1);
         }
     }

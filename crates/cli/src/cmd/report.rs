@@ -77,6 +77,53 @@ fn figure(fig: &eval::plot::Figure) -> anyhow::Result<image::RgbImage> {
     image::RgbImage::from_raw(r.width, r.height, r.rgb).context("plot buffer has the wrong size")
 }
 
+/// The run's `results.json`, when the run has finished.
+fn read_results(run: &RunFolder) -> anyhow::Result<Option<serde_json::Value>> {
+    let results = run.results_path();
+    Ok(if results.is_file() {
+        let text = std::fs::read_to_string(&results)
+            .with_context(|| format!("reading {}", results.display()))?;
+        Some(
+            serde_json::from_str(&text)
+                .with_context(|| format!("parsing {}", results.display()))?,
+        )
+    } else {
+        None
+    })
+}
+
+/// The run's warnings and, for a finished run, who trained it where and how.
+fn run_notes(log: &RunLog, results: Option<&serde_json::Value>, h: &mut HtmlReport) {
+    // A finished run's warnings (validation and test) are in results.json; a run still going
+    // has only its validations.
+    let warnings: Vec<String> = match results.and_then(|v| v["warnings"].as_array()) {
+        Some(w) => w
+            .iter()
+            .filter_map(|x| x.as_str().map(String::from))
+            .collect(),
+        None => log.collapse_warning().into_iter().collect(),
+    };
+    for w in &warnings {
+        h.paragraph(&format!("Warning: {w}."));
+    }
+    if let Some(p) = results.map(|v| &v["provenance"])
+        && let (Some(version), Some(host), Some(at)) = (
+            p["version"].as_str(),
+            p["host"].as_str(),
+            p["started_utc"].as_str(),
+        )
+    {
+        let command: Vec<&str> = p["command_line"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_str()).collect())
+            .unwrap_or_default();
+        h.paragraph(&format!(
+            "Trained by baseboost {version} on {host}, invoked {at}: {}",
+            command.join(" ")
+        ));
+    }
+}
+
 /// Runs `baseboost report`.
 pub fn run(a: Args) -> anyhow::Result<()> {
     let run = RunFolder::new(&a.run);
@@ -95,45 +142,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         log.steps.last().map_or(0, |s| s.epoch + 1),
         log.validations.len()
     ));
-    let results = run.results_path();
-    let results: Option<serde_json::Value> = if results.is_file() {
-        let text = std::fs::read_to_string(&results)
-            .with_context(|| format!("reading {}", results.display()))?;
-        Some(
-            serde_json::from_str(&text)
-                .with_context(|| format!("parsing {}", results.display()))?,
-        )
-    } else {
-        None
-    };
-    // A finished run's warnings (validation and test) are in results.json; a run still going
-    // has only its validations.
-    let warnings: Vec<String> = match results.as_ref().and_then(|v| v["warnings"].as_array()) {
-        Some(w) => w
-            .iter()
-            .filter_map(|x| x.as_str().map(String::from))
-            .collect(),
-        None => log.collapse_warning().into_iter().collect(),
-    };
-    for w in &warnings {
-        h.paragraph(&format!("Warning: {w}."));
-    }
-    if let Some(p) = results.as_ref().map(|v| &v["provenance"])
-        && let (Some(version), Some(host), Some(at)) = (
-            p["version"].as_str(),
-            p["host"].as_str(),
-            p["started_utc"].as_str(),
-        )
-    {
-        let command: Vec<&str> = p["command_line"]
-            .as_array()
-            .map(|a| a.iter().filter_map(|x| x.as_str()).collect())
-            .unwrap_or_default();
-        h.paragraph(&format!(
-            "Trained by baseboost {version} on {host}, invoked {at}: {}",
-            command.join(" ")
-        ));
-    }
+    let results = read_results(&run)?;
+    run_notes(&log, results.as_ref(), &mut h);
     h.heading("Scores");
     h.table(&validation_table(&log));
     if let Some(t) = results.as_ref().and_then(test_table) {

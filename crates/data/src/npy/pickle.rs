@@ -102,6 +102,16 @@ struct Heap {
     arrays: Vec<Array>,
 }
 
+/// What one opcode leaves behind.
+enum Step {
+    /// A value for the stack.
+    Push(Value),
+    /// Nothing (the opcode changed the stack, the memo or a value in place).
+    Nothing,
+    /// `STOP`: the end of the pickle.
+    Stop,
+}
+
 struct Machine<'r, R> {
     r: &'r mut R,
     /// Bytes left in the stream: no length field may ask for more.
@@ -389,179 +399,224 @@ impl<R: Read> Machine<'_, R> {
         loop {
             let at = self.pos;
             let op = self.u8()?;
-            let v = match op {
-                0x80 => {
-                    let p = self.u8()?;
-                    if !(2..=5).contains(&p) {
-                        return self.err(format!("pickle protocol {p} (numpy writes 2 to 5)"));
-                    }
-                    continue;
-                }
-                // FRAME: a length hint for buffered readers.
-                0x95 => {
-                    self.u64()?;
-                    continue;
-                }
-                b'.' => return Ok(()),
-                b'(' => {
-                    self.marks.push(self.stack.len());
-                    continue;
-                }
-                b'N' => Value::None,
-                0x88 => Value::Bool(true),
-                0x89 => Value::Bool(false),
-                b'K' => Value::Int(self.u8()?.into()),
-                // BINFLOAT: the elements of an object array that holds numbers, not arrays.
-                b'G' => Value::Float(f64::from_be_bytes(self.array()?)),
-                b'M' => Value::Int(u16::from_le_bytes(self.array()?).into()),
-                b'J' => Value::Int(i32::from_le_bytes(self.array()?).into()),
-                0x8a => {
-                    let n = self.u8()?;
-                    if n > 8 {
-                        return self.err(format!("LONG1 of {n} bytes"));
-                    }
-                    let b = self.bytes(n.into())?;
-                    // Little-endian two's complement, sign-extended from the last byte.
-                    let fill = if b.last().is_some_and(|&x| x & 0x80 != 0) {
-                        0xff
-                    } else {
-                        0
-                    };
-                    let mut full = [fill; 8];
-                    full[..b.len()].copy_from_slice(&b);
-                    Value::Int(i64::from_le_bytes(full))
-                }
-                b'X' => {
-                    let n = self.u32()?;
-                    self.text(n.into())?
-                }
-                0x8c => {
-                    let n = self.u8()?;
-                    self.text(n.into())?
-                }
-                0x8d => {
-                    let n = self.u64()?;
-                    self.text(n)?
-                }
-                // SHORT_BINBYTES, BINBYTES, BINBYTES8, BYTEARRAY8 (protocol 5, in-band buffers);
-                // SHORT_BINSTRING, BINSTRING: Python 2 `str`, read as bytes (`encoding='latin1'`).
-                b'C' | b'U' => {
-                    let n = self.u8()?;
-                    let b = self.bytes(n.into())?;
-                    self.new_bytes(b)
-                }
-                b'B' => {
-                    let n = self.u32()?;
-                    let b = self.bytes(n.into())?;
-                    self.new_bytes(b)
-                }
-                b'T' => {
-                    let n = i32::from_le_bytes(self.array()?);
-                    let Ok(n) = u64::try_from(n) else {
-                        return self.err("negative BINSTRING length");
-                    };
-                    let b = self.bytes(n)?;
-                    self.new_bytes(b)
-                }
-                0x8e | 0x96 => {
-                    let n = self.u64()?;
-                    let b = self.bytes(n)?;
-                    self.new_bytes(b)
-                }
-                b')' => self.new_tuple(Vec::new()),
-                0x85..=0x87 => {
-                    let n = usize::from(op - 0x84);
-                    if self.stack.len() < self.floor() + n {
-                        return self.err("stack underflow");
-                    }
-                    let items = self.stack.split_off(self.stack.len() - n);
-                    self.new_tuple(items)
-                }
-                b't' => {
-                    let items = self.pop_mark()?;
-                    self.new_tuple(items)
-                }
-                b']' => self.new_list(Vec::new()),
-                b'l' => {
-                    let items = self.pop_mark()?;
-                    self.new_list(items)
-                }
-                b'a' | b'e' => {
-                    let items = if op == b'a' {
-                        vec![self.pop()?]
-                    } else {
-                        self.pop_mark()?
-                    };
-                    match self.top() {
-                        Some(Value::List(l)) => self.heap.lists[l].extend(items),
-                        _ => return self.err("APPEND to something that is not a list"),
-                    }
-                    continue;
-                }
-                b'q' => {
-                    let k = self.u8()?;
-                    self.memo_put(k.into())?;
-                    continue;
-                }
-                b'r' => {
-                    let k = self.u32()?;
-                    self.memo_put(k)?;
-                    continue;
-                }
-                0x94 => {
-                    let k = u32::try_from(self.memo.len()).unwrap_or(u32::MAX);
-                    self.memo_put(k)?;
-                    continue;
-                }
-                b'h' => {
-                    let k = self.u8()?;
-                    self.memo_get(k.into())?;
-                    continue;
-                }
-                b'j' => {
-                    let k = self.u32()?;
-                    self.memo_get(k)?;
-                    continue;
-                }
-                b'c' => {
-                    let module = self.line()?;
-                    let name = self.line()?;
-                    self.global(&module, &name)?
-                }
-                0x93 => {
-                    let name = self.pop()?;
-                    let module = self.pop()?;
-                    match (self.str_of(module), self.str_of(name)) {
-                        (Some(m), Some(n)) => self.global(m, n)?,
-                        _ => return self.err("STACK_GLOBAL without two strings"),
-                    }
-                }
-                b'R' => {
-                    let args = self.pop()?;
-                    let f = self.pop()?;
-                    self.reduce(f, args)?
-                }
-                b'b' => {
-                    let state = self.pop()?;
-                    let Some(target) = self.top() else {
-                        return self.err("BUILD with an empty stack");
-                    };
-                    self.build(target, state)?;
-                    continue;
-                }
-                0x81 | 0x92 => {
-                    return self
-                        .err("NEWOBJ (a class instance) is not part of a numpy array pickle");
-                }
-                _ => {
-                    self.pos = at;
-                    return self.err(format!(
-                        "pickle opcode 0x{op:02x} is not one numpy arrays use; refusing the file"
-                    ));
-                }
-            };
-            self.stack.push(v);
+            match self.step(op, at)? {
+                Step::Push(v) => self.stack.push(v),
+                Step::Nothing => {}
+                Step::Stop => return Ok(()),
+            }
         }
+    }
+
+    /// Runs one opcode `op` read at byte `at`, by family: each family's reader answers `None`
+    /// for an opcode that is not its own.
+    fn step(&mut self, op: u8, at: u64) -> Res<Step> {
+        if let Some(v) = self.scalar(op)? {
+            return Ok(Step::Push(v));
+        }
+        if let Some(v) = self.text_or_bytes(op)? {
+            return Ok(Step::Push(v));
+        }
+        if let Some(s) = self.container(op)? {
+            return Ok(s);
+        }
+        if self.memo_op(op)? {
+            return Ok(Step::Nothing);
+        }
+        if let Some(s) = self.object(op)? {
+            return Ok(s);
+        }
+        match op {
+            0x80 => {
+                let p = self.u8()?;
+                if !(2..=5).contains(&p) {
+                    return self.err(format!("pickle protocol {p} (numpy writes 2 to 5)"));
+                }
+                Ok(Step::Nothing)
+            }
+            // FRAME: a length hint for buffered readers.
+            0x95 => {
+                self.u64()?;
+                Ok(Step::Nothing)
+            }
+            b'.' => Ok(Step::Stop),
+            b'(' => {
+                self.marks.push(self.stack.len());
+                Ok(Step::Nothing)
+            }
+            0x81 | 0x92 => {
+                self.err("NEWOBJ (a class instance) is not part of a numpy array pickle")
+            }
+            _ => {
+                self.pos = at;
+                self.err(format!(
+                    "pickle opcode 0x{op:02x} is not one numpy arrays use; refusing the file"
+                ))
+            }
+        }
+    }
+
+    /// None, booleans, integers and floats.
+    fn scalar(&mut self, op: u8) -> Res<Option<Value>> {
+        Ok(Some(match op {
+            b'N' => Value::None,
+            0x88 => Value::Bool(true),
+            0x89 => Value::Bool(false),
+            b'K' => Value::Int(self.u8()?.into()),
+            // BINFLOAT: the elements of an object array that holds numbers, not arrays.
+            b'G' => Value::Float(f64::from_be_bytes(self.array()?)),
+            b'M' => Value::Int(u16::from_le_bytes(self.array()?).into()),
+            b'J' => Value::Int(i32::from_le_bytes(self.array()?).into()),
+            0x8a => {
+                let n = self.u8()?;
+                if n > 8 {
+                    return self.err(format!("LONG1 of {n} bytes"));
+                }
+                let b = self.bytes(n.into())?;
+                // Little-endian two's complement, sign-extended from the last byte.
+                let fill = if b.last().is_some_and(|&x| x & 0x80 != 0) {
+                    0xff
+                } else {
+                    0
+                };
+                let mut full = [fill; 8];
+                full[..b.len()].copy_from_slice(&b);
+                Value::Int(i64::from_le_bytes(full))
+            }
+            _ => return Ok(None),
+        }))
+    }
+
+    /// Unicode strings and byte strings.
+    fn text_or_bytes(&mut self, op: u8) -> Res<Option<Value>> {
+        let n = match op {
+            b'X' => {
+                let n = self.u32()?;
+                return self.text(n.into()).map(Some);
+            }
+            0x8c => {
+                let n = self.u8()?;
+                return self.text(n.into()).map(Some);
+            }
+            0x8d => {
+                let n = self.u64()?;
+                return self.text(n).map(Some);
+            }
+            // SHORT_BINBYTES, BINBYTES, BINBYTES8, BYTEARRAY8 (protocol 5, in-band buffers);
+            // SHORT_BINSTRING, BINSTRING: Python 2 `str`, read as bytes (`encoding='latin1'`).
+            b'C' | b'U' => u64::from(self.u8()?),
+            b'B' => u64::from(self.u32()?),
+            b'T' => {
+                let n = i32::from_le_bytes(self.array()?);
+                let Ok(n) = u64::try_from(n) else {
+                    return self.err("negative BINSTRING length");
+                };
+                n
+            }
+            0x8e | 0x96 => self.u64()?,
+            _ => return Ok(None),
+        };
+        let b = self.bytes(n)?;
+        Ok(Some(self.new_bytes(b)))
+    }
+
+    /// Tuples and lists, and appending to a list.
+    fn container(&mut self, op: u8) -> Res<Option<Step>> {
+        let v = match op {
+            b')' => self.new_tuple(Vec::new()),
+            0x85..=0x87 => {
+                let n = usize::from(op - 0x84);
+                if self.stack.len() < self.floor() + n {
+                    return self.err("stack underflow");
+                }
+                let items = self.stack.split_off(self.stack.len() - n);
+                self.new_tuple(items)
+            }
+            b't' => {
+                let items = self.pop_mark()?;
+                self.new_tuple(items)
+            }
+            b']' => self.new_list(Vec::new()),
+            b'l' => {
+                let items = self.pop_mark()?;
+                self.new_list(items)
+            }
+            b'a' | b'e' => {
+                let items = if op == b'a' {
+                    vec![self.pop()?]
+                } else {
+                    self.pop_mark()?
+                };
+                match self.top() {
+                    Some(Value::List(l)) => self.heap.lists[l].extend(items),
+                    _ => return self.err("APPEND to something that is not a list"),
+                }
+                return Ok(Some(Step::Nothing));
+            }
+            _ => return Ok(None),
+        };
+        Ok(Some(Step::Push(v)))
+    }
+
+    /// The memo's PUT and GET opcodes; `false` for any other opcode.
+    fn memo_op(&mut self, op: u8) -> Res<bool> {
+        match op {
+            b'q' => {
+                let k = self.u8()?;
+                self.memo_put(k.into())?;
+            }
+            b'r' => {
+                let k = self.u32()?;
+                self.memo_put(k)?;
+            }
+            0x94 => {
+                let k = u32::try_from(self.memo.len()).unwrap_or(u32::MAX);
+                self.memo_put(k)?;
+            }
+            b'h' => {
+                let k = self.u8()?;
+                self.memo_get(k.into())?;
+            }
+            b'j' => {
+                let k = self.u32()?;
+                self.memo_get(k)?;
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// Globals, calls (`REDUCE`) and `BUILD`: where numpy's callables make the arrays.
+    fn object(&mut self, op: u8) -> Res<Option<Step>> {
+        let v = match op {
+            b'c' => {
+                let module = self.line()?;
+                let name = self.line()?;
+                self.global(&module, &name)?
+            }
+            0x93 => {
+                let name = self.pop()?;
+                let module = self.pop()?;
+                match (self.str_of(module), self.str_of(name)) {
+                    (Some(m), Some(n)) => self.global(m, n)?,
+                    _ => return self.err("STACK_GLOBAL without two strings"),
+                }
+            }
+            b'R' => {
+                let args = self.pop()?;
+                let f = self.pop()?;
+                self.reduce(f, args)?
+            }
+            b'b' => {
+                let state = self.pop()?;
+                let Some(target) = self.top() else {
+                    return self.err("BUILD with an empty stack");
+                };
+                self.build(target, state)?;
+                return Ok(Some(Step::Nothing));
+            }
+            _ => return Ok(None),
+        };
+        Ok(Some(Step::Push(v)))
     }
 
     fn global(&self, module: &str, name: &str) -> Res<Value> {

@@ -573,42 +573,11 @@ impl DriveWriter<'_> {
         written: &mut Written,
         split_lines: &mut [Vec<SplitLine>; 4],
     ) -> Result<DriveInfo> {
-        let (kitti, config, frames_done, total_frames, progress) = (
-            self.kitti,
-            self.config,
-            self.frames_done,
-            self.total_frames,
-            self.progress,
-        );
+        let config = self.config;
         let drive = Drive::new(config, d);
         let folder = drive_folder(&config.date, d as u32 + 1);
-        let results: Vec<Result<Vec<PathBuf>>> = (0..config.frames)
-            .into_par_iter()
-            .map(|f| {
-                let mut paths = Vec::new();
-                for (side, cam) in [(Side::Left, 2), (Side::Right, 3)] {
-                    let r = drive.render(f, cam);
-                    let p = kitti.image_path(&folder, f as u32, side);
-                    r.rgb.save(&p)?;
-                    paths.push(p);
-                    let g = kitti.improved_gt_path(&folder, f as u32, side);
-                    write_depth_png(&g, &gt_depth(&r, config.width, config.height))?;
-                    paths.push(g);
-                }
-                if config.lidar {
-                    let p = kitti.velodyne_path(&folder, f as u32);
-                    write_velodyne(&p, &drive.lidar(f, config))?;
-                    paths.push(p);
-                }
-                let done = frames_done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                progress(done, total_frames);
-                Ok(paths)
-            })
-            .collect();
-        for r in results {
-            for p in r? {
-                written.add(&p);
-            }
+        for p in self.render_frames(&drive, &folder)? {
+            written.add(&p);
         }
         let rel: Vec<Mat4> = {
             let p0 = rigid_inverse(&drive.trajectory.rig_to_world[0]);
@@ -619,51 +588,10 @@ impl DriveWriter<'_> {
                 .map(|m| p0 * m)
                 .collect()
         };
-        let pose_path = kitti.root().join(&folder).join("poses.txt");
+        let pose_path = self.kitti.root().join(&folder).join("poses.txt");
         write_poses(&pose_path, &rel)?;
         written.add(&pose_path);
-        // Split lines: train/val frames with both neighbours, test every frame (left camera).
-        let m = config.frames;
-        let units = MD2_STEREO_BASELINE as f64 / KITTI_STEREO_BASELINE_M;
-        let baseline = |f: usize, side: Side| -> f64 {
-            let (a, b) = if f + 1 < m { (f, f + 1) } else { (f - 1, f) };
-            let t = drive.relative_pose(side.camera(), a, side.camera(), b);
-            (t[(0, 3)].powi(2) + t[(1, 3)].powi(2) + t[(2, 3)].powi(2)).sqrt() * units
-        };
-        let line = |f: usize, side: Side, b: Option<f64>| SplitLine {
-            folder: folder.clone(),
-            frame: f as u32,
-            side,
-            baseline: b,
-        };
-        let ranges: Vec<(usize, std::ops::Range<usize>)> = match role {
-            Role::Train => vec![(0, 1..m - 1)],
-            Role::Val => vec![(1, 1..m - 1)],
-            Role::Test => vec![(2, 0..m)],
-            Role::Mixed => {
-                let (a, b) = ((m * 7 / 10).max(2), (m * 85 / 100).max(3).min(m));
-                vec![
-                    (0, 1..a.saturating_sub(1).max(1)),
-                    (1, a..b.saturating_sub(1).max(a)),
-                    (2, b.min(m - 1)..m),
-                ]
-            }
-        };
-        for (which, range) in ranges {
-            for f in range {
-                let sides: &[Side] = if which == 2 {
-                    &[Side::Left]
-                } else {
-                    &[Side::Left, Side::Right]
-                };
-                for &side in sides {
-                    split_lines[which].push(line(f, side, None));
-                    if which == 0 {
-                        split_lines[3].push(line(f, side, Some(baseline(f, side))));
-                    }
-                }
-            }
-        }
+        add_split_lines(config, &drive, &folder, role, split_lines);
         Ok(DriveInfo {
             folder,
             frames: config.frames,
@@ -672,6 +600,95 @@ impl DriveWriter<'_> {
             has_stop: drive.trajectory.has_stop,
             length_m: drive.trajectory.length(),
         })
+    }
+
+    /// Renders and writes every frame of `drive` in parallel (both cameras and their improved
+    /// ground truth, and the scan): the paths written, in frame order.
+    fn render_frames(&self, drive: &Drive, folder: &str) -> Result<Vec<PathBuf>> {
+        let (kitti, config) = (self.kitti, self.config);
+        let results: Vec<Result<Vec<PathBuf>>> = (0..config.frames)
+            .into_par_iter()
+            .map(|f| {
+                let mut paths = Vec::new();
+                for (side, cam) in [(Side::Left, 2), (Side::Right, 3)] {
+                    let r = drive.render(f, cam);
+                    let p = kitti.image_path(folder, f as u32, side);
+                    r.rgb.save(&p)?;
+                    paths.push(p);
+                    let g = kitti.improved_gt_path(folder, f as u32, side);
+                    write_depth_png(&g, &gt_depth(&r, config.width, config.height))?;
+                    paths.push(g);
+                }
+                if config.lidar {
+                    let p = kitti.velodyne_path(folder, f as u32);
+                    write_velodyne(&p, &drive.lidar(f, config))?;
+                    paths.push(p);
+                }
+                let done = self
+                    .frames_done
+                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+                    + 1;
+                (self.progress)(done, self.total_frames);
+                Ok(paths)
+            })
+            .collect();
+        let mut all = Vec::new();
+        for r in results {
+            all.extend(r?);
+        }
+        Ok(all)
+    }
+}
+
+/// Adds the split lines of `drive` for its `role`: train and val frames with both neighbours
+/// (both cameras; train also with its baseline), test every frame (left camera).
+fn add_split_lines(
+    config: &SynthConfig,
+    drive: &Drive,
+    folder: &str,
+    role: Role,
+    split_lines: &mut [Vec<SplitLine>; 4],
+) {
+    let m = config.frames;
+    let units = MD2_STEREO_BASELINE as f64 / KITTI_STEREO_BASELINE_M;
+    let baseline = |f: usize, side: Side| -> f64 {
+        let (a, b) = if f + 1 < m { (f, f + 1) } else { (f - 1, f) };
+        let t = drive.relative_pose(side.camera(), a, side.camera(), b);
+        (t[(0, 3)].powi(2) + t[(1, 3)].powi(2) + t[(2, 3)].powi(2)).sqrt() * units
+    };
+    let line = |f: usize, side: Side, b: Option<f64>| SplitLine {
+        folder: folder.to_string(),
+        frame: f as u32,
+        side,
+        baseline: b,
+    };
+    let ranges: Vec<(usize, std::ops::Range<usize>)> = match role {
+        Role::Train => vec![(0, 1..m - 1)],
+        Role::Val => vec![(1, 1..m - 1)],
+        Role::Test => vec![(2, 0..m)],
+        Role::Mixed => {
+            let (a, b) = ((m * 7 / 10).max(2), (m * 85 / 100).max(3).min(m));
+            vec![
+                (0, 1..a.saturating_sub(1).max(1)),
+                (1, a..b.saturating_sub(1).max(a)),
+                (2, b.min(m - 1)..m),
+            ]
+        }
+    };
+    for (which, range) in ranges {
+        for f in range {
+            let sides: &[Side] = if which == 2 {
+                &[Side::Left]
+            } else {
+                &[Side::Left, Side::Right]
+            };
+            for &side in sides {
+                split_lines[which].push(line(f, side, None));
+                if which == 0 {
+                    split_lines[3].push(line(f, side, Some(baseline(f, side))));
+                }
+            }
+        }
     }
 }
 
@@ -743,6 +760,70 @@ fn write_odometry(
     Ok(())
 }
 
+/// Renders the patches of SYNS scene `scene` with the camera `k` (fx, fy, cx, cy in pixels):
+/// views along the lane of a world of its own, one every 20 m with a random offset and yaw.
+fn render_syns_scene(config: &SynthConfig, scene: usize, k: [f32; 4]) -> Vec<Rendered> {
+    let (w, h) = config.syns_size;
+    let seed = sample_seed(config.seed, 2, scene as u64);
+    let world = World::generate(seed, 120.0, config.moving_cars);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5359_4e53);
+    // The poses are drawn first, in order, so the random stream does not depend on rendering.
+    let poses: Vec<(Mat4, usize)> = (0..config.syns_patches)
+        .map(|j| {
+            let z = 5.0 + j as f64 * 20.0 + rng.random_range(0.0..10.0);
+            let yaw = rng.random_range(-0.6..0.6);
+            let x = f64::from(world.lane_x) + rng.random_range(-1.0..1.0);
+            (from_rt(&rot_y(yaw), [x, 0.0, z]), j)
+        })
+        .collect();
+    poses
+        .into_iter()
+        .map(|(m, j)| {
+            world.render(
+                &View {
+                    cam_to_world: to_view(&m),
+                    k,
+                    width: w,
+                    height: h,
+                },
+                j as f32,
+                1.0,
+            )
+        })
+        .collect()
+}
+
+/// Writes item `item` of a SYNS-Patches scene folder `sd`: image, depth and depth edges.
+fn write_syns_patch(
+    sd: &Path,
+    item: &str,
+    r: &Rendered,
+    depth: &DepthMap,
+    written: &mut Written,
+) -> Result<()> {
+    let (w, h) = (depth.width, depth.height);
+    let p = sd.join("images").join(format!("{item}.png"));
+    r.rgb.save(&p)?;
+    written.add(&p);
+    let p = sd.join("depths").join(format!("{item}.npy"));
+    npy::write_f32(&p, &[h, w], &depth.data)?;
+    written.add(&p);
+    let edges: Vec<u8> = depth_edges(depth)
+        .into_iter()
+        .map(|e| if e { 255 } else { 0 })
+        .collect();
+    let p = sd.join("edges").join(format!("{item}.png"));
+    std::fs::create_dir_all(sd.join("edges")).map_err(|e| DataError::io(sd.join("edges"), e))?;
+    image::save_buffer(&p, &edges, w as u32, h as u32, image::ExtendedColorType::L8).map_err(
+        |source| DataError::Image {
+            path: p.clone(),
+            source,
+        },
+    )?;
+    written.add(&p);
+    Ok(())
+}
+
 fn write_syns(dir: &Path, config: &SynthConfig, written: &mut Written) -> Result<()> {
     let (w, h) = config.syns_size;
     // The SYNS virtual camera, scaled if a smaller size was asked for.
@@ -754,35 +835,9 @@ fn write_syns(dir: &Path, config: &SynthConfig, written: &mut Written) -> Result
     let mut bbd_split = String::new();
     let mut patch_split = String::new();
     for scene in 0..config.syns_scenes {
-        let seed = sample_seed(config.seed, 2, scene as u64);
-        let world = World::generate(seed, 120.0, config.moving_cars);
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5359_4e53);
         let bbd_scene = format!("syns-scene-{}", scene + 1);
         let patch_scene = format!("{:02}", scene + 1);
-        let renders: Vec<Rendered> = (0..config.syns_patches)
-            .map(|j| {
-                let z = 5.0 + j as f64 * 20.0 + rng.random_range(0.0..10.0);
-                let yaw = rng.random_range(-0.6..0.6);
-                let x = f64::from(world.lane_x) + rng.random_range(-1.0..1.0);
-                let m = from_rt(&rot_y(yaw), [x, 0.0, z]);
-                (m, j)
-            })
-            .collect::<Vec<_>>()
-            .into_iter()
-            .map(|(m, j)| {
-                world.render(
-                    &View {
-                        cam_to_world: to_view(&m),
-                        k,
-                        width: w,
-                        height: h,
-                    },
-                    j as f32,
-                    1.0,
-                )
-            })
-            .collect();
-        for (j, r) in renders.iter().enumerate() {
+        for (j, r) in render_syns_scene(config, scene, k).iter().enumerate() {
             let item = format!("{j:02}");
             let depth = DepthMap {
                 width: w,
@@ -798,26 +853,7 @@ fn write_syns(dir: &Path, config: &SynthConfig, written: &mut Written) -> Result
             let p = bbd.join(&bbd_scene).join(format!("{item}.npy"));
             npy::write_f32(&p, &[h, w], &depth.data)?;
             written.add(&p);
-            let sd = patches.join(&patch_scene);
-            let p = sd.join("images").join(format!("{item}.png"));
-            r.rgb.save(&p)?;
-            written.add(&p);
-            let p = sd.join("depths").join(format!("{item}.npy"));
-            npy::write_f32(&p, &[h, w], &depth.data)?;
-            written.add(&p);
-            let edges: Vec<u8> = depth_edges(&depth)
-                .into_iter()
-                .map(|e| if e { 255 } else { 0 })
-                .collect();
-            let p = sd.join("edges").join(format!("{item}.png"));
-            std::fs::create_dir_all(sd.join("edges"))
-                .map_err(|e| DataError::io(sd.join("edges"), e))?;
-            image::save_buffer(&p, &edges, w as u32, h as u32, image::ExtendedColorType::L8)
-                .map_err(|source| DataError::Image {
-                    path: p.clone(),
-                    source,
-                })?;
-            written.add(&p);
+            write_syns_patch(&patches.join(&patch_scene), &item, r, &depth, written)?;
             bbd_split.push_str(&format!("{bbd_scene} {item}\n"));
             patch_split.push_str(&format!("{patch_scene} {item}.png\n"));
         }

@@ -1075,70 +1075,15 @@ fn aabb(
 }
 
 fn intersect_shape(shape: &Shape, o: [f32; 3], d: [f32; 3], limit: f32) -> Option<Hit> {
-    let at = |t: f32| [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
-    let dummy = Material::Tyre;
-    match *shape {
+    let (t, n, p) = match *shape {
         Shape::Aabb { min, max } => {
             let (t, axis, sign) = aabb(o, d, min, max, limit)?;
             let mut n = [0.0; 3];
             n[axis] = sign;
-            Some(Hit {
-                t,
-                n,
-                material: dummy,
-                p: at(t),
-                dynamic: false,
-            })
+            (t, n, point_at(o, d, t))
         }
-        Shape::Cylinder { cx, cz, r, y0, y1 } => {
-            let (ox, oz) = (o[0] - cx, o[2] - cz);
-            let a = d[0] * d[0] + d[2] * d[2];
-            if a < 1e-12 {
-                return None;
-            }
-            let b = ox * d[0] + oz * d[2];
-            let c = ox * ox + oz * oz - r * r;
-            let disc = b * b - a * c;
-            if disc < 0.0 {
-                return None;
-            }
-            let t = (-b - disc.sqrt()) / a;
-            if t < T_MIN || t >= limit {
-                return None;
-            }
-            let p = at(t);
-            if p[1] < y0 || p[1] > y1 {
-                return None;
-            }
-            Some(Hit {
-                t,
-                n: [(p[0] - cx) / r, 0.0, (p[2] - cz) / r],
-                material: dummy,
-                p,
-                dynamic: false,
-            })
-        }
-        Shape::Sphere { c, r } => {
-            let oc = [o[0] - c[0], o[1] - c[1], o[2] - c[2]];
-            let a = dot(d, d);
-            let b = dot(oc, d);
-            let disc = b * b - a * (dot(oc, oc) - r * r);
-            if disc < 0.0 {
-                return None;
-            }
-            let t = (-b - disc.sqrt()) / a;
-            if t < T_MIN || t >= limit {
-                return None;
-            }
-            let p = at(t);
-            Some(Hit {
-                t,
-                n: [(p[0] - c[0]) / r, (p[1] - c[1]) / r, (p[2] - c[2]) / r],
-                material: dummy,
-                p,
-                dynamic: false,
-            })
-        }
+        Shape::Cylinder { cx, cz, r, y0, y1 } => cylinder(o, d, limit, (cx, cz, r), (y0, y1))?,
+        Shape::Sphere { c, r } => sphere(o, d, limit, c, r)?,
         Shape::Plane {
             x,
             y0,
@@ -1146,41 +1091,115 @@ fn intersect_shape(shape: &Shape, o: [f32; 3], d: [f32; 3], limit: f32) -> Optio
             z0,
             z1,
             cutout,
-        } => {
-            if d[0].abs() < 1e-12 {
-                return None;
-            }
-            let t = (x - o[0]) / d[0];
-            if t < T_MIN || t >= limit {
-                return None;
-            }
-            let p = at(t);
-            if p[1] < y0 || p[1] > y1 || p[2] < z0 || p[2] > z1 {
-                return None;
-            }
-            let (u, h) = (p[2] - z0, y1 - p[1]);
-            let solid = match cutout {
-                Cutout::Picket { pitch, slat } => {
-                    u.rem_euclid(pitch) < slat || (h > 0.15 && h < 0.22) || (y1 - y0 - h) < 0.07
-                }
-                Cutout::Railing { pitch, post } => {
-                    u.rem_euclid(pitch) < post
-                        || (h - 0.45).abs() < 0.03
-                        || (h - (y1 - y0 - 0.03)).abs() < 0.03
-                }
-            };
-            if !solid {
-                return None;
-            }
-            Some(Hit {
-                t,
-                n: [-d[0].signum(), 0.0, 0.0],
-                material: dummy,
-                p,
-                dynamic: false,
-            })
-        }
+        } => plane(o, d, limit, x, (y0, y1, z0, z1), cutout)?,
+    };
+    Some(Hit {
+        t,
+        n,
+        // The shape's own material is filled in by the caller.
+        material: Material::Tyre,
+        p,
+        dynamic: false,
+    })
+}
+
+/// Where the ray `o + t·d` is at `t`.
+fn point_at(o: [f32; 3], d: [f32; 3], t: f32) -> [f32; 3] {
+    [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]]
+}
+
+/// The nearer root `t` of `a·t² + 2b·t + c = 0`, unless it is complex, before [`T_MIN`] or at
+/// or past `limit`.
+fn nearer_root(a: f32, b: f32, c: f32, limit: f32) -> Option<f32> {
+    let disc = b * b - a * c;
+    if disc < 0.0 {
+        return None;
     }
+    let t = (-b - disc.sqrt()) / a;
+    if t < T_MIN || t >= limit {
+        return None;
+    }
+    Some(t)
+}
+
+/// (t, normal, point) where the ray enters a vertical cylinder of radius `r` around `(cx, cz)`
+/// between heights `y0` and `y1`, before `limit`.
+fn cylinder(
+    o: [f32; 3],
+    d: [f32; 3],
+    limit: f32,
+    (cx, cz, r): (f32, f32, f32),
+    (y0, y1): (f32, f32),
+) -> Option<(f32, [f32; 3], [f32; 3])> {
+    let (ox, oz) = (o[0] - cx, o[2] - cz);
+    let a = d[0] * d[0] + d[2] * d[2];
+    if a < 1e-12 {
+        return None;
+    }
+    let b = ox * d[0] + oz * d[2];
+    let c = ox * ox + oz * oz - r * r;
+    let t = nearer_root(a, b, c, limit)?;
+    let p = point_at(o, d, t);
+    if p[1] < y0 || p[1] > y1 {
+        return None;
+    }
+    Some((t, [(p[0] - cx) / r, 0.0, (p[2] - cz) / r], p))
+}
+
+/// (t, normal, point) where the ray enters the sphere of centre `c` and radius `r`.
+fn sphere(
+    o: [f32; 3],
+    d: [f32; 3],
+    limit: f32,
+    c: [f32; 3],
+    r: f32,
+) -> Option<(f32, [f32; 3], [f32; 3])> {
+    let oc = [o[0] - c[0], o[1] - c[1], o[2] - c[2]];
+    let a = dot(d, d);
+    let b = dot(oc, d);
+    let t = nearer_root(a, b, dot(oc, oc) - r * r, limit)?;
+    let p = point_at(o, d, t);
+    Some((
+        t,
+        [(p[0] - c[0]) / r, (p[1] - c[1]) / r, (p[2] - c[2]) / r],
+        p,
+    ))
+}
+
+/// (t, normal, point) where the ray meets the solid part of a fence or railing in the plane
+/// `x`, spanning `y0..y1` and `z0..z1`.
+fn plane(
+    o: [f32; 3],
+    d: [f32; 3],
+    limit: f32,
+    x: f32,
+    (y0, y1, z0, z1): (f32, f32, f32, f32),
+    cutout: Cutout,
+) -> Option<(f32, [f32; 3], [f32; 3])> {
+    if d[0].abs() < 1e-12 {
+        return None;
+    }
+    let t = (x - o[0]) / d[0];
+    if t < T_MIN || t >= limit {
+        return None;
+    }
+    let p = point_at(o, d, t);
+    if p[1] < y0 || p[1] > y1 || p[2] < z0 || p[2] > z1 {
+        return None;
+    }
+    // Along the fence from its start, and down from its top.
+    let (u, h) = (p[2] - z0, y1 - p[1]);
+    let solid = match cutout {
+        Cutout::Picket { pitch, slat } => {
+            u.rem_euclid(pitch) < slat || (h > 0.15 && h < 0.22) || (y1 - y0 - h) < 0.07
+        }
+        Cutout::Railing { pitch, post } => {
+            u.rem_euclid(pitch) < post
+                || (h - 0.45).abs() < 0.03
+                || (h - (y1 - y0 - 0.03)).abs() < 0.03
+        }
+    };
+    solid.then_some((t, [-d[0].signum(), 0.0, 0.0], p))
 }
 
 #[cfg(test)]

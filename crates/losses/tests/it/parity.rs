@@ -40,7 +40,7 @@ fn geometry_matches_monodepth2_burn_ops() {
 }
 
 /// Back-projection, projection, sampling and pe of one warp, every intermediate checked.
-fn warp_forward(f: &Fixture, dev: &Device) {
+pub(crate) fn warp_forward(f: &Fixture, dev: &Device) {
     let (k, inv_k): (Tensor<3>, Tensor<3>) = (f.tensor("k", dev), f.tensor("inv_k", dev));
     let depth: Tensor<4> = f.tensor("depth", dev);
     let [b, _, h, w] = depth.dims();
@@ -92,7 +92,14 @@ fn warp_forward_and_gradients_match_monodepth2_flex() {
     let dev = flex_ad();
     let f = Fixture::load("warp.safetensors");
     warp_forward(&f, &dev);
-    // The whole chain again through `inverse_warp`, with the leaves tracked.
+    warp_gradients(&f, &dev);
+}
+
+/// The whole chain through `inverse_warp` with the leaves tracked: the loss and the gradients
+/// of source, depth, axis-angle and translation (`dev` an autodiff device; shared with the wgpu
+/// test).
+pub(crate) fn warp_gradients(f: &Fixture, dev: &Device) {
+    let dev = dev.clone();
     let source = f.tensor::<4>("source", &dev).require_grad();
     let depth = f.tensor::<4>("depth", &dev).require_grad();
     let aa = f.tensor::<2>("axisangle", &dev).require_grad();
@@ -182,7 +189,9 @@ fn grid_sample_border_matches_torch_burn_ops() {
     kernels::with_burn_ops(|| check_grid_sample(&Device::flex(), false));
 }
 
-fn check_ssim(dev: &Device, grads: bool) {
+/// SSIM and pe, with their gradients when `grads` (`dev` then an autodiff device; shared
+/// with the wgpu test).
+pub(crate) fn check_ssim(dev: &Device, grads: bool) {
     let f = Fixture::load("ssim.safetensors");
     let x = f.tensor::<4>("x", dev);
     let x = if grads { x.require_grad() } else { x };
@@ -256,7 +265,7 @@ fn smoothness_matches_monodepth2_burn_ops() {
 
 /// Upsampling is differentiable on every backend (matrix products, the same ops everywhere);
 /// the wgpu test checks it on a second backend.
-fn check_upsample(dev: &Device) {
+pub(crate) fn check_upsample(dev: &Device) {
     let f = Fixture::load("upsample.safetensors");
     for name in ["x2", "x4", "odd"] {
         let x = f.tensor::<4>(&format!("{name}_x"), dev).require_grad();

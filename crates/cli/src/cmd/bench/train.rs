@@ -159,12 +159,10 @@ fn alternate(
     Ok(pytorch)
 }
 
-/// Runs the training-step benchmark on each backend, beside the PyTorch reference.
-pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
-    let (warmup, reps, data) = (args.warmup, args.reps, args.data.as_deref());
-    let scratch: PathBuf =
-        std::env::temp_dir().join(format!("baseboost-bench-train-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch).with_context(|| format!("creating {}", scratch.display()))?;
+/// The cases to time: the Monodepth2 steps at each size and batch, then the two boosting
+/// steps; only those whose name holds `--only`, when given.
+fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
+    let data = args.data.as_deref();
     let mut cases = Vec::new();
     for (h, w) in MD2_SIZES {
         for &batch in &args.batches {
@@ -178,7 +176,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     }
     cases.push(Case {
         name: format!("BBD boosting step k={BOOST_K} (tri-min + error-induced), 1x3x192x640"),
-        config: boosting(192, 640, 1, true, data, &scratch)?,
+        config: boosting(192, 640, 1, true, data, scratch)?,
         only_k: Some(BOOST_K),
         reference: None,
     });
@@ -187,7 +185,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     let (h, w, b) = (d.data.height, d.data.width, d.run.batch_size);
     cases.push(Case {
         name: format!("BBD boosting step k={BOOST_K} (default.toml's method), {b}x3x{h}x{w}"),
-        config: boosting(h, w, b, d.method.error_induced, data, &scratch)?,
+        config: boosting(h, w, b, d.method.error_induced, data, scratch)?,
         only_k: Some(BOOST_K),
         reference: None,
     });
@@ -197,7 +195,124 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
             bail!("no training case matches `{only}`");
         }
     }
-    println!("training step, median after {warmup} warm-up steps");
+    Ok(cases)
+}
+
+/// What one case on one backend variant gives: its line of the main table, its rows of the
+/// phase table (ours, then PyTorch's where it ran) and, with `--ops`, its op table.
+struct Timed {
+    line: String,
+    phase_rows: Vec<String>,
+    op_table: Option<String>,
+}
+
+/// PyTorch's median over its timed steps `timed`: of the whole step (`phase` `None`) or of
+/// one phase; `None` when no step has it.
+fn pytorch_median(timed: &[Sample], phase: Option<&str>) -> Option<f64> {
+    let v: Vec<f64> = timed
+        .iter()
+        .filter_map(|s| phase.map_or(Some(s.ms), |p| s.phases.get(p).copied()))
+        .collect();
+    (!v.is_empty()).then(|| reference::median(v))
+}
+
+/// PyTorch's row of the phase table, where its steps report phases.
+fn pytorch_phase_row(case: &str, timed: &[Sample]) -> Option<String> {
+    let fwd = pytorch_median(timed, Some("forward"))?;
+    let cell = |p| pytorch_median(timed, Some(p)).map_or("-".to_string(), |v| format!("{v:.0}"));
+    // PyTorch's process_batch is depth + pose + loss together.
+    Some(format!(
+        "| PyTorch | {case} | - | - | {fwd:.0} (depth + pose + loss) | | | {} | {} |",
+        cell("backward"),
+        cell("optimizer")
+    ))
+}
+
+/// Times `case` on `device` as variant `label`, stepping PyTorch's trainer beside it.
+fn time_case(
+    case: &Case,
+    label: &str,
+    device: &burn::tensor::Device,
+    args: &Args,
+    scratch: &Path,
+    reference: &mut Reference,
+) -> anyhow::Result<Timed> {
+    let (warmup, reps) = (args.warmup, args.reps);
+    let run_dir = scratch.join(format!("{label}-{}", case.config.name));
+    // The k = 7 case skips samples near the sequence ends; run more steps to time `reps`.
+    let steps = warmup
+        + if case.only_k.is_some() {
+            2 * reps
+        } else {
+            reps
+        };
+    let opts = train::TrainOptions {
+        run_dir: run_dir.clone(),
+        resume: false,
+        device: device.clone(),
+        start_from: None,
+        stop_after_steps: None,
+        stop_after_epochs: None,
+        validate: false,
+    };
+    let record = args.ops.then_some(warmup);
+    let pytorch = alternate(case, &opts, steps, record, reference)?;
+    let metrics = train::RunFolder::new(&run_dir).metrics_path();
+    let times = step_times(&metrics, warmup, case.only_k)?;
+    if times.is_empty() {
+        bail!("{}: no step qualified for timing", case.name);
+    }
+    let ms = reference::median(times.iter().map(|t| t.0).collect());
+    let phases: Vec<String> = (0..PHASES.len())
+        .map(|i| {
+            format!(
+                "{:.0}",
+                reference::median(times.iter().map(|t| t.1[i]).collect())
+            )
+        })
+        .collect();
+    let mut phase_rows = vec![format!(
+        "| {label} | {} | {} |",
+        case.name,
+        phases.join(" | ")
+    )];
+    let op_table = if args.ops {
+        // Every step after the warm-up is recorded, the k = 7 filter aside.
+        let all = step_times(&metrics, warmup, None)?;
+        let step_ms: Vec<f64> = all.iter().map(|s| s.0).collect();
+        Some(super::op_table(label, &case.name, "step", &step_ms))
+    } else {
+        None
+    };
+    let timed = pytorch.get(warmup..).unwrap_or_default();
+    phase_rows.extend(pytorch_phase_row(&case.name, timed));
+    let cells = if case.reference.is_some() {
+        Paired {
+            ours: ms,
+            pytorch: pytorch_median(timed, None),
+        }
+        .cells(0)
+    } else {
+        "- | -".into()
+    };
+    Ok(Timed {
+        line: format!(
+            "| {label} | {} | {} | {ms:.0} | {cells} |",
+            case.name,
+            times.len()
+        ),
+        phase_rows,
+        op_table,
+    })
+}
+
+/// Runs the training-step benchmark on each backend, beside the PyTorch reference.
+pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
+    let scratch: PathBuf =
+        std::env::temp_dir().join(format!("baseboost-bench-train-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch).with_context(|| format!("creating {}", scratch.display()))?;
+    let cases = cases(args, &scratch)?;
+    println!("training step, median after {} warm-up steps", args.warmup);
     println!("| backend | case | steps timed | BaseBoost ms | PyTorch ms | ratio |");
     println!("|---|---|---|---|---|---|");
     let mut reference = Reference::start()?;
@@ -208,89 +323,10 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
             let device = b.autodiff_device()?;
             for (label, on) in variants(b, args.compare_burn) {
                 kernels::set_enabled(on);
-                let run_dir = scratch.join(format!("{label}-{}", case.config.name));
-                // The k = 7 case skips samples near the sequence ends; run more steps to time `reps`.
-                let steps = warmup
-                    + if case.only_k.is_some() {
-                        2 * reps
-                    } else {
-                        reps
-                    };
-                let opts = train::TrainOptions {
-                    run_dir: run_dir.clone(),
-                    resume: false,
-                    device: device.clone(),
-                    start_from: None,
-                    stop_after_steps: None,
-                    stop_after_epochs: None,
-                    validate: false,
-                };
-                let record = args.ops.then_some(warmup);
-                let pytorch = alternate(case, &opts, steps, record, &mut reference)?;
-                let times = step_times(
-                    &train::RunFolder::new(&run_dir).metrics_path(),
-                    warmup,
-                    case.only_k,
-                )?;
-                if times.is_empty() {
-                    bail!("{}: no step qualified for timing", case.name);
-                }
-                let ms = reference::median(times.iter().map(|t| t.0).collect());
-                let phases: Vec<String> = (0..PHASES.len())
-                    .map(|i| {
-                        format!(
-                            "{:.0}",
-                            reference::median(times.iter().map(|t| t.1[i]).collect())
-                        )
-                    })
-                    .collect();
-                phase_rows.push(format!(
-                    "| {label} | {} | {} |",
-                    case.name,
-                    phases.join(" | ")
-                ));
-                if args.ops {
-                    // Every step after the warm-up is recorded, the k = 7 filter aside.
-                    let all = step_times(
-                        &train::RunFolder::new(&run_dir).metrics_path(),
-                        warmup,
-                        None,
-                    )?;
-                    let step_ms: Vec<f64> = all.iter().map(|s| s.0).collect();
-                    op_tables.push(super::op_table(&label, &case.name, "step", &step_ms));
-                }
-                let timed = pytorch.get(warmup..).unwrap_or_default();
-                let pt = |p: Option<&str>| {
-                    let v: Vec<f64> = timed
-                        .iter()
-                        .filter_map(|s| p.map_or(Some(s.ms), |p| s.phases.get(p).copied()))
-                        .collect();
-                    (!v.is_empty()).then(|| reference::median(v))
-                };
-                if let Some(fwd) = pt(Some("forward")) {
-                    let cell = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0}"));
-                    // PyTorch's process_batch is depth + pose + loss together.
-                    phase_rows.push(format!(
-                        "| PyTorch | {} | - | - | {fwd:.0} (depth + pose + loss) | | | {} | {} |",
-                        case.name,
-                        cell(pt(Some("backward"))),
-                        cell(pt(Some("optimizer")))
-                    ));
-                }
-                let cells = if case.reference.is_some() {
-                    Paired {
-                        ours: ms,
-                        pytorch: pt(None),
-                    }
-                    .cells(0)
-                } else {
-                    "- | -".into()
-                };
-                println!(
-                    "| {label} | {} | {} | {ms:.0} | {cells} |",
-                    case.name,
-                    times.len()
-                );
+                let t = time_case(case, &label, &device, args, &scratch, &mut reference)?;
+                println!("{}", t.line);
+                phase_rows.extend(t.phase_rows);
+                op_tables.extend(t.op_table);
             }
         }
     }

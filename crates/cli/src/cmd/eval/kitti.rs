@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
-use data::gt_export::{GtSource, collect_gt, read_gt_for_split};
+use data::gt_export::{GtDepths, GtSource, collect_gt, read_gt_for_split};
 use data::{Dataset, DatasetConfig, FrameId, FrameRequest};
 use eval::{KittiSplit, evaluate_kitti_image, summarize_kitti};
 
@@ -47,6 +47,21 @@ pub struct Args {
     pub out: Outputs,
 }
 
+/// The split's ground truth: read from `--gt`, else computed from the data.
+fn load_gt(a: &Args, split_file: &Path, source: GtSource) -> anyhow::Result<GtDepths> {
+    Ok(match &a.gt {
+        Some(f) => read_gt_for_split(f, split_file, source)
+            .with_context(|| format!("reading ground truth {}", f.display()))?,
+        None => collect_gt(&a.data, split_file, source).with_context(|| {
+            format!(
+                "collecting {} ground truth of {}",
+                source.as_str(),
+                split_file.display()
+            )
+        })?,
+    })
+}
+
 /// Runs `baseboost eval kitti`.
 pub fn run(a: Args) -> anyhow::Result<()> {
     a.out.check(
@@ -55,17 +70,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &[],
     )?;
     let (split_file, source, protocol) = resolve_protocol(&a)?;
-    let gt = match &a.gt {
-        Some(f) => read_gt_for_split(f, &split_file, source)
-            .with_context(|| format!("reading ground truth {}", f.display()))?,
-        None => collect_gt(&a.data, &split_file, source).with_context(|| {
-            format!(
-                "collecting {} ground truth of {}",
-                source.as_str(),
-                split_file.display()
-            )
-        })?,
-    };
+    let gt = load_gt(&a, &split_file, source)?;
     let pred = DepthPredictor::load(&a.weights)?;
     let dataset = Dataset::new(
         &a.data,

@@ -63,6 +63,38 @@ fn pair_poses(
         .collect())
 }
 
+/// `direct[k-1][i]`: the pose network's pose from frame `i` to frame `i + k` for k up to
+/// `k_max`, over the `n` frames of a sequence (`load` gives frame `i` at the network's size).
+/// Each frame is loaded once, into a sliding window of `k_max + 1` frames.
+fn direct_poses(
+    net: &PoseNet,
+    load: &dyn Fn(usize) -> anyhow::Result<Image>,
+    n: usize,
+    k_max: usize,
+    device: &Device,
+) -> anyhow::Result<Vec<Vec<eval::Pose>>> {
+    let mut direct: Vec<Vec<eval::Pose>> = vec![Vec::new(); k_max];
+    let mut window: VecDeque<Image> = VecDeque::new();
+    for j in 0..n.min(k_max + 1) {
+        window.push_back(load(j)?);
+    }
+    let pb = progress::bar(n.saturating_sub(1), "pose");
+    for i in 0..n.saturating_sub(1) {
+        let later: Vec<&Image> = window.iter().skip(1).collect();
+        let poses = pair_poses(net, &window[0], &later, device)?;
+        for (k, p) in poses.into_iter().enumerate() {
+            direct[k].push(p);
+        }
+        window.pop_front();
+        if i + k_max + 1 < n {
+            window.push_back(load(i + k_max + 1)?);
+        }
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    Ok(direct)
+}
+
 /// Runs `baseboost eval pose`.
 pub fn run(a: Args) -> anyhow::Result<()> {
     a.out
@@ -98,26 +130,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Ok(data::lanczos::resize_lanczos(&rgb, w, h).to_image())
     };
     let k_max = a.max_separation;
-    // direct[k-1][i] = P(i -> i+k); steps = direct[0].
-    let mut direct: Vec<Vec<eval::Pose>> = vec![Vec::new(); k_max];
-    let mut window: VecDeque<Image> = VecDeque::new();
-    for j in 0..n.min(k_max + 1) {
-        window.push_back(load(j)?);
-    }
-    let pb = progress::bar(n.saturating_sub(1), "pose");
-    for i in 0..n.saturating_sub(1) {
-        let later: Vec<&Image> = window.iter().skip(1).collect();
-        let poses = pair_poses(&net, &window[0], &later, &device)?;
-        for (k, p) in poses.into_iter().enumerate() {
-            direct[k].push(p);
-        }
-        window.pop_front();
-        if i + k_max + 1 < n {
-            window.push_back(load(i + k_max + 1)?);
-        }
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
+    let direct = direct_poses(&net, &load, n, k_max, &device)?;
     let steps = direct[0].clone();
     let direct: Vec<Option<Vec<eval::Pose>>> = direct.into_iter().map(Some).collect();
     let report = eval::separation_table(
@@ -154,15 +167,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The pose figure, three panels: mean ATE (± std) against frame separation, incremental and
-/// direct; the trajectory seen from above, ground truth and the chained single steps (scaled to
-/// the ground truth); the ATE of each snippet along the sequence at separation 1.
-fn pose_plot(
-    report: &eval::PoseReport,
-    traj: &eval::pose::Trajectories,
-) -> anyhow::Result<(image::RgbImage, String)> {
-    use eval::plot::{Figure, Legend, Mark, PALETTE, Panel, Series};
-    let rows = &report.rows;
+/// Mean ATE (± std) against frame separation, incremental and direct.
+fn separation_panel(rows: &[eval::pose::SeparationRow]) -> eval::plot::Panel {
+    use eval::plot::{Legend, Mark, PALETTE, Panel, Series};
     let mut sep = Panel::new(
         "ATE against frame separation",
         "frame separation k (frames)",
@@ -203,6 +210,13 @@ fn pose_plot(
                 ),
         );
     }
+    sep
+}
+
+/// The trajectory seen from above: ground truth and the chained single steps (scaled to the
+/// ground truth).
+fn trajectory_panel(traj: &eval::pose::Trajectories) -> eval::plot::Panel {
+    use eval::plot::{Legend, Mark, PALETTE, Panel, Series};
     let mut top = Panel::new("Trajectory from above", "x, right (m)", "z, forward (m)");
     top.equal_aspect = true;
     top.legend = Legend::UpperLeft;
@@ -217,6 +231,19 @@ fn pose_plot(
     let start = |p: &[[f64; 3]]| p.first().map(|p| vec![(p[0], p[2])]).unwrap_or_default();
     top.series
         .push(Series::line("start", start(&traj.gt), [0, 0, 0]).with_mark(Mark::Points));
+    top
+}
+
+/// The pose figure, three panels: mean ATE (± std) against frame separation, incremental and
+/// direct; the trajectory seen from above, ground truth and the chained single steps (scaled to
+/// the ground truth); the ATE of each snippet along the sequence at separation 1.
+fn pose_plot(
+    report: &eval::PoseReport,
+    traj: &eval::pose::Trajectories,
+) -> anyhow::Result<(image::RgbImage, String)> {
+    use eval::plot::{Figure, Legend, PALETTE, Panel, Series};
+    let rows = &report.rows;
+    let (sep, top) = (separation_panel(rows), trajectory_panel(traj));
     let mut along = Panel::new(
         "Snippet ATE along the sequence (k = 1)",
         "first frame of the snippet",
