@@ -18,7 +18,8 @@ with one JSON line {"case": ..., "ms": [one time per repetition], "phases": [...
 networks of a case between requests, so the Rust side can alternate one repetition of PyTorch
 with one of its own and both meet the machine in the same state. Case names:
 `depth_fwd_HxW`, `depth_fwd_bwd_HxW`, `md2_train_bB_HxW`, `loss_fwd_192x640`,
-`loss_fwd_bwd_192x640`, `layer_fwd_bN_CIN,COUT,K,S,P,REFLECT,H,W` and `layer_fwd_bwd_...`.
+`loss_fwd_bwd_192x640`, `layer_fwd_bN_CIN,COUT,K,S,P,REFLECT,H,W`, `layer_fwd_bwd_...` and
+`sgemm_N` (one N x N x N float32 product).
 
 - forward: MD2's ResnetEncoder(18) + DepthDecoder at 1x3xHxW; eval forward (no grad), and
   train-mode forward + backward of the sum of the four disparity means.
@@ -298,8 +299,20 @@ def layer_case(backward, n, spec):
     return fwd_bwd if backward else fwd
 
 
+def sgemm_case(n):
+    """One n x n x n float32 product: the machine's product rate on these threads."""
+    a, b = torch.rand(n, n), torch.rand(n, n)
+
+    def mm():
+        torch.mm(a, b)[0, 0].item()
+
+    return mm
+
+
 def case_fn(name):
     """The callable of case `name`: one call is one repetition."""
+    if m := re.fullmatch(r"sgemm_(\d+)", name):
+        return sgemm_case(int(m[1]))
     if m := re.fullmatch(r"depth_(fwd|fwd_bwd)_(\d+)x(\d+)", name):
         return depth_case(m[1] == "fwd_bwd", int(m[2]), int(m[3]))
     if m := re.fullmatch(r"md2_train_b(\d+)_(\d+)x(\d+)", name):

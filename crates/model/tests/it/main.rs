@@ -1,6 +1,7 @@
 //! The integration tests of this crate as one binary, so burn (and wgpu) is linked once,
 //! not once per file.
 
+mod grouped_pose;
 mod md2_parity;
 mod monovit_parity;
 mod weights_io;

@@ -1,6 +1,12 @@
 //! `baseboost bench layers`: every convolution of the Monodepth2 depth network at 1x3x192x640 (or
-//! `--half`: 96x320; `--batch N`: N images), forward and forward + backward (input and weight gradients) one layer at a time, beside PyTorch's
-//! `F.conv2d` on the same shapes: the per-op view of where the depth network's time goes.
+//! `--half`: 96x320; `--batch N`: N images), forward and forward + backward (input and weight
+//! gradients) one layer at a time, beside PyTorch's `F.conv2d` on the same shapes: the per-op
+//! view of where the depth network's time goes.
+//!
+//! Each layer's rate is also given in GFLOP/s (a multiply-add is 2 FLOP; forward + backward is
+//! three products of the forward's size) and as a share of the machine's product rate, measured
+//! first in the same run: a 2048 x 2048 x 2048 f32 product with burn-flex's matmul (the `gemm`
+//! crate, which the kernels' convolutions call) and with PyTorch's `torch.mm`.
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
@@ -60,6 +66,39 @@ fn count(name: &str) -> f64 {
     } else {
         1.0
     }
+}
+
+/// Side of the square product that measures the machine's rate.
+const SGEMM_N: usize = 2048;
+
+/// FLOPs of one forward of `layer` at batch `n` (2 per multiply-add).
+fn layer_flops(layer: &Layer, n: usize) -> f64 {
+    let &(_, ci, co, k, s, p, _, h, w) = layer;
+    let (ho, wo) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
+    2.0 * (n * co * ci * k * k * ho * wo) as f64
+}
+
+/// GFLOP/s of `flops` done in `ms`.
+fn gflops(flops: f64, ms: f64) -> f64 {
+    flops / ms / 1e6
+}
+
+/// The machine's product rate in GFLOP/s: an [`SGEMM_N`]-sided f32 product on flex, ours and
+/// PyTorch's (`None` when the reference is skipped), each repetition beside one of PyTorch's.
+fn product_rate(reference: &mut Reference, args: &Args) -> anyhow::Result<(f64, Option<f64>)> {
+    let device = Device::flex();
+    let n = SGEMM_N;
+    let a = Tensor::<2>::random([n, n], Distribution::Uniform(0.0, 1.0), &device);
+    let b = Tensor::<2>::random([n, n], Distribution::Uniform(0.0, 1.0), &device);
+    let p = reference.paired(&format!("sgemm_{n}"), args.warmup, args.reps, || {
+        let _ = a
+            .clone()
+            .matmul(b.clone())
+            .slice([0..1, 0..1])
+            .into_scalar::<f32>();
+    })?;
+    let flops = 2.0 * (n * n * n) as f64;
+    Ok((gflops(flops, p.ours), p.pytorch.map(|ms| gflops(flops, ms))))
 }
 
 /// The table's layers with the input sides divided by `div` (1 or 2).
@@ -133,34 +172,50 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     let batch = args.batches.first().copied().unwrap_or(1).max(1);
     let layers = layers(div);
     let mut reference = Reference::start()?;
+    let (peak, pytorch_peak) = product_rate(&mut reference, args)?;
+    println!(
+        "product rate, {SGEMM_N}x{SGEMM_N}x{SGEMM_N} f32 on flex: burn-flex matmul {peak:.0} \
+         GFLOP/s, PyTorch torch.mm {}",
+        pytorch_peak.map_or("skipped".into(), |r| format!("{r:.0} GFLOP/s"))
+    );
     println!(
         "depth-network convolutions at {batch}x3x{size}, median of {} after {} warm-up, each \
-         repetition beside one of PyTorch's; ms per layer (a `(xN)` row is one of N identical layers)",
+         repetition beside one of PyTorch's; ms per layer (a `(xN)` row is one of N identical \
+         layers); GFLOP/s ours, and in brackets its share of the product rate above",
         args.reps, args.warmup
     );
     println!(
-        "| backend | layer | fwd ms | PyTorch fwd | ratio | fwd+bwd ms | PyTorch fwd+bwd | ratio |"
+        "| backend | layer | GFLOP | fwd ms | PyTorch fwd | ratio | fwd GFLOP/s | fwd+bwd ms | \
+         PyTorch fwd+bwd | ratio | fwd+bwd GFLOP/s |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let rate = |flops: f64, ms: f64| {
+        let r = gflops(flops, ms);
+        format!("{r:.0} ({:.0}%)", 100.0 * r / peak)
+    };
     for &b in backends {
         let device = b.autodiff_device()?;
         for (label, on) in variants(b, args.compare_burn) {
             kernels::set_enabled(on);
-            let mut totals = [0.0; 4];
+            let mut totals = [0.0; 5];
             for layer in &layers {
                 let (fwd, fb) = time_layer(layer, batch, &device, &mut reference, args)?;
-                let n = count(layer.0);
+                let (n, flops) = (count(layer.0), layer_flops(layer, batch));
                 totals[0] += n * fwd.ours;
                 totals[1] += n * fb.ours;
                 totals[2] += n * fwd.pytorch.unwrap_or(f64::NAN);
                 totals[3] += n * fb.pytorch.unwrap_or(f64::NAN);
+                totals[4] += n * flops;
                 println!(
-                    "| {label} | {} | {:.2} | {} | {:.2} | {} |",
+                    "| {label} | {} | {:.3} | {:.2} | {} | {} | {:.2} | {} | {} |",
                     layer.0,
+                    flops / 1e9,
                     fwd.ours,
                     fwd.cells(2),
+                    rate(flops, fwd.ours),
                     fb.ours,
-                    fb.cells(2)
+                    fb.cells(2),
+                    rate(3.0 * flops, fb.ours)
                 );
             }
             let total = |ours: f64, pt: f64| {
@@ -171,9 +226,12 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 }
             };
             println!(
-                "| {label} | **all convolutions** | {} | {} |",
+                "| {label} | **all convolutions** | {:.2} | {} | {} | {} | {} |",
+                totals[4] / 1e9,
                 total(totals[0], totals[2]),
-                total(totals[1], totals[3])
+                rate(totals[4], totals[0]),
+                total(totals[1], totals[3]),
+                rate(3.0 * totals[4], totals[1])
             );
         }
     }
