@@ -45,19 +45,7 @@ impl PoseNet {
     /// `[B, 6, H, W]` (the two frames concatenated in temporal order) ->
     /// (axisangle `[B, 3]`, translation `[B, 3]`).
     pub fn forward(&self, pair: Tensor<4>) -> (Tensor<2>, Tensor<2>) {
-        let b = pair.dims()[0];
-        self.forward_groups(pair, &[b])
-    }
-
-    /// [`PoseNet::forward`] of several batches of pairs in one pass: `groups` are the sizes of
-    /// consecutive groups, and in training the encoder's batch norm takes its statistics per
-    /// group ([`ResnetEncoder::forward_groups`]), so each group's poses are those of its own
-    /// forward. The decoder has no batch norm.
-    ///
-    /// # Shapes
-    /// `[B, 6, H, W]` with `groups` summing to B -> (axisangle `[B, 3]`, translation `[B, 3]`).
-    pub fn forward_groups(&self, pair: Tensor<4>, groups: &[usize]) -> (Tensor<2>, Tensor<2>) {
-        let features = self.encoder.forward_groups(pair, groups);
+        let features = self.encoder.forward(pair);
         let last = features
             .into_iter()
             .next_back()

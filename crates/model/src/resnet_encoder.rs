@@ -138,55 +138,14 @@ impl BasicBlock {
     /// # Shapes
     /// `[B, c_in, H, W]` -> `[B, c_out, H / stride, W / stride]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let b = x.dims()[0];
-        self.forward_groups(x, &[b])
-    }
-
-    /// [`BasicBlock::forward`] with batch statistics per group of samples (see
-    /// [`ResnetEncoder::forward_groups`]).
-    ///
-    /// # Shapes
-    /// `[B, c_in, H, W]` -> `[B, c_out, H / stride, W / stride]`; `groups` sums to B.
-    pub fn forward_groups(&self, x: Tensor<4>, groups: &[usize]) -> Tensor<4> {
         let identity = match &self.downsample {
-            Some(d) => batch_norm_groups(
-                &d.bn,
-                conv2d_module(&d.conv, x.clone(), None),
-                false,
-                groups,
-            ),
+            Some(d) => batch_norm(&d.bn, conv2d_module(&d.conv, x.clone(), None), false),
             None => x.clone(),
         };
-        let out = conv2d_module(&self.conv1, x, None);
-        let out = batch_norm_groups(&self.bn1, out, true, groups);
-        let out = conv2d_module(&self.conv2, out, None);
-        let out = batch_norm_groups(&self.bn2, out, false, groups);
+        let out = batch_norm(&self.bn1, conv2d_module(&self.conv1, x, None), true);
+        let out = batch_norm(&self.bn2, conv2d_module(&self.conv2, out, None), false);
         relu(out + identity)
     }
-}
-
-/// [`batch_norm`] whose training-mode statistics are taken per group of consecutive samples
-/// (`groups`: their sizes, summing to B), as separate forwards of each group would take them;
-/// the running statistics are updated group after group, as those forwards would update them.
-/// One group, or inference, is plain [`batch_norm`].
-///
-/// # Shapes
-/// `[B, C, H, W]` -> `[B, C, H, W]`.
-fn batch_norm_groups(bn: &BatchNorm, x: Tensor<4>, relu: bool, groups: &[usize]) -> Tensor<4> {
-    let training = x.device().is_autodiff() && bn.training.is_enabled();
-    if groups.len() <= 1 || !training {
-        return batch_norm(bn, x, relu);
-    }
-    let mut start = 0;
-    let parts = groups
-        .iter()
-        .map(|&n| {
-            let part = batch_norm(bn, x.clone().narrow(0, start, n), relu);
-            start += n;
-            part
-        })
-        .collect();
-    Tensor::cat(parts, 0)
 }
 
 /// The torchvision ResNet trunk without its classifier (`fc` is not used by Monodepth2).
@@ -234,27 +193,14 @@ impl ResnetEncoder {
     /// `[B, w, H/2, W/2]`, `[B, w, H/4, W/4]`, `[B, 2w, H/8, W/8]`, `[B, 4w, H/16, W/16]`,
     /// `[B, 8w, H/32, W/32]` (ceil division for sizes not divisible by 32).
     pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
-        let b = x.dims()[0];
-        self.forward_groups(x, &[b])
-    }
-
-    /// [`ResnetEncoder::forward`] over several batches at once: `groups` are the sizes of
-    /// consecutive groups of samples, and in training each group's batch norm takes its own
-    /// statistics (and updates the running ones in group order), so the result is that of one
-    /// forward per group while every convolution runs once over all of them.
-    ///
-    /// # Shapes
-    /// `[B, 3 * num_input_images, H, W]` with `groups` summing to B -> the five features of
-    /// [`ResnetEncoder::forward`].
-    pub fn forward_groups(&self, x: Tensor<4>, groups: &[usize]) -> Vec<Tensor<4>> {
         let e = &self.encoder;
         let x = (x - INPUT_MEAN).div_scalar(INPUT_STD);
-        let f0 = batch_norm_groups(&e.bn1, conv2d_module(&e.conv1, x, None), true, groups);
+        let f0 = batch_norm(&e.bn1, conv2d_module(&e.conv1, x, None), true);
         let mut x = max_pool2d_module(&e.maxpool, f0.clone());
         let mut features = vec![f0];
         for layer in [&e.layer1, &e.layer2, &e.layer3, &e.layer4] {
             for block in layer {
-                x = block.forward_groups(x, groups);
+                x = block.forward(x);
             }
             features.push(x.clone());
         }

@@ -1,15 +1,13 @@
-//! Poses of every (sample, slot): the pose network runs on the pairs the batch's plans need,
-//! each frame pair on the samples that need it, then each sample's [`curriculum::PoseProgram`]s
-//! compose them (direct, incremental in both directions, partial, error-induced) with
-//! `[1, 4, 4]` tensors.
+//! Poses of every (sample, slot): the pose network runs on the pairs the batch's plans need, one
+//! forward per frame pair (that pair of every sample that needs it, `[B_p, 6, H, W]`), then each
+//! sample's [`curriculum::PoseProgram`]s compose them (direct, incremental in both directions,
+//! partial, error-induced) with `[1, 4, 4]` tensors.
 //!
-//! Monodepth2 and the official code run the pose network once per frame pair on the
-//! (sub-)batch of samples that have it, and its encoder's training-mode batch norm takes its
-//! statistics over that batch (docs/decisions.md D11). Here every frame pair's group is stacked
-//! into one pass (`[N, 6, H, W]`, groups consecutive) and the batch norm takes its statistics
-//! per group ([`PoseNet::forward_groups`]): the poses of one forward per pair, with each
-//! convolution run once instead of once per pair (up to 18 per boosting step). For a Monodepth2
-//! plan the groups are its pairs (-1, 0) and (0, 1) on the batch of B.
+//! One forward per frame pair, not one over all pairs: the pose encoder's training-mode batch
+//! norm takes its statistics over the forward's batch, and Monodepth2 and the official code run
+//! the pose network once per frame pair on the (sub-)batch of samples that have it
+//! (docs/decisions.md D11). For a Monodepth2 plan these are its pairs (-1, 0) and (0, 1) on the
+//! batch of B.
 
 use std::collections::HashMap;
 
@@ -107,69 +105,8 @@ where
     groups
 }
 
-/// The pose network's output for every (sample, pair) the plans need.
-struct PairPoses {
-    /// Row of each (sample, pair) in `forward` and `inverse`.
-    index: HashMap<(usize, PosePair), usize>,
-    /// `[N, 4, 4]` target -> source per row; `None` when no sample needs a pose.
-    forward: Option<Tensor<3>>,
-    /// The inverse of each row of `forward`.
-    inverse: Option<Tensor<3>>,
-}
-
-/// Runs the pose network on every frame pair's group (see [`pair_groups`]) in one pass, with
-/// batch statistics per group.
-///
-/// # Shapes
-/// the pairs' frames, `[3, H, W]` each -> `[N, 4, 4]` poses and their inverses.
-fn pair_poses(
-    pose_net: &PoseNet,
-    batch: &Batch,
-    images: &PoseImages,
-    device: &Device,
-) -> Result<PairPoses> {
-    let groups = pair_groups(batch.plans.iter().map(|p| p.pose.pairs()));
-    // Row of each (sample, pair) in the one pass over every group.
-    let mut index: HashMap<(usize, PosePair), usize> = HashMap::new();
-    let mut data = Vec::new();
-    let mut sizes = Vec::with_capacity(groups.len());
-    let (mut size, mut rows) = (None, 0);
-    for entries in &groups {
-        sizes.push(entries.len());
-        for (b, pair) in entries {
-            index.insert((*b, *pair), rows);
-            rows += 1;
-            for off in [pair.earlier, pair.later] {
-                let im = images.get(*b, off).ok_or_else(|| {
-                    TrainError::Config(format!(
-                        "{}: frame {off:+} needed by the pose plan was not loaded",
-                        batch.names[*b]
-                    ))
-                })?;
-                size.get_or_insert((im.height, im.width));
-                data.extend_from_slice(&im.data);
-            }
-        }
-    }
-    let (forward, inverse) = match size {
-        Some((h, w)) => {
-            let input = Tensor::<4>::from_data(TensorData::new(data, [rows, 6, h, w]), device);
-            let (axisangle, translation) = pose_net.forward_groups(input, &sizes);
-            let m = transformation_from_parameters(axisangle, translation, false)?;
-            (Some(m.clone()), Some(invert_rigid(m)?))
-        }
-        None => (None, None),
-    };
-
-    Ok(PairPoses {
-        index,
-        forward,
-        inverse,
-    })
-}
-
-/// Runs the pose network on every frame pair's group (see [`pair_groups`]) in one pass, with
-/// batch statistics per group, and composes each slot's poses.
+/// Runs the pose network once per frame pair (see [`pair_groups`]) and composes each slot's
+/// poses.
 ///
 /// # Shapes
 /// -> per slot `[B, 4, 4]` reprojection and error-induced poses.
@@ -179,11 +116,34 @@ pub fn slot_poses(
     images: &PoseImages,
     device: &Device,
 ) -> Result<SlotPoses> {
-    let PairPoses {
-        index,
-        forward,
-        inverse,
-    } = pair_poses(pose_net, batch, images, device)?;
+    let groups = pair_groups(batch.plans.iter().map(|p| p.pose.pairs()));
+    let mut index: HashMap<(usize, PosePair), (usize, usize)> = HashMap::new();
+    let mut forward = Vec::with_capacity(groups.len());
+    let mut inverse = Vec::with_capacity(groups.len());
+    for (g, entries) in groups.iter().enumerate() {
+        let first = images
+            .get(entries[0].0, entries[0].1.earlier)
+            .ok_or_else(|| TrainError::Config("pose input frame missing".into()))?;
+        let (h, w) = (first.height, first.width);
+        let mut data = Vec::with_capacity(entries.len() * 6 * h * w);
+        for (i, (b, pair)) in entries.iter().enumerate() {
+            index.insert((*b, *pair), (g, i));
+            for off in [pair.earlier, pair.later] {
+                let im = images.get(*b, off).ok_or_else(|| {
+                    TrainError::Config(format!(
+                        "{}: frame {off:+} needed by the pose plan was not loaded",
+                        batch.names[*b]
+                    ))
+                })?;
+                data.extend_from_slice(&im.data);
+            }
+        }
+        let input = Tensor::<4>::from_data(TensorData::new(data, [entries.len(), 6, h, w]), device);
+        let (axisangle, translation) = pose_net.forward(input);
+        let m = transformation_from_parameters(axisangle, translation, false)?;
+        inverse.push(invert_rigid(m.clone())?);
+        forward.push(m);
+    }
 
     let mut algebra = TensorAlgebra::new(device);
     let num_slots = batch.slots.len();
@@ -200,11 +160,9 @@ pub fn slot_poses(
                         ))
                     })?;
                     let mut factor = |f: &curriculum::PoseFactor| {
-                        let row = index[&(b, f.pair)];
+                        let (g, i) = index[&(b, f.pair)];
                         let src = if f.invert { &inverse } else { &forward };
-                        src.clone()
-                            .expect("a pose factor's pair is in the pass")
-                            .narrow(0, row, 1)
+                        src[g].clone().narrow(0, i, 1)
                     };
                     let rep = execute(&sp.pose, &mut algebra, &mut factor);
                     let err = match &sp.error_induced {

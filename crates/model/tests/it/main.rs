@@ -1,7 +1,6 @@
 //! The integration tests of this crate as one binary, so burn (and wgpu) is linked once,
 //! not once per file.
 
-mod grouped_pose;
 mod md2_parity;
 mod monovit_parity;
 mod weights_io;
