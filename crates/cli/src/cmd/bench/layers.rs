@@ -78,8 +78,17 @@ fn layer_flops(layer: &Layer, n: usize) -> f64 {
     2.0 * (n * co * ci * k * k * ho * wo) as f64
 }
 
+/// FLOPs of one forward of all the depth network's convolutions at batch 1, input sides
+/// 192x640 divided by `div`.
+pub(super) fn depth_conv_flops(div: usize) -> f64 {
+    layers(div)
+        .iter()
+        .map(|l| count(l.0) * layer_flops(l, 1))
+        .sum()
+}
+
 /// GFLOP/s of `flops` done in `ms`.
-fn gflops(flops: f64, ms: f64) -> f64 {
+pub(super) fn gflops(flops: f64, ms: f64) -> f64 {
     flops / ms / 1e6
 }
 

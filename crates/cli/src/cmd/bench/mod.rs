@@ -174,10 +174,15 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
         "depth network ({:?}), batch 1, median of {} after {} warm-up, each repetition beside one of PyTorch's",
         args.backbone, args.reps, args.warmup
     );
-    println!("| backend | case | BaseBoost ms | PyTorch ms | ratio |");
-    println!("|---|---|---|---|---|");
+    println!(
+        "conv GFLOP/s: the convolutions' FLOPs (forward + backward: three times the forward's) \
+         over the whole pass's time, ResNet-18 only"
+    );
+    println!("| backend | case | BaseBoost ms | PyTorch ms | ratio | conv GFLOP/s |");
+    println!("|---|---|---|---|---|---|");
     let mut op_tables = Vec::new();
     for (h, w) in FORWARD_SIZES {
+        let flops = layers::depth_conv_flops(640 / w);
         for &b in backends {
             for (label, on) in variants(b, args.compare_burn) {
                 kernels::set_enabled(on);
@@ -185,7 +190,18 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                     let case =
                         format!("depth_{}_{h}x{w}", if backward { "fwd_bwd" } else { "fwd" });
                     let (p, ops) = depth_net_case(b, h, w, backward, &case, &mut reference, args)?;
-                    println!("| {label} | {case} | {:.0} | {} |", p.ours, p.cells(0));
+                    let rate = match args.backbone {
+                        Backbone::Resnet18 => {
+                            let passes = if backward { 3.0 } else { 1.0 };
+                            format!("{:.0}", layers::gflops(passes * flops, p.ours))
+                        }
+                        Backbone::Monovit => "-".into(),
+                    };
+                    println!(
+                        "| {label} | {case} | {:.0} | {} | {rate} |",
+                        p.ours,
+                        p.cells(0)
+                    );
                     op_tables.extend(ops.map(|ms| op_table(&label, &case, "repetition", &ms)));
                 }
             }
