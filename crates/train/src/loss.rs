@@ -85,25 +85,20 @@ fn candidates(
         }
     }
     for slot in 0..batch.slots.len() {
-        let valid = planned(batch, CandidateKind::Reprojection, slot);
-        if valid.iter().any(|&v| v) {
-            let warped = warper.warp_points(
-                batch.slots[slot].clone(),
-                points.clone(),
-                poses.reprojection[slot].clone(),
-                batch.k.clone(),
-            )?;
-            stack.push(target.error(warped)?, &valid)?;
-        }
-        let valid = planned(batch, CandidateKind::ErrorInduced, slot);
-        if valid.iter().any(|&v| v) {
-            let warped = warper.warp_points(
-                batch.slots[slot].clone(),
-                points.clone(),
-                poses.error_induced[slot].clone(),
-                batch.k.clone(),
-            )?;
-            stack.push(target.error(warped)?, &valid)?;
+        for (kind, pose) in [
+            (CandidateKind::Reprojection, &poses.reprojection[slot]),
+            (CandidateKind::ErrorInduced, &poses.error_induced[slot]),
+        ] {
+            let valid = planned(batch, kind, slot);
+            if valid.iter().any(|&v| v) {
+                let warped = warper.warp_points(
+                    batch.slots[slot].clone(),
+                    points.clone(),
+                    pose.clone(),
+                    batch.k.clone(),
+                )?;
+                stack.push(target.error(warped)?, &valid)?;
+            }
         }
     }
     Ok(stack)
