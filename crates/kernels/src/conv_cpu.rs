@@ -21,6 +21,8 @@
 
 use rayon::prelude::*;
 
+use crate::winograd;
+
 /// How positions outside the input are read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Padding {
@@ -524,32 +526,108 @@ unsafe fn matmul_ptr(
     }
 }
 
+/// `dst [m, n] = (accumulate ? dst : 0) + lhs [m, k] · rhs [k, n]`, all row-major and packed;
+/// `threads`: spread the gemm over every thread (when the work is large enough).
+pub(crate) fn product(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [f32],
+    lhs: &[f32],
+    rhs: &[f32],
+    accumulate: bool,
+    threads: bool,
+) {
+    let par = if threads {
+        parallelism(m, n, k)
+    } else {
+        gemm::Parallelism::None
+    };
+    matmul(
+        m,
+        n,
+        k,
+        dst,
+        n,
+        accumulate,
+        View::rows(lhs, k),
+        View::rows(rhs, n),
+        par,
+    );
+}
+
+/// `dst [m, n] += lhs [m, k] · rhs [n, k]ᵀ`, all row-major and packed; `threads` as in
+/// [`product`].
+pub(crate) fn product_nt(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [f32],
+    lhs: &[f32],
+    rhs: &[f32],
+    threads: bool,
+) {
+    let par = if threads {
+        parallelism(m, n, k)
+    } else {
+        gemm::Parallelism::None
+    };
+    matmul(
+        m,
+        n,
+        k,
+        dst,
+        n,
+        true,
+        View::rows(lhs, k),
+        View::transposed(rhs, k),
+        par,
+    );
+}
+
 /// A raw pointer that may cross threads; each task writes a disjoint block through it.
 #[derive(Clone, Copy)]
-struct SharedMut(*mut f32);
+pub(crate) struct SharedMut(*mut f32);
 // SAFETY: only used for writes to disjoint blocks (distinct output columns per tile).
 unsafe impl Send for SharedMut {}
 // SAFETY: as for Send: no two tasks write the same element through it.
 unsafe impl Sync for SharedMut {}
 
 impl SharedMut {
+    /// The start of `buf`.
+    pub(crate) fn new(buf: &mut [f32]) -> Self {
+        Self(buf.as_mut_ptr())
+    }
+
     /// The pointer `offset` floats further on.
     ///
     /// # Safety
     /// `offset` must lie inside the buffer the pointer came from (`ptr::add`'s contract).
-    unsafe fn at(self, offset: usize) -> *mut f32 {
+    pub(crate) unsafe fn at(self, offset: usize) -> *mut f32 {
         // SAFETY: the caller keeps `offset` inside the buffer.
         unsafe { self.0.add(offset) }
     }
 }
 
-/// Forward convolution. Tiles of output rows run in parallel, each gathering its col tile and
-/// multiplying it on one thread (what burn-flex's forward does too, with 512-position tiles).
+/// Forward convolution. 3x3 stride-1 layers take [`winograd`] (2.25x fewer multiply-adds);
+/// every other geometry im2col + gemm: tiles of output rows run in parallel, each gathering its
+/// col tile and multiplying it on one thread (what burn-flex's forward does too, with
+/// 512-position tiles).
 ///
 /// # Shapes
 /// `x` `[B, c_in, H, W]`, `weight` `[c_out, c_in, kh, kw]`, `bias` `[c_out]` ->
 /// `[B, c_out, out_h, out_w]` (row-major, returned flat).
 pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
+    if winograd::applies(g) {
+        winograd::forward(g, x, weight, bias)
+    } else {
+        forward_im2col(g, x, weight, bias)
+    }
+}
+
+/// [`forward`] as im2col + gemm, for every geometry.
+pub(crate) fn forward_im2col(
+    g: &Geometry,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+) -> Vec<f32> {
     let (k, p, c_out) = (g.k(), g.p(), g.c_out);
     let image = g.c_in * g.in_hw[0] * g.in_hw[1];
     let mut out = vec![0.0; g.batch * c_out * p];
@@ -639,13 +717,15 @@ pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) ->
 /// gradient as a forward convolution of `dy` with the flipped, transposed kernel
 /// ([`input_grad_by_conv`]): inner dimension `c_out·kh·kw`, no scatter. Measured per layer
 /// with `baseboost bench layers` (192x640): 1.5–2x faster on those layers, 10–20% slower on the wide
-/// ones, hence the threshold.
+/// ones, hence the threshold. 3x3 layers take that route at every width, since their forward is
+/// [`winograd`]'s.
 ///
 /// # Shapes
 /// `weight` `[c_out, c_in, kh, kw]`, `dy` `[B, c_out, out_h, out_w]` -> `[B, c_in, H, W]`.
 pub fn input_grad(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
     let pads_fit = (0..2).all(|a| g.padding[a].0 < g.kernel[a] && g.padding[a].1 < g.kernel[a]);
-    if g.stride == [1, 1] && g.dilation == [1, 1] && !g.pointwise() && pads_fit && g.c_out <= 32 {
+    let as_conv = g.c_out <= 32 || winograd::applies(g);
+    if g.stride == [1, 1] && g.dilation == [1, 1] && !g.pointwise() && pads_fit && as_conv {
         return input_grad_by_conv(g, weight, dy);
     }
     let (k, p, c_out) = (g.k(), g.p(), g.c_out);
@@ -775,8 +855,8 @@ fn fold_reflection(g: &Geometry, padded: &[f32]) -> Vec<f32> {
     dx
 }
 
-/// Gradient of the loss with respect to the weight: one gemm over the batch for small outputs
-/// ([`Merged`]), otherwise tiles in parallel, each thread summing
+/// Gradient of the loss with respect to the weight: [`winograd`]'s for 3x3 stride-1 layers;
+/// otherwise one gemm over the batch for small outputs ([`Merged`]), else tiles in parallel, each thread summing
 /// `dy[:, tile] · col_tileᵀ` into its own `[c_out, K]`; the parts are added at the end. (The
 /// gemm's inner dimension is P, up to 10^5, while `c_out x K` can be as small as 16 x 144,
 /// which gemm alone would not spread over threads.)
@@ -784,6 +864,15 @@ fn fold_reflection(g: &Geometry, padded: &[f32]) -> Vec<f32> {
 /// # Shapes
 /// `x` `[B, c_in, H, W]`, `dy` `[B, c_out, out_h, out_w]` -> `[c_out, c_in, kh, kw]`.
 pub fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    if winograd::applies(g) {
+        winograd::weight_grad(g, x, dy)
+    } else {
+        weight_grad_im2col(g, x, dy)
+    }
+}
+
+/// [`weight_grad`] as gemms over im2col tiles, for every geometry.
+pub(crate) fn weight_grad_im2col(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     match Merged::new(g) {
         Some(m) => m.weight_grad(x, dy),
         None => weight_grad_tiled(g, x, dy),
@@ -975,13 +1064,15 @@ mod tests {
             let x = values(2 * 3 * hw[0] * hw[1], 1);
             let w = values(4 * 3 * k * k, 2);
             let want = naive(&g, &x, &w);
-            let got = forward(&g, &x, &w, None);
-            assert_eq!(got.len(), want.len());
-            for (a, b) in got.iter().zip(&want) {
-                assert!(
-                    (a - b).abs() < 1e-5,
-                    "{k}x{k} s{s} p{p} {mode:?} {hw:?}: {a} vs {b}"
-                );
+            // The dispatch (Winograd for the 3x3 stride-1 cases) and im2col + gemm alone.
+            for got in [forward(&g, &x, &w, None), forward_im2col(&g, &x, &w, None)] {
+                assert_eq!(got.len(), want.len());
+                for (a, b) in got.iter().zip(&want) {
+                    assert!(
+                        (a - b).abs() < 1e-5,
+                        "{k}x{k} s{s} p{p} {mode:?} {hw:?}: {a} vs {b}"
+                    );
+                }
             }
         }
     }

@@ -3,7 +3,9 @@
 //! every other device burn's own ops run, so model code calls one function everywhere.
 //!
 //! - [`conv2d`]: convolution with zero or reflection padding, forward and both gradients as one
-//!   gemm each ([`conv_cpu`] has the formulation and why burn-flex's own path is slow).
+//!   gemm each ([`conv_cpu`] has the formulation and why burn-flex's own path is slow); the wide
+//!   3x3 stride-1 layers as Winograd F(2x2, 3x3), 16 smaller gemms with 2.25x fewer
+//!   multiply-adds ([`winograd`]).
 //! - [`batch_norm`]: training batch norm with its ReLU fused, in three passes forward and two
 //!   backward ([`norm_cpu`]); [`elu`]: one pass each way.
 //! - [`max_pool2d_module`] and [`upsample_cat`] (the decoder's nearest x2 upsampling with its
@@ -49,6 +51,7 @@ mod pool_ext;
 mod simd;
 pub mod ssim_cpu;
 mod ssim_ext;
+pub mod winograd;
 
 pub use adam_cpu::AdamHyper;
 pub use adam_ext::AdamKernels;

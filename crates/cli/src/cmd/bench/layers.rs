@@ -204,8 +204,9 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     };
     for &b in backends {
         let device = b.autodiff_device()?;
-        for (label, on) in variants(b, args.compare_burn) {
-            kernels::set_enabled(on);
+        for v in variants(b, args) {
+            v.apply();
+            let label = &v.label;
             let mut totals = [0.0; 5];
             for layer in &layers {
                 let (fwd, fb) = time_layer(layer, batch, &device, &mut reference, args)?;

@@ -54,6 +54,10 @@ pub struct Args {
     /// batch norm, ELU), the "before" of the kernels in the same run.
     #[arg(long)]
     pub compare_burn: bool,
+    /// Also time flex with the 3x3 stride-1 convolutions as im2col + gemm instead of Winograd
+    /// F(2x2, 3x3), the "before" of Winograd in the same run.
+    #[arg(long)]
+    pub compare_conv: bool,
     /// Only the `train` cases whose name contains this text (e.g. `MD2 mono step, 1x3x192x640`).
     #[arg(long)]
     pub only: Option<String>,
@@ -152,16 +156,47 @@ fn op_table(label: &str, case: &str, unit: &str, unit_ms: &[f64]) -> String {
 /// Sizes of the forward cases.
 const FORWARD_SIZES: [(usize, usize); 2] = [(192, 640), (96, 320)];
 
-/// The rows `(label, kernels on)` to time on `b`: flex twice with `--compare-burn`.
-/// Without it the process's setting (`BASEBOOST_KERNELS`) stands.
-pub fn variants(b: Backend, compare_burn: bool) -> Vec<(String, bool)> {
-    if !(compare_burn && b == Backend::Flex) {
-        return vec![(b.name().to_string(), kernels::enabled())];
+/// One way of running a backend that a benchmark row names: the project's kernels on or off
+/// (`--compare-burn`), and within them Winograd 3x3 convolutions on or off (`--compare-conv`).
+pub struct Variant {
+    /// The row's backend label.
+    pub label: String,
+    kernels: bool,
+    winograd: bool,
+}
+
+impl Variant {
+    /// Switches the process to this variant.
+    pub fn apply(&self) {
+        kernels::set_enabled(self.kernels);
+        kernels::winograd::set_enabled(self.winograd);
     }
-    vec![
-        (b.name().to_string(), true),
-        ("flex, burn's ops (no kernels)".into(), false),
-    ]
+}
+
+/// The rows to time on `b`: first the process's settings (`BASEBOOST_KERNELS`,
+/// `BASEBOOST_CONV`), then on flex one more row for each of `--compare-conv` and
+/// `--compare-burn`.
+pub fn variants(b: Backend, args: &Args) -> Vec<Variant> {
+    let mut rows = vec![Variant {
+        label: b.name().to_string(),
+        kernels: kernels::enabled(),
+        winograd: kernels::winograd::enabled(),
+    }];
+    if b == Backend::Flex && args.compare_conv {
+        rows.push(Variant {
+            label: "flex, 3x3 as im2col + gemm".into(),
+            kernels: true,
+            winograd: false,
+        });
+    }
+    if b == Backend::Flex && args.compare_burn {
+        rows.push(Variant {
+            label: "flex, burn's ops (no kernels)".into(),
+            kernels: false,
+            winograd: false,
+        });
+    }
+    rows
 }
 
 fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
@@ -184,8 +219,9 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     for (h, w) in FORWARD_SIZES {
         let flops = layers::depth_conv_flops(640 / w);
         for &b in backends {
-            for (label, on) in variants(b, args.compare_burn) {
-                kernels::set_enabled(on);
+            for v in variants(b, args) {
+                v.apply();
+                let label = &v.label;
                 for backward in [false, true] {
                     let case =
                         format!("depth_{}_{h}x{w}", if backward { "fwd_bwd" } else { "fwd" });
@@ -202,7 +238,7 @@ fn forward(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                         p.ours,
                         p.cells(0)
                     );
-                    op_tables.extend(ops.map(|ms| op_table(&label, &case, "repetition", &ms)));
+                    op_tables.extend(ops.map(|ms| op_table(label, &case, "repetition", &ms)));
                 }
             }
         }

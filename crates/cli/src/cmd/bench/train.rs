@@ -321,9 +321,10 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     for case in &cases {
         for &b in backends {
             let device = b.autodiff_device()?;
-            for (label, on) in variants(b, args.compare_burn) {
-                kernels::set_enabled(on);
-                let t = time_case(case, &label, &device, args, &scratch, &mut reference)?;
+            for v in variants(b, args) {
+                v.apply();
+                let label = &v.label;
+                let t = time_case(case, label, &device, args, &scratch, &mut reference)?;
                 println!("{}", t.line);
                 phase_rows.extend(t.phase_rows);
                 op_tables.extend(t.op_table);

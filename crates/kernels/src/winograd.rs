@@ -1,0 +1,690 @@
+//! Winograd F(2x2, 3x3) for the 3x3, stride-1 convolutions that carry nearly all of the depth
+//! and pose networks' FLOPs: forward and weight gradient (the input gradient of a stride-1
+//! convolution is itself a stride-1 forward, [`super::conv_cpu::input_grad`]).
+//!
+//! Each 2x2 output tile is `Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A` with `d` the tile's 4x4 input window
+//! (Lavin & Gray 2016). Summed over input channels, the element-wise product of the 16
+//! transformed positions ξ becomes 16 gemms, one per ξ, over blocks of tiles:
+//!
+//! | pass | gemm per ξ | m x n x k |
+//! |---|---|---|
+//! | forward | `M_ξ = U_ξ · V_ξ` | `c_out x T x c_in` |
+//! | weight gradient | `dU_ξ += dM_ξ · V_ξᵀ` | `c_out x c_in x T` |
+//!
+//! with `U = G g Gᵀ` (weights), `V = Bᵀ d B` (inputs), `dM = A dY Aᵀ` (output gradients), `T`
+//! tiles per block, and the weight gradient `dW = Gᵀ dU G`. That is 16 multiply-adds per output
+//! pair where im2col + gemm does 36: 2.25x fewer. The transforms are exact in real arithmetic;
+//! in f32 they add a few roundings (`G` holds halves), so results differ from im2col + gemm at
+//! the level of float reordering (tested against the definition and the adjoint identities, and
+//! through the networks against PyTorch).
+//!
+//! Padding (zeros or reflection) reads through the same per-axis source tables as im2col, so no
+//! padded copy of the input is made; tile positions past the output read zeros and write nothing.
+//!
+//! `BASEBOOST_CONV=im2col` in the environment (or [`set_enabled`]) sends these layers back to
+//! im2col + gemm, which is how `bench layers --compare-conv` measures both in one binary.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use rayon::prelude::*;
+
+use super::conv_cpu::{Geometry, Padding};
+
+/// 0 = not read yet, 1 = on, 2 = off.
+static ENABLED: AtomicU8 = AtomicU8::new(0);
+
+/// Whether 3x3 stride-1 convolutions take this path (default yes; `BASEBOOST_CONV=im2col` says
+/// no).
+pub fn enabled() -> bool {
+    match ENABLED.load(Ordering::Relaxed) {
+        1 => true,
+        2 => false,
+        _ => {
+            let on = std::env::var("BASEBOOST_CONV").map_or(true, |v| v != "im2col");
+            ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+            on
+        }
+    }
+}
+
+/// Switches the Winograd path on or off for the whole process (benchmarks compare both).
+pub fn set_enabled(on: bool) {
+    ENABLED.store(if on { 1 } else { 2 }, Ordering::Relaxed);
+}
+
+/// Channels on each side below which im2col + gemm stays faster: the transforms cost per
+/// channel what the gemm saves per channel pair.
+const MIN_CHANNELS: usize = 32;
+
+/// Output positions per image below which im2col + gemm stays faster (the gemms' n is four
+/// times shorter here, and 16 of them pack the weights 16 times).
+const MIN_POSITIONS: usize = 256;
+
+/// Whether `g` takes this path: a 3x3, stride-1, undilated convolution at least
+/// [`MIN_CHANNELS`] wide on both sides with at least [`MIN_POSITIONS`] outputs per image, when
+/// enabled. Measured per layer with `bench layers --compare-conv --batch 4` (192x640, 2 cores
+/// of an AMD EPYC with AVX-512, 2026-12-24): faster than im2col + gemm on the encoder's layer1
+/// to layer3 and the decoder's 32- to 256-channel layers at 24x80 and up; slower on the 16- and
+/// 1-channel decoder layers and on everything at 6x20.
+pub(crate) fn applies(g: &Geometry) -> bool {
+    let positions = g.out_hw().map_or(0, |[h, w]| h * w);
+    g.kernel == [3, 3]
+        && g.stride == [1, 1]
+        && g.dilation == [1, 1]
+        && g.c_in.min(g.c_out) >= MIN_CHANNELS
+        && positions >= MIN_POSITIONS
+        && enabled()
+}
+
+/// Transformed positions per tile.
+const XI: usize = 16;
+
+/// Floats of one block's transformed inputs `[16, c_in, T]` to aim for (about a core's L2 with
+/// the block's outputs beside it); a block is at least one row of tiles.
+const BLOCK_FLOATS: usize = 1 << 17;
+
+/// Tiles a block keeps at least, so the gemms' n (forward) or k (weight gradient) stays wide
+/// enough to run well; deep layers' blocks span several images.
+const MIN_BLOCK_TILES: usize = 96;
+
+/// Source index of every padded position along one axis (`-1`: a zero), long enough for the
+/// last tile's window (`2·tiles + 2` positions); positions past the padded extent, which only
+/// feed outputs that are not written, read zeros.
+fn sources(
+    n: usize,
+    (pad_begin, pad_end): (usize, usize),
+    tiles: usize,
+    mode: Padding,
+) -> Vec<i32> {
+    let extent = n + pad_begin + pad_end;
+    let n = n as isize;
+    (0..2 * tiles + 2)
+        .map(|u| {
+            let i = u as isize - pad_begin as isize;
+            let v = if (0..n).contains(&i) {
+                i
+            } else if u >= extent {
+                -1
+            } else {
+                match mode {
+                    Padding::Zeros => -1,
+                    Padding::Reflect if i < 0 => -i,
+                    Padding::Reflect => 2 * (n - 1) - i,
+                }
+            };
+            v as i32
+        })
+        .collect()
+}
+
+/// The tiling of one geometry: tile rows across the whole batch, in blocks.
+struct Plan {
+    out_hw: [usize; 2],
+    /// Tiles per image: rows, columns.
+    tiles: [usize; 2],
+    rows: Vec<i32>,
+    cols: Vec<i32>,
+    /// The padded columns `[lo, hi)` that copy the input row as it is.
+    col_interior: (usize, usize),
+    /// Tile rows per block; a tile row is `(image, tile row)`, numbered `b·tiles[0] + ty`.
+    block_rows: usize,
+}
+
+impl Plan {
+    fn new(g: &Geometry) -> Self {
+        let out_hw = g.out_hw().expect("checked by `supported`");
+        let tiles = [out_hw[0].div_ceil(2), out_hw[1].div_ceil(2)];
+        let wide = g.c_in.max(g.c_out);
+        let block_rows = (BLOCK_FLOATS / (XI * wide * tiles[1]).max(1))
+            .max(MIN_BLOCK_TILES.div_ceil(tiles[1]))
+            .max(1);
+        Self {
+            out_hw,
+            tiles,
+            rows: sources(g.in_hw[0], g.padding[0], tiles[0], g.mode),
+            cols: sources(g.in_hw[1], g.padding[1], tiles[1], g.mode),
+            col_interior: {
+                let lo = g.padding[1].0;
+                (lo, (lo + g.in_hw[1]).min(2 * tiles[1] + 2).max(lo))
+            },
+            block_rows,
+        }
+    }
+
+    fn tile_rows(&self, g: &Geometry) -> usize {
+        g.batch * self.tiles[0]
+    }
+
+    /// Blocks as ranges of tile rows.
+    fn blocks(&self, g: &Geometry) -> Vec<(usize, usize)> {
+        let n = self.tile_rows(g);
+        (0..n.div_ceil(self.block_rows))
+            .map(|i| (i * self.block_rows, ((i + 1) * self.block_rows).min(n)))
+            .collect()
+    }
+
+    fn block_tiles(&self, (r0, r1): (usize, usize)) -> usize {
+        (r1 - r0) * self.tiles[1]
+    }
+}
+
+/// `U = G g Gᵀ` for every (output, input) channel pair: `[c_out, c_in, 3, 3]` -> `[16, c_out,
+/// c_in]`.
+fn weight_transform(g: &Geometry, weight: &[f32]) -> Vec<f32> {
+    let pairs = g.c_out * g.c_in;
+    let mut u = vec![0.0f32; XI * pairs];
+    for (pair, k) in weight.chunks_exact(9).enumerate() {
+        // G k: 4 x 3, rows (k0, (k0 + k1 + k2) / 2, (k0 - k1 + k2) / 2, k2).
+        let mut gk = [[0.0f32; 3]; 4];
+        for c in 0..3 {
+            let (a, b, d) = (k[c], k[3 + c], k[6 + c]);
+            gk[0][c] = a;
+            gk[1][c] = 0.5 * (a + b + d);
+            gk[2][c] = 0.5 * (a - b + d);
+            gk[3][c] = d;
+        }
+        for (r, row) in gk.iter().enumerate() {
+            let [a, b, d] = *row;
+            let t = [a, 0.5 * (a + b + d), 0.5 * (a - b + d), d];
+            for (c, v) in t.into_iter().enumerate() {
+                u[(r * 4 + c) * pairs + pair] = v;
+            }
+        }
+    }
+    u
+}
+
+/// `dW = Gᵀ dU G`: `[16, c_out, c_in]` -> `[c_out, c_in, 3, 3]`.
+fn weight_untransform(g: &Geometry, du: &[f32]) -> Vec<f32> {
+    let pairs = g.c_out * g.c_in;
+    let mut dw = vec![0.0f32; 9 * pairs];
+    for (pair, out) in dw.chunks_exact_mut(9).enumerate() {
+        let m = |xi: usize| du[xi * pairs + pair];
+        // Gᵀ m: 3 x 4, rows (m0 + (m1 + m2) / 2, (m1 - m2) / 2, (m1 + m2) / 2 + m3).
+        let t: [[f32; 4]; 3] = [
+            std::array::from_fn(|c| m(c) + 0.5 * (m(4 + c) + m(8 + c))),
+            std::array::from_fn(|c| 0.5 * (m(4 + c) - m(8 + c))),
+            std::array::from_fn(|c| 0.5 * (m(4 + c) + m(8 + c)) + m(12 + c)),
+        ];
+        for (r, row) in t.iter().enumerate() {
+            let [a, b, d, e] = *row;
+            out[r * 3] = a + 0.5 * (b + d);
+            out[r * 3 + 1] = 0.5 * (b - d);
+            out[r * 3 + 2] = 0.5 * (b + d) + e;
+        }
+    }
+    dw
+}
+
+/// Fills `dst` (`2·tiles + 2` values) with one padded input row: `src` is the source row, or
+/// `None` for a row of zeros; `cols` the column sources, the interior `[lo, hi)` a plain copy.
+fn gather_row(dst: &mut [f32], src: Option<&[f32]>, cols: &[i32], (lo, hi): (usize, usize)) {
+    let Some(src) = src else {
+        dst.fill(0.0);
+        return;
+    };
+    for u in (0..lo.min(dst.len())).chain(hi.max(lo)..dst.len()) {
+        let k = cols[u];
+        dst[u] = if k >= 0 { src[k as usize] } else { 0.0 };
+    }
+    if hi > lo {
+        let start = cols[lo] as usize;
+        dst[lo..hi].copy_from_slice(&src[start..start + (hi - lo)]);
+    }
+}
+
+/// `dst[t] = f(t)` for every `t`.
+#[inline(always)]
+fn fill(dst: &mut [f32], f: impl Fn(usize) -> f32) {
+    for (t, d) in dst.iter_mut().enumerate() {
+        *d = f(t);
+    }
+}
+
+/// `V = Bᵀ d B` of every tile of a block for every input channel: `x` `[B, c_in, H, W]` ->
+/// `v` `[16, c_in, T]` (T = the block's tiles, row-major by tile row then column).
+///
+/// Whole rows at a time, so every loop runs over contiguous memory: `Bᵀ` on the four input
+/// rows of a tile row (`d0 − d2, d1 + d2, d2 − d1, d1 − d3`), then `B` across the columns
+/// with each row split into even and odd columns (tile `tx` reads columns `2tx .. 2tx + 3`).
+fn input_transform(g: &Geometry, plan: &Plan, x: &[f32], block: (usize, usize), v: &mut [f32]) {
+    let [h, w] = g.in_hw;
+    let tw = plan.tiles[1];
+    let t_len = plan.block_tiles(block);
+    let stride = g.c_in * t_len;
+    let len = 2 * tw + 2;
+    let mut d = vec![0.0f32; 4 * len];
+    let mut even = vec![0.0f32; tw + 1];
+    let mut odd = vec![0.0f32; tw + 1];
+    for c in 0..g.c_in {
+        for (i, tr) in (block.0..block.1).enumerate() {
+            let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
+            let plane = &x[(b * g.c_in + c) * h * w..][..h * w];
+            for (r, row) in d.chunks_exact_mut(len).enumerate() {
+                let src = plan.rows[2 * ty + r];
+                let src = (src >= 0).then(|| &plane[src as usize * w..][..w]);
+                gather_row(row, src, &plan.cols, plan.col_interior);
+            }
+            let (d0, rest) = d.split_at(len);
+            let (d1, rest) = rest.split_at(len);
+            let (d2, d3) = rest.split_at(len);
+            let base = c * t_len + i * tw;
+            for r in 0..4 {
+                for (j, (e, o)) in even.iter_mut().zip(odd.iter_mut()).enumerate() {
+                    let (u, u1) = (2 * j, 2 * j + 1);
+                    (*e, *o) = match r {
+                        0 => (d0[u] - d2[u], d0[u1] - d2[u1]),
+                        1 => (d1[u] + d2[u], d1[u1] + d2[u1]),
+                        2 => (d2[u] - d1[u], d2[u1] - d1[u1]),
+                        _ => (d1[u] - d3[u], d1[u1] - d3[u1]),
+                    };
+                }
+                let (e0, e1) = (&even[..tw], &even[1..]);
+                let (o0, o1) = (&odd[..tw], &odd[1..]);
+                let at = |k: usize| (r * 4 + k) * stride + base;
+                fill(&mut v[at(0)..][..tw], |t| e0[t] - e1[t]);
+                fill(&mut v[at(1)..][..tw], |t| o0[t] + e1[t]);
+                fill(&mut v[at(2)..][..tw], |t| e1[t] - o0[t]);
+                fill(&mut v[at(3)..][..tw], |t| o0[t] - o1[t]);
+            }
+        }
+    }
+}
+
+/// `Aᵀ m A` of every tile of a block, plus the bias, into the output: `m` `[16, c_out, T]` ->
+/// `out` `[B, c_out, out_h, out_w]` (the block's rows only). Row-wise like
+/// [`input_transform`]: `A` across the columns (`m0 + m1 + m2`, `m1 − m2 − m3`) gives each
+/// transformed row's even and odd output columns, then `Aᵀ` over the rows.
+///
+/// # Safety
+/// `out` must be valid for the whole output, and no other thread may write this block's rows.
+unsafe fn output_transform(
+    g: &Geometry,
+    plan: &Plan,
+    m: &[f32],
+    block: (usize, usize),
+    bias: Option<&[f32]>,
+    out: super::conv_cpu::SharedMut,
+) {
+    let [oh, ow] = plan.out_hw;
+    let tw = plan.tiles[1];
+    let t_len = plan.block_tiles(block);
+    let stride = g.c_out * t_len;
+    // Per transformed row r: its even (r) and odd (4 + r) output columns.
+    let mut cols = vec![0.0f32; 8 * tw];
+    for co in 0..g.c_out {
+        let b0 = bias.map_or(0.0, |b| b[co]);
+        for (i, tr) in (block.0..block.1).enumerate() {
+            let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
+            let base = co * t_len + i * tw;
+            let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[xi * stride + base..][..tw]);
+            for r in 0..4 {
+                let (ev, od) = cols.split_at_mut(4 * tw);
+                let (ev, od) = (&mut ev[r * tw..][..tw], &mut od[r * tw..][..tw]);
+                let [m0, m1, m2, m3] = [ms[r * 4], ms[r * 4 + 1], ms[r * 4 + 2], ms[r * 4 + 3]];
+                for tx in 0..tw {
+                    ev[tx] = m0[tx] + m1[tx] + m2[tx];
+                    od[tx] = m1[tx] - m2[tx] - m3[tx];
+                }
+            }
+            let plane = (b * g.c_out + co) * oh * ow;
+            for half in 0..2 {
+                let y = 2 * ty + half;
+                if y >= oh {
+                    break;
+                }
+                // SAFETY: row y < oh of this plane lies inside the output, and this block's
+                // rows belong to this task alone (the caller's contract).
+                let row = unsafe { std::slice::from_raw_parts_mut(out.at(plane + y * ow), ow) };
+                let part = |p: usize| &cols[p * tw..][..tw];
+                for (parity, col0) in [(0, 0), (1, 4)] {
+                    let [a, b1, c1, d1] =
+                        [part(col0), part(col0 + 1), part(col0 + 2), part(col0 + 3)];
+                    for tx in 0..tw {
+                        let x = 2 * tx + parity;
+                        if x < ow {
+                            row[x] = b0
+                                + if half == 0 {
+                                    a[tx] + b1[tx] + c1[tx]
+                                } else {
+                                    b1[tx] - c1[tx] - d1[tx]
+                                };
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `dM = A dY Aᵀ` of every tile of a block: `dy` `[B, c_out, out_h, out_w]` -> `dm` `[16,
+/// c_out, T]` (positions past the output count as zero gradient). The two output rows of a
+/// tile row, split into even and odd columns, give `A` over the rows (`y0, y0 + y1, y0 − y1,
+/// −y1`), then the same across the columns.
+fn grad_transform(g: &Geometry, plan: &Plan, dy: &[f32], block: (usize, usize), dm: &mut [f32]) {
+    let [oh, ow] = plan.out_hw;
+    let tw = plan.tiles[1];
+    let t_len = plan.block_tiles(block);
+    let stride = g.c_out * t_len;
+    // Output rows 0 and 1 of the tile row, even then odd columns: [y0e, y0o, y1e, y1o].
+    let mut y = vec![0.0f32; 4 * tw];
+    for co in 0..g.c_out {
+        for (i, tr) in (block.0..block.1).enumerate() {
+            let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
+            let plane = &dy[(b * g.c_out + co) * oh * ow..][..oh * ow];
+            for half in 0..2 {
+                let row = 2 * ty + half;
+                let (ev, od) = y[2 * half * tw..][..2 * tw].split_at_mut(tw);
+                if row >= oh {
+                    ev.fill(0.0);
+                    od.fill(0.0);
+                    continue;
+                }
+                let src = &plane[row * ow..][..ow];
+                for tx in 0..tw {
+                    ev[tx] = src[2 * tx];
+                    od[tx] = if 2 * tx + 1 < ow {
+                        src[2 * tx + 1]
+                    } else {
+                        0.0
+                    };
+                }
+            }
+            let part = |p: usize| &y[p * tw..][..tw];
+            let [y0e, y0o, y1e, y1o] = [part(0), part(1), part(2), part(3)];
+            let base = co * t_len + i * tw;
+            for r in 0..4 {
+                for k in 0..4 {
+                    let dst = &mut dm[(r * 4 + k) * stride + base..][..tw];
+                    for (tx, d) in dst.iter_mut().enumerate() {
+                        // A over the rows, then across the columns.
+                        let (e, o) = match r {
+                            0 => (y0e[tx], y0o[tx]),
+                            1 => (y0e[tx] + y1e[tx], y0o[tx] + y1o[tx]),
+                            2 => (y0e[tx] - y1e[tx], y0o[tx] - y1o[tx]),
+                            _ => (-y1e[tx], -y1o[tx]),
+                        };
+                        *d = match k {
+                            0 => e,
+                            1 => e + o,
+                            2 => e - o,
+                            _ => -o,
+                        };
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Forward convolution of a geometry that [`applies`].
+///
+/// # Shapes
+/// `x` `[B, c_in, H, W]`, `weight` `[c_out, c_in, 3, 3]`, `bias` `[c_out]` ->
+/// `[B, c_out, out_h, out_w]` (row-major, returned flat).
+pub(crate) fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
+    let plan = Plan::new(g);
+    let u = weight_transform(g, weight);
+    let [oh, ow] = plan.out_hw;
+    let mut out = vec![0.0f32; g.batch * g.c_out * oh * ow];
+    let dst = super::conv_cpu::SharedMut::new(&mut out);
+    let blocks = plan.blocks(g);
+    let few = blocks.len() < 2 * rayon::current_num_threads();
+    let max_t = plan.block_rows * plan.tiles[1];
+    let scratch = || {
+        (
+            vec![0.0f32; XI * g.c_in * max_t],
+            vec![0.0f32; XI * g.c_out * max_t],
+        )
+    };
+    let run = |(v, m): &mut (Vec<f32>, Vec<f32>), &block: &(usize, usize)| {
+        let t = plan.block_tiles(block);
+        let (v, m) = (&mut v[..XI * g.c_in * t], &mut m[..XI * g.c_out * t]);
+        input_transform(g, &plan, x, block, v);
+        for xi in 0..XI {
+            super::conv_cpu::product(
+                (g.c_out, t, g.c_in),
+                &mut m[xi * g.c_out * t..][..g.c_out * t],
+                &u[xi * g.c_out * g.c_in..][..g.c_out * g.c_in],
+                &v[xi * g.c_in * t..][..g.c_in * t],
+                false,
+                few,
+            );
+        }
+        // SAFETY: blocks are disjoint ranges of tile rows, so each writes its own output rows.
+        unsafe { output_transform(g, &plan, m, block, bias, dst) };
+    };
+    if few {
+        let mut s = scratch();
+        blocks.iter().for_each(|b| run(&mut s, b));
+    } else {
+        blocks.par_iter().for_each_init(scratch, run);
+    }
+    out
+}
+
+/// Weight gradient of a geometry that [`applies`]: each thread sums `dM_ξ · V_ξᵀ` over its
+/// blocks into its own `[16, c_out, c_in]`; the parts are added, then transformed back.
+///
+/// # Shapes
+/// `x` `[B, c_in, H, W]`, `dy` `[B, c_out, out_h, out_w]` -> `[c_out, c_in, 3, 3]`.
+pub(crate) fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    let plan = Plan::new(g);
+    let blocks = plan.blocks(g);
+    let pairs = g.c_out * g.c_in;
+    let few = blocks.len() < 2 * rayon::current_num_threads();
+    let max_t = plan.block_rows * plan.tiles[1];
+    let scratch = || {
+        (
+            vec![0.0f32; XI * pairs],
+            vec![0.0f32; XI * g.c_in * max_t],
+            vec![0.0f32; XI * g.c_out * max_t],
+        )
+    };
+    let run = |(du, v, dm): &mut (Vec<f32>, Vec<f32>, Vec<f32>), &block: &(usize, usize)| {
+        let t = plan.block_tiles(block);
+        let (v, dm) = (&mut v[..XI * g.c_in * t], &mut dm[..XI * g.c_out * t]);
+        input_transform(g, &plan, x, block, v);
+        grad_transform(g, &plan, dy, block, dm);
+        for xi in 0..XI {
+            super::conv_cpu::product_nt(
+                (g.c_out, g.c_in, t),
+                &mut du[xi * pairs..][..pairs],
+                &dm[xi * g.c_out * t..][..g.c_out * t],
+                &v[xi * g.c_in * t..][..g.c_in * t],
+                few,
+            );
+        }
+    };
+    let du = if few {
+        let mut s = scratch();
+        blocks.iter().for_each(|b| run(&mut s, b));
+        s.0
+    } else {
+        blocks
+            .par_iter()
+            .fold(scratch, |mut s, b| {
+                run(&mut s, b);
+                s
+            })
+            .map(|s| s.0)
+            .reduce(
+                || vec![0.0f32; XI * pairs],
+                |mut a, b| {
+                    a.iter_mut().zip(&b).for_each(|(a, b)| *a += b);
+                    a
+                },
+            )
+    };
+    weight_untransform(g, &du)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::conv_cpu::{forward_im2col, weight_grad_im2col};
+    use super::*;
+
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (s >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    fn geometry(
+        batch: usize,
+        c: [usize; 2],
+        hw: [usize; 2],
+        pad: usize,
+        mode: Padding,
+    ) -> Geometry {
+        Geometry {
+            batch,
+            c_in: c[0],
+            in_hw: hw,
+            c_out: c[1],
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [(pad, pad), (pad, pad)],
+            dilation: [1, 1],
+            mode,
+        }
+    }
+
+    /// Odd and even sizes (partial tiles), unpadded, both paddings, one block, blocks spanning
+    /// images, and enough blocks for the parallel path.
+    fn cases() -> Vec<Geometry> {
+        vec![
+            geometry(2, [3, 4], [9, 11], 1, Padding::Zeros),
+            geometry(3, [5, 7], [2, 3], 1, Padding::Reflect),
+            geometry(1, [2, 3], [7, 8], 0, Padding::Zeros),
+            geometry(2, [6, 5], [13, 17], 1, Padding::Reflect),
+            geometry(4, [40, 24], [6, 10], 1, Padding::Zeros),
+            geometry(1, [8, 3], [100, 200], 1, Padding::Reflect),
+            geometry(2, [1, 2], [9, 5], 2, Padding::Zeros),
+        ]
+    }
+
+    /// Largest difference relative to the reference's largest magnitude.
+    fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
+        a.iter()
+            .zip(b)
+            .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()))
+            / scale
+    }
+
+    #[test]
+    fn forward_matches_im2col() {
+        let cases = cases();
+        assert!(Plan::new(&cases[5]).blocks(&cases[5]).len() >= 4);
+        assert!(Plan::new(&cases[4]).block_rows > Plan::new(&cases[4]).tiles[0]);
+        for g in cases {
+            assert!(g.supported());
+            let x = values(g.batch * g.c_in * g.in_hw[0] * g.in_hw[1], 1);
+            let w = values(g.c_out * g.c_in * 9, 2);
+            let bias = values(g.c_out, 3);
+            let got = forward(&g, &x, &w, Some(&bias));
+            let want = forward_im2col(&g, &x, &w, Some(&bias));
+            // f32 sums in another order, plus the transforms' roundings.
+            assert!(
+                rel_diff(&got, &want) < 1e-5,
+                "{g:?}: {}",
+                rel_diff(&got, &want)
+            );
+        }
+    }
+
+    #[test]
+    fn weight_grad_matches_im2col() {
+        for g in cases() {
+            let x = values(g.batch * g.c_in * g.in_hw[0] * g.in_hw[1], 4);
+            let [oh, ow] = g.out_hw().unwrap();
+            let dy = values(g.batch * g.c_out * oh * ow, 5);
+            let got = weight_grad(&g, &x, &dy);
+            let want = weight_grad_im2col(&g, &x, &dy);
+            assert!(
+                rel_diff(&got, &want) < 1e-5,
+                "{g:?}: {}",
+                rel_diff(&got, &want)
+            );
+        }
+    }
+
+    #[test]
+    fn the_transforms_invert_on_one_tile() {
+        // One channel, one 2x2 tile, no padding: Winograd equals the direct sums.
+        let g = Geometry {
+            batch: 1,
+            c_in: 1,
+            in_hw: [4, 4],
+            c_out: 1,
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [(0, 0), (0, 0)],
+            dilation: [1, 1],
+            mode: Padding::Zeros,
+        };
+        let x: Vec<f32> = (0..16).map(|i| (i * i % 7) as f32 - 3.0).collect();
+        let w: Vec<f32> = (0..9).map(|i| (i % 4) as f32 * 0.5 - 0.75).collect();
+        let y = forward(&g, &x, &w, Some(&[0.25]));
+        for (r, c) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+            let mut s = 0.25;
+            for i in 0..3 {
+                for j in 0..3 {
+                    s += x[(r + i) * 4 + c + j] * w[i * 3 + j];
+                }
+            }
+            assert!(
+                (y[r * 2 + c] - s).abs() < 1e-5,
+                "{r},{c}: {} vs {s}",
+                y[r * 2 + c]
+            );
+        }
+    }
+
+    /// Wide 3x3 layers take this path through the public functions, and their three passes
+    /// satisfy the adjoint identities `<dy, conv(x)> = <input_grad(dy), x> = <weight_grad(x,
+    /// dy), w>` (the input gradient is itself a Winograd forward here).
+    #[test]
+    fn wide_layers_dispatch_here_and_their_gradients_are_adjoints() {
+        use super::super::conv_cpu;
+        let narrow = geometry(2, [16, 32], [16, 16], 1, Padding::Zeros);
+        let small = geometry(2, [32, 32], [15, 16], 1, Padding::Zeros);
+        assert!(!applies(&narrow) && !applies(&small));
+        for mode in [Padding::Zeros, Padding::Reflect] {
+            let g = geometry(2, [32, 40], [17, 16], 1, mode);
+            assert!(applies(&g));
+            let x = values(g.batch * g.c_in * 17 * 16, 6);
+            let w = values(g.c_out * g.c_in * 9, 7);
+            let y = conv_cpu::forward(&g, &x, &w, None);
+            let dy = values(y.len(), 8);
+            let dot = |a: &[f32], b: &[f32]| {
+                let terms = a.iter().zip(b).map(|(a, b)| f64::from(a * b));
+                (terms.clone().sum::<f64>(), terms.map(f64::abs).sum::<f64>())
+            };
+            let (lhs, scale) = dot(&dy, &y);
+            let (via_x, _) = dot(&conv_cpu::input_grad(&g, &w, &dy), &x);
+            let (via_w, _) = dot(&conv_cpu::weight_grad(&g, &x, &dy), &w);
+            assert!((via_x - lhs).abs() < 1e-6 * scale, "input grad {mode:?}");
+            assert!((via_w - lhs).abs() < 1e-6 * scale, "weight grad {mode:?}");
+        }
+    }
+
+    #[test]
+    fn sources_reflect_and_pad() {
+        // Three positions padded by one on each side: extent 5, windows reach position 5.
+        assert_eq!(
+            sources(3, (1, 1), 2, Padding::Zeros),
+            vec![-1, 0, 1, 2, -1, -1]
+        );
+        assert_eq!(
+            sources(3, (1, 1), 2, Padding::Reflect),
+            vec![1, 0, 1, 2, 1, -1]
+        );
+    }
+}
