@@ -417,6 +417,27 @@ fn grad_transform(g: &Geometry, plan: &Plan, dy: &[f32], block: (usize, usize), 
     }
 }
 
+thread_local! {
+    /// Each thread's transform buffers, kept between calls: fresh buffers of this size cost
+    /// first-touch page faults on every convolution.
+    static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` on `len` floats of this thread's scratch (contents unspecified), or on a fresh
+/// buffer when the scratch is in use further up this thread's stack (a gemm's rayon join can
+/// run another task here).
+fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut buf) => {
+            if buf.len() < len {
+                buf.resize(len, 0.0);
+            }
+            f(&mut buf[..len])
+        }
+        Err(_) => f(&mut vec![0.0f32; len]),
+    })
+}
+
 /// Forward convolution of a geometry that [`applies`].
 ///
 /// # Shapes
@@ -430,41 +451,36 @@ pub(crate) fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f3
     let dst = super::conv_cpu::SharedMut::new(&mut out);
     let blocks = plan.blocks(g);
     let few = blocks.len() < 2 * rayon::current_num_threads();
-    let max_t = plan.block_rows * plan.tiles[1];
-    let scratch = || {
-        (
-            vec![0.0f32; XI * g.c_in * max_t],
-            vec![0.0f32; XI * g.c_out * max_t],
-        )
-    };
-    let run = |(v, m): &mut (Vec<f32>, Vec<f32>), &block: &(usize, usize)| {
+    let run = |&block: &(usize, usize)| {
         let t = plan.block_tiles(block);
-        let (v, m) = (&mut v[..XI * g.c_in * t], &mut m[..XI * g.c_out * t]);
-        input_transform(g, &plan, x, block, v);
-        for xi in 0..XI {
-            super::conv_cpu::product(
-                (g.c_out, t, g.c_in),
-                &mut m[xi * g.c_out * t..][..g.c_out * t],
-                &u[xi * g.c_out * g.c_in..][..g.c_out * g.c_in],
-                &v[xi * g.c_in * t..][..g.c_in * t],
-                false,
-                few,
-            );
-        }
-        // SAFETY: blocks are disjoint ranges of tile rows, so each writes its own output rows.
-        unsafe { output_transform(g, &plan, m, block, bias, dst) };
+        with_scratch(XI * (g.c_in + g.c_out) * t, |buf| {
+            let (v, m) = buf.split_at_mut(XI * g.c_in * t);
+            input_transform(g, &plan, x, block, v);
+            for xi in 0..XI {
+                super::conv_cpu::product(
+                    (g.c_out, t, g.c_in),
+                    &mut m[xi * g.c_out * t..][..g.c_out * t],
+                    &u[xi * g.c_out * g.c_in..][..g.c_out * g.c_in],
+                    &v[xi * g.c_in * t..][..g.c_in * t],
+                    false,
+                    few,
+                );
+            }
+            // SAFETY: blocks are disjoint ranges of tile rows, so each writes its own rows.
+            unsafe { output_transform(g, &plan, m, block, bias, dst) };
+        });
     };
     if few {
-        let mut s = scratch();
-        blocks.iter().for_each(|b| run(&mut s, b));
+        blocks.iter().for_each(run);
     } else {
-        blocks.par_iter().for_each_init(scratch, run);
+        blocks.par_iter().for_each(run);
     }
     out
 }
 
-/// Weight gradient of a geometry that [`applies`]: each thread sums `dM_ξ · V_ξᵀ` over its
-/// blocks into its own `[16, c_out, c_in]`; the parts are added, then transformed back.
+/// Weight gradient of a geometry that [`applies`]: fixed contiguous runs of blocks, one per
+/// thread, each summing `dM_ξ · V_ξᵀ` into its own `[16, c_out, c_in]`; the parts are added in
+/// order (the result does not depend on scheduling), then transformed back.
 ///
 /// # Shapes
 /// `x` `[B, c_in, H, W]`, `dy` `[B, c_out, out_h, out_w]` -> `[c_out, c_in, 3, 3]`.
@@ -472,49 +488,42 @@ pub(crate) fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let plan = Plan::new(g);
     let blocks = plan.blocks(g);
     let pairs = g.c_out * g.c_in;
-    let few = blocks.len() < 2 * rayon::current_num_threads();
-    let max_t = plan.block_rows * plan.tiles[1];
-    let scratch = || {
-        (
-            vec![0.0f32; XI * pairs],
-            vec![0.0f32; XI * g.c_in * max_t],
-            vec![0.0f32; XI * g.c_out * max_t],
-        )
-    };
-    let run = |(du, v, dm): &mut (Vec<f32>, Vec<f32>, Vec<f32>), &block: &(usize, usize)| {
-        let t = plan.block_tiles(block);
-        let (v, dm) = (&mut v[..XI * g.c_in * t], &mut dm[..XI * g.c_out * t]);
-        input_transform(g, &plan, x, block, v);
-        grad_transform(g, &plan, dy, block, dm);
-        for xi in 0..XI {
-            super::conv_cpu::product_nt(
-                (g.c_out, g.c_in, t),
-                &mut du[xi * pairs..][..pairs],
-                &dm[xi * g.c_out * t..][..g.c_out * t],
-                &v[xi * g.c_in * t..][..g.c_in * t],
-                few,
-            );
+    let threads = rayon::current_num_threads();
+    let few = blocks.len() < 2 * threads;
+    let sum = |run: &[(usize, usize)]| {
+        let mut du = vec![0.0f32; XI * pairs];
+        for &block in run {
+            let t = plan.block_tiles(block);
+            with_scratch(XI * (g.c_in + g.c_out) * t, |buf| {
+                let (v, dm) = buf.split_at_mut(XI * g.c_in * t);
+                input_transform(g, &plan, x, block, v);
+                grad_transform(g, &plan, dy, block, dm);
+                for xi in 0..XI {
+                    super::conv_cpu::product_nt(
+                        (g.c_out, g.c_in, t),
+                        &mut du[xi * pairs..][..pairs],
+                        &dm[xi * g.c_out * t..][..g.c_out * t],
+                        &v[xi * g.c_in * t..][..g.c_in * t],
+                        few,
+                    );
+                }
+            });
         }
+        du
     };
     let du = if few {
-        let mut s = scratch();
-        blocks.iter().for_each(|b| run(&mut s, b));
-        s.0
+        sum(&blocks)
     } else {
-        blocks
-            .par_iter()
-            .fold(scratch, |mut s, b| {
-                run(&mut s, b);
-                s
-            })
-            .map(|s| s.0)
-            .reduce(
-                || vec![0.0f32; XI * pairs],
-                |mut a, b| {
-                    a.iter_mut().zip(&b).for_each(|(a, b)| *a += b);
-                    a
-                },
-            )
+        let parts: Vec<Vec<f32>> = blocks
+            .par_chunks(blocks.len().div_ceil(threads))
+            .map(sum)
+            .collect();
+        let mut parts = parts.into_iter();
+        let mut du = parts.next().unwrap_or_else(|| vec![0.0; XI * pairs]);
+        for part in parts {
+            du.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
+        }
+        du
     };
     weight_untransform(g, &du)
 }
