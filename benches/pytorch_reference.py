@@ -14,7 +14,9 @@ machine the Rust side runs on.
 
 Each case prints one JSON line {"case": ..., "ms": median} on stdout; nothing else goes there.
 `serve` is how `baseboost bench` runs it: it reads `CASE REPS` lines on stdin and answers each
-with one JSON line {"case": ..., "ms": [one time per repetition], "phases": [...]}, keeping the
+with one JSON line {"case": ..., "ms": [one time per repetition], "phases": [...],
+"rss_before_mb": ..., "rss_peak_mb": ...} (resident memory before the case's first request and
+its peak since, on Linux; null elsewhere), keeping the
 networks of a case between requests, so the Rust side can alternate one repetition of PyTorch
 with one of its own and both meet the machine in the same state. Case names:
 `depth_fwd_HxW`, `depth_fwd_bwd_HxW`, `md2_train_bB_HxW`, `loss_fwd_192x640`,
@@ -76,17 +78,45 @@ def run_batch(names, args):
             emit(f"{name}.{k}", statistics.median(p[k] for p in phases))
 
 
+def reset_peak_rss():
+    """Sets the process's peak resident memory (VmHWM) to its current size (Linux 4.0+)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+
+
+def status_mb(key):
+    """A `/proc/self/status` memory line (`VmRSS`, `VmHWM`) in MB, or None off Linux."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
 def serve():
-    """`CASE REPS` per stdin line -> one JSON line with every repetition's time."""
+    """`CASE REPS` per stdin line -> one JSON line with every repetition's time, and the
+    process's resident memory when the case was first asked for (before its networks were built)
+    and at its peak since then (MB)."""
     cache = {}
+    base = {}
     for line in sys.stdin:
         if not line.strip():
             continue
         name, reps = line.split()
         if name not in cache:
+            reset_peak_rss()
+            base[name] = status_mb("VmRSS")
             cache[name] = case_fn(name)
         times, phases = timed(cache[name], int(reps))
-        print(json.dumps({"case": name, "ms": times, "phases": phases}), flush=True)
+        answer = {"case": name, "ms": times, "phases": phases}
+        answer.update(rss_before_mb=base[name], rss_peak_mb=status_mb("VmHWM"))
+        print(json.dumps(answer), flush=True)
 
 
 def sizes(s):

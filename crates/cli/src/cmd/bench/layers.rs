@@ -87,6 +87,29 @@ pub(super) fn depth_conv_flops(div: usize) -> f64 {
         .sum()
 }
 
+/// FLOPs of one forward of the ResNet-18 pose network's convolutions on one frame pair at input
+/// sides 192x640 divided by `div`: the depth encoder's layers with a 6-channel first convolution,
+/// then Monodepth2's pose decoder (1x1 squeeze 512 -> 256, two 3x3 256 -> 256, 1x1 256 -> 12)
+/// on the encoder's last map.
+pub(super) fn pose_conv_flops(div: usize) -> f64 {
+    let encoder: f64 = layers(div)
+        .iter()
+        .filter(|l| l.0.starts_with("enc."))
+        .map(|l| {
+            let c_in = if l.0 == "enc.conv1" { 6 } else { l.1 };
+            count(l.0) * layer_flops(&(l.0, c_in, l.2, l.3, l.4, l.5, l.6, l.7, l.8), 1)
+        })
+        .sum();
+    let (h, w) = (192 / div / 32, 640 / div / 32);
+    let decoder: [Layer; 4] = [
+        ("pose.squeeze", 512, 256, 1, 1, 0, false, h, w),
+        ("pose.0", 256, 256, 3, 1, 1, false, h, w),
+        ("pose.1", 256, 256, 3, 1, 1, false, h, w),
+        ("pose.2", 256, 12, 1, 1, 0, false, h, w),
+    ];
+    encoder + decoder.iter().map(|l| layer_flops(l, 1)).sum::<f64>()
+}
+
 /// GFLOP/s of `flops` done in `ms`.
 pub(super) fn gflops(flops: f64, ms: f64) -> f64 {
     flops / ms / 1e6
@@ -249,4 +272,26 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
         println!("{note}");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The pose network counts the depth encoder with a 6-channel first convolution (twice the
+    /// 3-channel one's FLOPs) plus its decoder at 6x20: 2·(512·256 + 2·256·256·9 + 256·12)·120.
+    #[test]
+    fn the_pose_network_is_the_encoder_with_six_channels_and_its_decoder() {
+        let encoder: f64 = layers(1)
+            .iter()
+            .filter(|l| l.0.starts_with("enc."))
+            .map(|l| count(l.0) * layer_flops(l, 1))
+            .sum();
+        let conv1 = layer_flops(&LAYERS[0], 1);
+        let decoder = 2.0 * (512.0 * 256.0 + 2.0 * 256.0 * 256.0 * 9.0 + 256.0 * 12.0) * 120.0;
+        let got = pose_conv_flops(1);
+        assert!((got - (encoder + conv1 + decoder)).abs() < 1.0, "{got}");
+        // The whole depth network is 16.02 GFLOP at 192x640 (PyTorch's FlopCounterMode: 16.0).
+        assert!((depth_conv_flops(1) / 1e9 - 16.02).abs() < 0.01);
+    }
 }

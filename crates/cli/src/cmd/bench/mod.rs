@@ -6,6 +6,7 @@
 mod eval;
 mod layers;
 mod loss;
+mod memory;
 mod reference;
 mod train;
 
@@ -22,7 +23,8 @@ pub enum What {
     Forward,
     /// SYNS metrics (edges + point clouds) of one 376x1242 image, beside the Python reference.
     Eval,
-    /// One training step (MD2 mono at 96x320 and 192x640, BBD boosting with k = 7) at batch 1.
+    /// One training step (MD2 mono at 96x320 and 192x640, BBD boosting with k = 7) at batch 1,
+    /// with the peak resident memory of each case.
     Train,
     /// The full loss of one 1x3x192x640 target with 6 sources (18 candidates), fwd and fwd+bwd.
     Loss,

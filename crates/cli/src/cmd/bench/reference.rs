@@ -36,6 +36,9 @@ pub struct Sample {
     pub ms: f64,
     /// Phase name -> ms (empty when the case has no phases).
     pub phases: HashMap<String, f64>,
+    /// The script's resident memory (MB) before the case's first request and its peak since,
+    /// where the script measured them.
+    pub rss: Option<(f64, f64)>,
 }
 
 /// The running reference script.
@@ -152,6 +155,7 @@ impl Reference {
         let (Some(times), Some(phases)) = (v["ms"].as_array(), v["phases"].as_array()) else {
             bail!("{script}: answer without ms/phases: {line}");
         };
+        let rss = v["rss_before_mb"].as_f64().zip(v["rss_peak_mb"].as_f64());
         let samples = times
             .iter()
             .zip(phases)
@@ -165,7 +169,7 @@ impl Reference {
                             .collect()
                     })
                     .unwrap_or_default();
-                Ok(Sample { ms, phases })
+                Ok(Sample { ms, phases, rss })
             })
             .collect::<anyhow::Result<Vec<_>>>()
             .with_context(|| format!("{script}: answer to {case}: {line}"))?;

@@ -13,6 +13,9 @@
 //! The trainer is stepped by hand so that each of our steps follows one of PyTorch's on the same
 //! shapes (the reference script keeps its trainer between steps): both meet the machine in the
 //! same state, which drifts by tens of percent within minutes.
+//!
+//! Memory: each side's resident size before a case and its peak over the case's steps (Linux
+//! `/proc/self`, [`super::memory`]), each process measuring itself.
 
 use std::path::{Path, PathBuf};
 
@@ -21,7 +24,7 @@ use curriculum::SourcesName;
 use train::TrainConfig;
 
 use super::reference::{self, Paired, Reference, Sample};
-use super::{Args, variants};
+use super::{Args, layers, memory, variants};
 use crate::backend::Backend;
 use crate::run_setup::{DEFAULT_CONFIG, resolve_data};
 
@@ -38,6 +41,8 @@ struct Case {
     only_k: Option<usize>,
     /// The reference script's case, where PyTorch has the same step.
     reference: Option<String>,
+    /// FLOPs of the step's convolutions (forward + backward), where counted.
+    conv_flops: Option<f64>,
 }
 
 fn base_config(
@@ -159,6 +164,13 @@ fn alternate(
     Ok(pytorch)
 }
 
+/// FLOPs of the convolutions of one Monodepth2 mono step at input sides 192x640 divided by `div`
+/// and batch `batch`: the depth network on the target and the pose network on two frame pairs,
+/// each forward + backward (three products of the forward's size, as `bench layers` counts).
+fn md2_step_conv_flops(div: usize, batch: usize) -> f64 {
+    3.0 * batch as f64 * (layers::depth_conv_flops(div) + 2.0 * layers::pose_conv_flops(div))
+}
+
 /// The cases to time: the Monodepth2 steps at each size and batch, then the two boosting
 /// steps; only those whose name holds `--only`, when given.
 fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
@@ -171,6 +183,7 @@ fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
                 config: md2_mono(h, w, batch, data)?,
                 only_k: None,
                 reference: Some(format!("md2_train_b{batch}_{h}x{w}")),
+                conv_flops: Some(md2_step_conv_flops(640 / w, batch)),
             });
         }
     }
@@ -179,6 +192,7 @@ fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
         config: boosting(192, 640, 1, true, data, scratch)?,
         only_k: Some(BOOST_K),
         reference: None,
+        conv_flops: None,
     });
     // What the default run's boosting epochs pay per step.
     let d = TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?;
@@ -188,6 +202,7 @@ fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
         config: boosting(h, w, b, d.method.error_induced, data, scratch)?,
         only_k: Some(BOOST_K),
         reference: None,
+        conv_flops: None,
     });
     if let Some(only) = &args.only {
         cases.retain(|c| c.name.contains(only.as_str()));
@@ -204,6 +219,7 @@ struct Timed {
     line: String,
     phase_rows: Vec<String>,
     op_table: Option<String>,
+    memory_row: String,
 }
 
 /// PyTorch's median over its timed steps `timed`: of the whole step (`phase` `None`) or of
@@ -256,7 +272,9 @@ fn time_case(
         validate: false,
     };
     let record = args.ops.then_some(warmup);
+    let rss_before = memory::start();
     let pytorch = alternate(case, &opts, steps, record, reference)?;
+    let ours_rss = rss_before.zip(memory::peak());
     let metrics = train::RunFolder::new(&run_dir).metrics_path();
     let times = step_times(&metrics, warmup, case.only_k)?;
     if times.is_empty() {
@@ -295,9 +313,24 @@ fn time_case(
     } else {
         "- | -".into()
     };
+    let pytorch_rss = pytorch.last().and_then(|s| s.rss);
+    let growth_ratio = match (ours_rss, pytorch_rss) {
+        (Some((a, b)), Some((c, d))) if d > c => format!("{:.2}", (b - a) / (d - c)),
+        _ => "-".into(),
+    };
+    let memory_row = format!(
+        "| {label} | {} | {} | {} | {growth_ratio} |",
+        case.name,
+        memory::cells(ours_rss),
+        memory::cells(pytorch_rss)
+    );
+    let rate = case
+        .conv_flops
+        .map_or("-".into(), |f| format!("{:.0}", layers::gflops(f, ms)));
     Ok(Timed {
+        memory_row,
         line: format!(
-            "| {label} | {} | {} | {ms:.0} | {cells} |",
+            "| {label} | {} | {} | {ms:.0} | {cells} | {rate} |",
             case.name,
             times.len()
         ),
@@ -313,11 +346,16 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&scratch).with_context(|| format!("creating {}", scratch.display()))?;
     let cases = cases(args, &scratch)?;
     println!("training step, median after {} warm-up steps", args.warmup);
-    println!("| backend | case | steps timed | BaseBoost ms | PyTorch ms | ratio |");
-    println!("|---|---|---|---|---|---|");
+    println!(
+        "conv GFLOP/s: the convolutions' FLOPs (depth network and two pose passes, forward + \
+         backward) over our step's time, Monodepth2 steps only"
+    );
+    println!("| backend | case | steps timed | BaseBoost ms | PyTorch ms | ratio | conv GFLOP/s |");
+    println!("|---|---|---|---|---|---|---|");
     let mut reference = Reference::start()?;
     let mut phase_rows = Vec::new();
     let mut op_tables = Vec::new();
+    let mut memory_rows = Vec::new();
     for case in &cases {
         for &b in backends {
             let device = b.autodiff_device()?;
@@ -328,6 +366,7 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 println!("{}", t.line);
                 phase_rows.extend(t.phase_rows);
                 op_tables.extend(t.op_table);
+                memory_rows.push(t.memory_row);
             }
         }
     }
@@ -338,6 +377,19 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     println!("| backend | case | {} |", PHASES.join(" | "));
     println!("|---|---|{}", "---|".repeat(PHASES.len()));
     for row in phase_rows {
+        println!("{row}");
+    }
+    println!(
+        "\nresident memory per case (MB): the process before the case (its network not built \
+         yet), its peak over the case's steps, and the growth between them; PyTorch's script \
+         the same in its own process (it keeps earlier cases' networks, so its `before` grows)"
+    );
+    println!(
+        "| backend | case | before | peak | growth | PyTorch before | PyTorch peak | PyTorch \
+         growth | growth ratio |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for row in memory_rows {
         println!("{row}");
     }
     for table in op_tables {
