@@ -18,8 +18,12 @@
 //! the level of float reordering (tested against the definition and the adjoint identities, and
 //! through the networks against PyTorch).
 //!
-//! Padding (zeros or reflection) reads through the same per-axis source tables as im2col, so no
+//! Padding (zeros or reflection) reads through per-axis source tables, as im2col does, so no
 //! padded copy of the input is made; tile positions past the output read zeros and write nothing.
+//!
+//! Measured on 2 cores with AVX-512 (docs/benchmarks.md, 2026-12-24): 5-12% faster than im2col +
+//! gemm over the depth network's convolutions at batch 4, level within noise in whole training
+//! steps, where the gemm already runs near the machine's product rate.
 //!
 //! `BASEBOOST_CONV=im2col` in the environment (or [`set_enabled`]) sends these layers back to
 //! im2col + gemm, which is how `bench layers --compare-conv` measures both in one binary.
