@@ -717,8 +717,8 @@ pub(crate) fn forward_im2col(
 /// gradient as a forward convolution of `dy` with the flipped, transposed kernel
 /// ([`input_grad_by_conv`]): inner dimension `c_out·kh·kw`, no scatter. Measured per layer
 /// with `baseboost bench layers` (192x640): 1.5–2x faster on those layers, 10–20% slower on the wide
-/// ones, hence the threshold. 3x3 layers take that route at every width, since their forward is
-/// [`winograd`]'s.
+/// ones, hence the threshold. Layers that take [`winograd`] take that route at every width: the
+/// transposed convolution is then a Winograd forward too.
 ///
 /// # Shapes
 /// `weight` `[c_out, c_in, kh, kw]`, `dy` `[B, c_out, out_h, out_w]` -> `[B, c_in, H, W]`.
