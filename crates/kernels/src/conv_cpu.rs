@@ -526,13 +526,16 @@ unsafe fn matmul_ptr(
     }
 }
 
-/// `dst [m, n] = (accumulate ? dst : 0) + lhs [m, k] · rhs [k, n]`, all row-major and packed;
-/// `threads`: spread the gemm over every thread (when the work is large enough).
+/// `dst [m, n] = (accumulate ? dst : 0) + lhs [m, k] · rhs`, row-major and packed, where `rhs`
+/// is `[k, n]` (`rhs_transposed` false) or `[n, k]` used as its transpose; `threads`: spread the
+/// gemm over every thread (when the work is large enough).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn product(
     (m, n, k): (usize, usize, usize),
     dst: &mut [f32],
     lhs: &[f32],
     rhs: &[f32],
+    rhs_transposed: bool,
     accumulate: bool,
     threads: bool,
 ) {
@@ -541,44 +544,12 @@ pub(crate) fn product(
     } else {
         gemm::Parallelism::None
     };
-    matmul(
-        m,
-        n,
-        k,
-        dst,
-        n,
-        accumulate,
-        View::rows(lhs, k),
-        View::rows(rhs, n),
-        par,
-    );
-}
-
-/// `dst [m, n] += lhs [m, k] · rhs [n, k]ᵀ`, all row-major and packed; `threads` as in
-/// [`product`].
-pub(crate) fn product_nt(
-    (m, n, k): (usize, usize, usize),
-    dst: &mut [f32],
-    lhs: &[f32],
-    rhs: &[f32],
-    threads: bool,
-) {
-    let par = if threads {
-        parallelism(m, n, k)
+    let rhs = if rhs_transposed {
+        View::transposed(rhs, k)
     } else {
-        gemm::Parallelism::None
+        View::rows(rhs, n)
     };
-    matmul(
-        m,
-        n,
-        k,
-        dst,
-        n,
-        true,
-        View::rows(lhs, k),
-        View::transposed(rhs, k),
-        par,
-    );
+    matmul(m, n, k, dst, n, accumulate, View::rows(lhs, k), rhs, par);
 }
 
 /// A raw pointer that may cross threads; each task writes a disjoint block through it.
@@ -984,7 +955,7 @@ pub fn bias_grad(g: &Geometry, dy: &[f32]) -> Vec<f32> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// Direct definition of the convolution, for checking the gemm formulation.
@@ -1019,7 +990,8 @@ mod tests {
         out
     }
 
-    fn values(n: usize, seed: u32) -> Vec<f32> {
+    /// `n` deterministic values in [-0.5, 0.5).
+    pub(crate) fn values(n: usize, seed: u32) -> Vec<f32> {
         let mut s = seed;
         (0..n)
             .map(|_| {

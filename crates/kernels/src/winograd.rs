@@ -467,6 +467,7 @@ pub(crate) fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f3
                     &u[xi * g.c_out * g.c_in..][..g.c_out * g.c_in],
                     &v[xi * g.c_in * t..][..g.c_in * t],
                     false,
+                    false,
                     few,
                 );
             }
@@ -503,11 +504,13 @@ pub(crate) fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
                 input_transform(g, &plan, x, block, v);
                 grad_transform(g, &plan, dy, block, dm);
                 for xi in 0..XI {
-                    super::conv_cpu::product_nt(
+                    super::conv_cpu::product(
                         (g.c_out, g.c_in, t),
                         &mut du[xi * pairs..][..pairs],
                         &dm[xi * g.c_out * t..][..g.c_out * t],
                         &v[xi * g.c_in * t..][..g.c_in * t],
+                        true,
+                        true,
                         few,
                     );
                 }
@@ -534,18 +537,9 @@ pub(crate) fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::conv_cpu::tests::values;
     use super::super::conv_cpu::{forward_im2col, weight_grad_im2col};
     use super::*;
-
-    fn values(n: usize, seed: u32) -> Vec<f32> {
-        let mut s = seed;
-        (0..n)
-            .map(|_| {
-                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-                (s >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-            })
-            .collect()
-    }
 
     fn geometry(
         batch: usize,
