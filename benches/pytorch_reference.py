@@ -78,10 +78,13 @@ def run_batch(names, args):
             emit(f"{name}.{k}", statistics.median(p[k] for p in phases))
 
 
+PROC_SELF = "/proc/self"
+
+
 def reset_peak_rss():
     """Sets the process's peak resident memory (VmHWM) to its current size (Linux 4.0+)."""
     try:
-        with open("/proc/self/clear_refs", "w") as f:
+        with open(f"{PROC_SELF}/clear_refs", "w") as f:
             f.write("5")
     except OSError:
         pass
@@ -90,7 +93,7 @@ def reset_peak_rss():
 def status_mb(key):
     """A `/proc/self/status` memory line (`VmRSS`, `VmHWM`) in MB, or None off Linux."""
     try:
-        with open("/proc/self/status") as f:
+        with open(f"{PROC_SELF}/status") as f:
             for line in f:
                 if line.startswith(key + ":"):
                     return int(line.split()[1]) / 1024

@@ -1,10 +1,13 @@
 //! Resident memory of this process over a stretch of work, from Linux's `/proc/self`: the size
 //! before it and the peak during it. Elsewhere every figure is `None`.
 
+/// The kernel's view of this process.
+const PROC_SELF: &str = "/proc/self";
+
 /// The resident size (MB) after setting the peak mark to it (`/proc/self/clear_refs`, Linux
 /// 4.0 and later); `None` where that is not available.
 pub fn start() -> Option<f64> {
-    std::fs::write("/proc/self/clear_refs", "5").ok()?;
+    std::fs::write(format!("{PROC_SELF}/clear_refs"), "5").ok()?;
     status_mb("VmRSS")
 }
 
@@ -15,7 +18,7 @@ pub fn peak() -> Option<f64> {
 
 /// Line `key` of `/proc/self/status` (kB there) in MB.
 fn status_mb(key: &str) -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let status = std::fs::read_to_string(format!("{PROC_SELF}/status")).ok()?;
     status.lines().find_map(|line| {
         let kb: f64 = line
             .strip_prefix(key)?
