@@ -1049,7 +1049,8 @@ pub(crate) mod tests {
             let x = values(2 * 3 * hw[0] * hw[1], 1);
             let w = values(4 * 3 * k * k, 2);
             let want = naive(&g, &x, &w);
-            // The dispatch (Winograd for the 3x3 stride-1 cases) and im2col + gemm alone.
+            // The dispatch and im2col + gemm alone (these cases are too narrow for Winograd,
+            // whose own tests compare it with im2col + gemm).
             for got in [forward(&g, &x, &w, None), forward_im2col(&g, &x, &w, None)] {
                 assert_eq!(got.len(), want.len());
                 for (a, b) in got.iter().zip(&want) {

@@ -575,14 +575,16 @@ mod tests {
         ]
     }
 
-    /// Largest difference relative to the reference's largest magnitude.
-    fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
-        a.iter()
-            .zip(b)
-            .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()))
-            / scale
+    /// `got` within 1e-5 of `want`'s largest magnitude everywhere: f32 sums in another order,
+    /// plus the transforms' roundings.
+    fn assert_close(got: &[f32], want: &[f32], g: &Geometry) {
+        assert_eq!(got.len(), want.len());
+        let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
+        let diff = got
+            .iter()
+            .zip(want)
+            .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+        assert!(diff < 1e-5 * scale, "{g:?}: {}", diff / scale);
     }
 
     #[test]
@@ -596,13 +598,7 @@ mod tests {
             let w = values(g.c_out * g.c_in * 9, 2);
             let bias = values(g.c_out, 3);
             let got = forward(&g, &x, &w, Some(&bias));
-            let want = forward_im2col(&g, &x, &w, Some(&bias));
-            // f32 sums in another order, plus the transforms' roundings.
-            assert!(
-                rel_diff(&got, &want) < 1e-5,
-                "{g:?}: {}",
-                rel_diff(&got, &want)
-            );
+            assert_close(&got, &forward_im2col(&g, &x, &w, Some(&bias)), &g);
         }
     }
 
@@ -613,12 +609,7 @@ mod tests {
             let [oh, ow] = g.out_hw().unwrap();
             let dy = values(g.batch * g.c_out * oh * ow, 5);
             let got = weight_grad(&g, &x, &dy);
-            let want = weight_grad_im2col(&g, &x, &dy);
-            assert!(
-                rel_diff(&got, &want) < 1e-5,
-                "{g:?}: {}",
-                rel_diff(&got, &want)
-            );
+            assert_close(&got, &weight_grad_im2col(&g, &x, &dy), &g);
         }
     }
 
