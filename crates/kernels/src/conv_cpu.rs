@@ -276,21 +276,21 @@ fn im2col_channel(
     }
 }
 
-/// Adds `dcol` `[K, tile]` into one image's gradient `dx` `[c_in, H, W]` (the transpose of
-/// [`im2col`]; reflected taps add into the positions they read). Parallel over input channels,
-/// which own disjoint planes of `dx`.
-fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], tile: Tile, dx: &mut [f32]) {
+/// Adds `dcol` `[K, tile]` (row stride `ld`) into one image's gradient `dx` `[c_in, H, W]`
+/// (the transpose of [`im2col`]; reflected taps add into the positions they read). Parallel
+/// over input channels, which own disjoint planes of `dx`.
+fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], ld: usize, tile: Tile, dx: &mut [f32]) {
     let [h, w] = g.in_hw;
     let [kh, kw] = g.kernel;
     let ow = t.out_hw[1];
     let sw = g.stride[1];
     let p = tile.len(ow);
     dx.par_chunks_mut(h * w)
-        .zip(dcol.par_chunks(kh * kw * p))
+        .zip(dcol.par_chunks(kh * kw * ld))
         .for_each(|(plane, dcol_c)| {
             for i in 0..kh {
                 for j in 0..kw {
-                    let src_tap = &dcol_c[(i * kw + j) * p..(i * kw + j + 1) * p];
+                    let src_tap = &dcol_c[(i * kw + j) * ld..][..p];
                     let (lo, hi, offset) = t.cols.interior[j];
                     for (o_r, src) in (tile.r0..tile.r1).zip(src_tap.chunks(ow)) {
                         let r = t.rows.at(o_r, i);
@@ -340,23 +340,34 @@ fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], tile: Tile, dx: &mut [f32]) {
 /// stay image by image.
 const MERGE_POSITIONS: usize = 256;
 
-/// The batch as one col matrix `[K, B·P]`: image `b`'s columns at `[b·P, (b + 1)·P)`.
+/// Floats of a merged col matrix: a larger batch goes through [`Merged`] in runs of images
+/// whose col matrix fits, so that the buffers stay small (fresh large buffers cost their page
+/// faults on every call). The pose network's joined forward of the boosting stage (72 pairs at
+/// 64x192) would otherwise gather 16-32 MB per deep layer.
+const MERGED_COL_FLOATS: usize = 1 << 20;
+
+/// Runs of images as one col matrix `[K, n·P]`: image `b0 + i`'s columns at `[i·P, (i + 1)·P)`.
 struct Merged<'a> {
     g: &'a Geometry,
     tables: Tables,
+    /// Images per run.
+    run: usize,
 }
 
 impl<'a> Merged<'a> {
     /// `Some` for geometries that take the merged path.
     fn new(g: &'a Geometry) -> Option<Self> {
+        let run = (MERGED_COL_FLOATS / (g.k() * g.p()).max(1)).clamp(1, g.batch.max(1));
+        Self::with_run(g, run)
+    }
+
+    /// As [`Self::new`] with `run` images per gemm.
+    fn with_run(g: &'a Geometry, run: usize) -> Option<Self> {
         (g.batch > 1 && g.p() < MERGE_POSITIONS).then(|| Self {
             g,
             tables: Tables::new(g),
+            run,
         })
-    }
-
-    fn n(&self) -> usize {
-        self.g.batch * self.g.p()
     }
 
     fn whole(&self) -> Tile {
@@ -366,54 +377,141 @@ impl<'a> Merged<'a> {
         }
     }
 
-    /// `[K, B·P]` from `x` `[B, c_in, H, W]`, parallel over input channels (each owns its rows).
-    fn col(&self, x: &[f32]) -> Vec<f32> {
+    /// `col` `[K, images.len()·P]` from `x` `[B, c_in, H, W]`, parallel over input channels
+    /// (each owns its rows).
+    fn col(&self, x: &[f32], images: std::ops::Range<usize>, col: &mut [f32]) {
         let g = self.g;
-        let (n, p) = (self.n(), g.p());
+        let (n, p) = (images.len() * g.p(), g.p());
         let plane = g.in_hw[0] * g.in_hw[1];
         let image = g.c_in * plane;
-        let mut col = vec![0.0f32; g.k() * n];
         col.par_chunks_mut(g.kernel[0] * g.kernel[1] * n)
             .enumerate()
             .for_each(|(ci, rows)| {
-                for b in 0..g.batch {
+                for (i, b) in images.clone().enumerate() {
                     let src = &x[b * image + ci * plane..b * image + (ci + 1) * plane];
-                    im2col_channel(g, &self.tables, src, self.whole(), &mut rows[b * p..], n);
+                    im2col_channel(g, &self.tables, src, self.whole(), &mut rows[i * p..], n);
                 }
             });
-        col
     }
 
-    /// `[B, C, P]` -> `[C, B·P]`.
-    fn gather(&self, t: &[f32], c: usize) -> Vec<f32> {
+    /// `t` `[B, C, P]` -> `out` `[C, images.len()·P]`.
+    fn gather(&self, t: &[f32], c: usize, images: std::ops::Range<usize>, out: &mut [f32]) {
         let p = self.g.p();
-        let mut out = vec![0.0f32; c * self.n()];
-        for (b, t_b) in t.chunks(c * p).enumerate() {
+        let n = images.len() * p;
+        for (i, b) in images.enumerate() {
+            let t_b = &t[b * c * p..(b + 1) * c * p];
             for (ch, row) in t_b.chunks(p).enumerate() {
-                out[ch * self.n() + b * p..][..p].copy_from_slice(row);
+                out[ch * n + i * p..][..p].copy_from_slice(row);
             }
+        }
+    }
+
+    /// The images of a run, and its columns `n·P`.
+    fn runs(&self) -> impl Iterator<Item = (std::ops::Range<usize>, usize)> + use<'_> {
+        (0..self.g.batch).step_by(self.run).map(|b0| {
+            let images = b0..(b0 + self.run).min(self.g.batch);
+            let n = images.len() * self.g.p();
+            (images, n)
+        })
+    }
+
+    /// `run` `[C, images.len()·P]` -> `t` `[B, C, P]` (the inverse of [`Self::gather`]).
+    fn scatter(&self, run: &[f32], c: usize, images: std::ops::Range<usize>, t: &mut [f32]) {
+        let p = self.g.p();
+        let n = images.len() * p;
+        for (i, b) in images.enumerate() {
+            let t_b = &mut t[b * c * p..(b + 1) * c * p];
+            for (ch, row) in t_b.chunks_mut(p).enumerate() {
+                row.copy_from_slice(&run[ch * n + i * p..][..p]);
+            }
+        }
+    }
+
+    /// [`forward`] as `W · col` `[c_out, n·P]` per run of `n` images.
+    fn forward(&self, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
+        let g = self.g;
+        let (k, p, c_out) = (g.k(), g.p(), g.c_out);
+        let mut col = vec![0.0f32; k * self.run * p];
+        let mut out_run = vec![0.0f32; c_out * self.run * p];
+        let mut out = vec![0.0f32; g.batch * c_out * p];
+        for (images, n) in self.runs() {
+            self.col(x, images.clone(), &mut col[..k * n]);
+            let dst = &mut out_run[..c_out * n];
+            if let Some(bias) = bias {
+                for (row, &v) in dst.chunks_mut(n).zip(bias) {
+                    row.fill(v);
+                }
+            }
+            matmul(
+                c_out,
+                n,
+                k,
+                dst,
+                n,
+                bias.is_some(),
+                View::rows(weight, k),
+                View::rows(&col[..k * n], n),
+                parallelism(c_out, n, k),
+            );
+            self.scatter(dst, c_out, images, &mut out);
         }
         out
     }
 
-    /// [`weight_grad`] as `dy · colᵀ` `[c_out, K]` with inner dimension `B·P`.
+    /// [`input_grad`] as `dcol = Wᵀ · dy` `[K, n·P]` per run of `n` images, then col2im of
+    /// each image's columns.
+    fn input_grad(&self, weight: &[f32], dy: &[f32]) -> Vec<f32> {
+        let g = self.g;
+        let (k, p, c_out) = (g.k(), g.p(), g.c_out);
+        let image = g.c_in * g.in_hw[0] * g.in_hw[1];
+        let mut dcol = vec![0.0f32; k * self.run * p];
+        let mut dy_run = vec![0.0f32; c_out * self.run * p];
+        let mut dx = vec![0.0f32; g.batch * image];
+        for (images, n) in self.runs() {
+            self.gather(dy, c_out, images.clone(), &mut dy_run[..c_out * n]);
+            matmul(
+                k,
+                n,
+                c_out,
+                &mut dcol[..k * n],
+                n,
+                false,
+                View::transposed(weight, k),
+                View::rows(&dy_run[..c_out * n], n),
+                parallelism(k, n, c_out),
+            );
+            for (i, b) in images.enumerate() {
+                let dx_b = &mut dx[b * image..(b + 1) * image];
+                col2im(g, &self.tables, &dcol[i * p..k * n], n, self.whole(), dx_b);
+            }
+        }
+        dx
+    }
+
+    /// [`weight_grad`] as `dy · colᵀ` `[c_out, K]` with inner dimension `n·P` per run of `n`
+    /// images, the runs accumulated in order.
     fn weight_grad(&self, x: &[f32], dy: &[f32]) -> Vec<f32> {
-        let (g, n) = (self.g, self.n());
-        let (k, c_out) = (g.k(), g.c_out);
-        let col = self.col(x);
-        let dy = self.gather(dy, c_out);
+        let g = self.g;
+        let (k, p, c_out) = (g.k(), g.p(), g.c_out);
+        let mut col = vec![0.0f32; k * self.run * p];
+        let mut dy_run = vec![0.0f32; c_out * self.run * p];
         let mut dw = vec![0.0f32; c_out * k];
-        matmul(
-            c_out,
-            k,
-            n,
-            &mut dw,
-            k,
-            false,
-            View::rows(&dy, n),
-            View::transposed(&col, n),
-            parallelism(c_out, k, n),
-        );
+        for (images, n) in self.runs() {
+            let first = images.start == 0;
+            self.col(x, images.clone(), &mut col[..k * n]);
+            self.gather(dy, c_out, images, &mut dy_run[..c_out * n]);
+            matmul(
+                c_out,
+                k,
+                n,
+                &mut dw,
+                k,
+                !first,
+                View::rows(&dy_run[..c_out * n], n),
+                View::transposed(&col[..k * n], n),
+                parallelism(c_out, k, n),
+            );
+        }
         dw
     }
 }
@@ -599,6 +697,14 @@ pub(crate) fn forward_im2col(
     weight: &[f32],
     bias: Option<&[f32]>,
 ) -> Vec<f32> {
+    match Merged::new(g) {
+        Some(m) if !g.pointwise() => m.forward(x, weight, bias),
+        _ => forward_tiled(g, x, weight, bias),
+    }
+}
+
+/// [`forward`] image by image, tile by tile.
+fn forward_tiled(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
     let (k, p, c_out) = (g.k(), g.p(), g.c_out);
     let image = g.c_in * g.in_hw[0] * g.in_hw[1];
     let mut out = vec![0.0; g.batch * c_out * p];
@@ -699,6 +805,14 @@ pub fn input_grad(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
     if g.stride == [1, 1] && g.dilation == [1, 1] && !g.pointwise() && pads_fit && as_conv {
         return input_grad_by_conv(g, weight, dy);
     }
+    match Merged::new(g) {
+        Some(m) if !g.pointwise() => m.input_grad(weight, dy),
+        _ => input_grad_tiled(g, weight, dy),
+    }
+}
+
+/// [`input_grad`]'s general path image by image, tile by tile.
+fn input_grad_tiled(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
     let (k, p, c_out) = (g.k(), g.p(), g.c_out);
     let image = g.c_in * g.in_hw[0] * g.in_hw[1];
     let mut dx = vec![0.0; g.batch * image];
@@ -741,7 +855,7 @@ pub fn input_grad(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
                 },
                 parallelism(k, n, c_out),
             );
-            col2im(g, &tables, &dcol[..k * n], tile, dx_b);
+            col2im(g, &tables, &dcol[..k * n], n, tile, dx_b);
         }
     }
     dx
@@ -1118,6 +1232,51 @@ pub(crate) mod tests {
         }
     }
 
+    /// The small cases take the merged forward and input gradient (whole batch, and one image
+    /// per run); they agree with the image-by-image path.
+    #[test]
+    fn the_merged_forward_and_input_gradient_match_the_tiled_ones() {
+        let close = |a: &[f32], b: &[f32], what: &str| {
+            assert_eq!(a.len(), b.len());
+            for (u, v) in a.iter().zip(b) {
+                assert!(
+                    (u - v).abs() <= 1e-5 * v.abs().max(1.0),
+                    "{what}: {u} vs {v}"
+                );
+            }
+        };
+        let mut merged = 0;
+        for (k, s, p, mode, hw) in CASES {
+            let g = geometry(k, s, p, mode, hw);
+            let Some(m) = Merged::new(&g) else { continue };
+            if g.pointwise() {
+                continue;
+            }
+            merged += 1;
+            let x = values(2 * 3 * hw[0] * hw[1], 11);
+            let w = values(4 * 3 * k * k, 12);
+            let bias = values(4, 13);
+            let dy = values(2 * 4 * g.p(), 14);
+            let what = format!("{k}x{k} s{s} {mode:?}");
+            let fwd = forward_tiled(&g, &x, &w, Some(&bias));
+            let dx = input_grad_tiled(&g, &w, &dy);
+            let one = Merged::with_run(&g, 1).expect("merged");
+            for m in [&m, &one] {
+                close(
+                    &m.forward(&x, &w, Some(&bias)),
+                    &fwd,
+                    &format!("forward {what}"),
+                );
+                close(
+                    &m.input_grad(&w, &dy),
+                    &dx,
+                    &format!("input gradient {what}"),
+                );
+            }
+        }
+        assert!(merged >= 5, "only {merged} cases took the merged path");
+    }
+
     /// The small cases take the merged weight gradient; it agrees with the tiled one.
     #[test]
     fn the_merged_weight_gradient_matches_the_tiled_one() {
@@ -1128,13 +1287,17 @@ pub(crate) mod tests {
             merged += 1;
             let x = values(2 * 3 * hw[0] * hw[1], 9);
             let dy = values(2 * 4 * g.p(), 10);
-            let (a, b) = (m.weight_grad(&x, &dy), weight_grad_tiled(&g, &x, &dy));
-            assert_eq!(a.len(), b.len());
-            for (u, v) in a.iter().zip(&b) {
-                assert!(
-                    (u - v).abs() <= 1e-5 * v.abs().max(1.0),
-                    "{k}x{k} s{s} {mode:?}: {u} vs {v}"
-                );
+            let b = weight_grad_tiled(&g, &x, &dy);
+            // The whole batch in one gemm, and one image per run (accumulated).
+            let one = Merged::with_run(&g, 1).expect("merged");
+            for a in [m.weight_grad(&x, &dy), one.weight_grad(&x, &dy)] {
+                assert_eq!(a.len(), b.len());
+                for (u, v) in a.iter().zip(&b) {
+                    assert!(
+                        (u - v).abs() <= 1e-5 * v.abs().max(1.0),
+                        "{k}x{k} s{s} {mode:?}: {u} vs {v}"
+                    );
+                }
             }
         }
         assert!(merged >= 6, "only {merged} cases took the merged path");

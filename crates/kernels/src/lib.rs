@@ -238,6 +238,27 @@ fn fast_f32<const D: usize>(x: &Tensor<D>) -> bool {
 /// # Shapes
 /// `[B, C, H, W]` -> `[B, C, H, W]`.
 pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
+    let b = x.dims()[0];
+    batch_norm_groups(bn, x, &[b], relu)
+}
+
+/// [`batch_norm`] with the batch cut into groups of consecutive samples (`groups` holds each
+/// group's sample count), each normalised by its own statistics in training: the output equals
+/// one call per group, and the running averages take one update per group, in group order, as
+/// they would from separate passes. This is how several small passes of one network (the pose
+/// network on each frame pair) run as one. Outside training the groups change nothing.
+///
+/// # Panics
+/// If `groups` is empty, holds a 0 or does not sum to `B`.
+///
+/// # Shapes
+/// `[B, C, H, W]` -> `[B, C, H, W]`.
+pub fn batch_norm_groups(bn: &BatchNorm, x: Tensor<4>, groups: &[usize], relu: bool) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    assert!(
+        !groups.is_empty() && groups.iter().all(|&n| n > 0) && groups.iter().sum::<usize>() == b,
+        "batch-norm groups {groups:?} do not cut the batch of {b}"
+    );
     let autodiff = x.device().is_autodiff();
     let training = autodiff && bn.training.is_enabled();
     if !autodiff && fast_f32(&x) {
@@ -264,46 +285,91 @@ pub fn batch_norm(bn: &BatchNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
         return if relu { activation::relu(y) } else { y };
     }
     let device = x.device();
-    let [b, _, h, w] = x.dims();
+    // Statistics `[G, C]`, one row per group.
     let (y, mean, var) = if fast_f32(&x) {
         let (y, mean, var) = <Dispatch as NormKernels>::kernel_batch_norm_train(
             x.into_dispatch(),
             bn.gamma.val().into_dispatch(),
             bn.beta.val().into_dispatch(),
+            groups.to_vec(),
             bn.epsilon,
             relu,
         );
         (
             Tensor::<4>::from_dispatch(y),
-            Tensor::<1>::from_dispatch(mean),
-            Tensor::<1>::from_dispatch(var),
+            Tensor::<2>::from_dispatch(mean),
+            Tensor::<2>::from_dispatch(var),
         )
     } else {
-        let r =
-            burn::tensor::module::batch_norm_train(x, bn.gamma.val(), bn.beta.val(), bn.epsilon);
-        let y = if relu {
-            activation::relu(r.output)
+        if groups.len() == 1 {
+            let r = module::batch_norm_train(x, bn.gamma.val(), bn.beta.val(), bn.epsilon);
+            let y = if relu {
+                activation::relu(r.output)
+            } else {
+                r.output
+            };
+            (y, r.mean.unsqueeze::<2>(), r.variance.unsqueeze::<2>())
         } else {
-            r.output
-        };
-        (y, r.mean, r.variance)
+            grouped_batch_norm_ops(bn, x, groups, [b, c, h, w], relu)
+        }
     };
-    let n = (b * h * w) as f64;
-    // PyTorch refuses one value per channel in training; the biased variance (0) is kept then.
-    let unbiased = if n > 1.0 { n / (n - 1.0) } else { 1.0 };
     let m = bn.momentum;
-    let running = |state: Tensor<1>, batch: Tensor<1>, factor: f64| {
-        state
-            .to_device(&device)
-            .mul_scalar(1.0 - m)
-            .add(batch.detach().mul_scalar(m * factor))
-            .detach()
-    };
-    bn.running_mean
-        .update(running(bn.running_mean.value_sync(), mean, 1.0));
-    bn.running_var
-        .update(running(bn.running_var.value_sync(), var, unbiased));
+    let (mut running_mean, mut running_var) = (
+        bn.running_mean.value_sync().to_device(&device),
+        bn.running_var.value_sync().to_device(&device),
+    );
+    let channels = running_mean.dims()[0];
+    for (g, &samples) in groups.iter().enumerate() {
+        let n = (samples * h * w) as f64;
+        // PyTorch refuses one value per channel in training; the biased variance (0) is kept then.
+        let unbiased = if n > 1.0 { n / (n - 1.0) } else { 1.0 };
+        let row = |t: &Tensor<2>| t.clone().narrow(0, g, 1).reshape([channels]).detach();
+        running_mean = running_mean.mul_scalar(1.0 - m) + row(&mean).mul_scalar(m);
+        running_var = running_var.mul_scalar(1.0 - m) + row(&var).mul_scalar(m * unbiased);
+    }
+    bn.running_mean.update(running_mean.detach());
+    bn.running_var.update(running_var.detach());
     y
+}
+
+/// Training batch norm per group with burn's ops, for every backend without the kernels: the
+/// group sums as products with a `[G, B]` membership matrix, so that autodiff sees whole-batch
+/// ops (a `narrow` per group would make every group's gradient a zero-padded copy of the
+/// batch).
+///
+/// # Shapes
+/// `x` `[B, C, H, W]` -> (`[B, C, H, W]`, mean `[G, C]`, biased variance `[G, C]`).
+fn grouped_batch_norm_ops(
+    bn: &BatchNorm,
+    x: Tensor<4>,
+    groups: &[usize],
+    [b, c, h, w]: [usize; 4],
+    relu: bool,
+) -> (Tensor<4>, Tensor<2>, Tensor<2>) {
+    let device = x.device();
+    let mut member = vec![0.0f32; groups.len() * b];
+    let mut first = 0;
+    for (g, &n) in groups.iter().enumerate() {
+        member[g * b + first..g * b + first + n].fill(1.0 / (n * h * w) as f32);
+        first += n;
+    }
+    // `[G, B]` with 1/(n_g·H·W) where sample b is in group g: the product of a `[B, C]` of
+    // per-sample sums gives the group means.
+    let average = Tensor::<2>::from_data(
+        burn::tensor::TensorData::new(member, [groups.len(), b]),
+        &device,
+    );
+    let spread = average.clone().greater_elem(0.0).float().transpose();
+    let per_sample = |group: Tensor<2>| spread.clone().matmul(group).reshape([b, c, 1, 1]);
+    let sums = |t: Tensor<4>| t.sum_dim(3).sum_dim(2).reshape([b, c]);
+    let mean = average.clone().matmul(sums(x.clone()));
+    let centred = x - per_sample(mean.clone());
+    let var = average.matmul(sums(centred.clone().powi_scalar(2)));
+    let inv_std = per_sample(var.clone().add_scalar(bn.epsilon).sqrt().recip());
+    let y = centred * inv_std * bn.gamma.val().reshape([1, c, 1, 1])
+        + bn.beta.val().reshape([1, c, 1, 1]);
+    let y = if relu { activation::relu(y) } else { y };
+    (y, mean, var)
 }
 
 /// ELU with α = 1 (`nn.ELU()`), as burn's `elu(x, 1.0)`.

@@ -126,35 +126,72 @@ with_avx2! {
     }
 }
 
-/// Batch norm with batch statistics, optionally followed by ReLU.
+/// Batch norm with batch statistics, optionally followed by ReLU, the statistics taken over each
+/// group of consecutive samples on its own: `groups` holds the samples per group and sums to
+/// `B`, and `&[B]` is ordinary batch norm. Every group gives the bits a call on its samples
+/// alone would give (one network pass over several groups equals one pass per group).
 ///
 /// # Shapes
-/// `x` `[B, C, HW]` (flat), `gamma`, `beta` `[C]` -> (`y` `[B, C, HW]`, statistics `[C]`).
+/// `x` `[B, C, HW]` (flat), `gamma`, `beta` `[C]` -> (`y` `[B, C, HW]`, statistics
+/// `[G, C]` flat, group-major).
 pub fn batch_norm_train(
     x: &[f32],
     dims: [usize; 3],
+    groups: &[usize],
     gamma: &[f32],
     beta: &[f32],
     epsilon: f64,
     relu: bool,
 ) -> (Vec<f32>, ChannelStats) {
     let channels = dims[1];
+    let starts = group_starts(groups, dims[0]);
     let mut y = vec![0.0f32; x.len()];
     let out = Planes(y.as_mut_ptr());
-    let stats: Vec<(f32, f32)> = (0..channels)
+    let stats: Vec<(f32, f32)> = (0..groups.len() * channels)
         .into_par_iter()
-        .map(|c| bn_channel(x, c, dims, gamma[c], beta[c], epsilon, relu, out))
+        .map(|i| {
+            let (g, c) = (i / channels, i % channels);
+            let samples = starts[g]..starts[g] + groups[g];
+            bn_channel(x, c, samples, dims, gamma[c], beta[c], epsilon, relu, out)
+        })
         .collect();
     let (mean, var) = stats.into_iter().unzip();
     (y, ChannelStats { mean, var })
 }
 
+/// The first sample of each group.
+///
+/// # Panics
+/// If `groups` is empty, holds an empty group or does not sum to `batch` (a caller's bug).
+fn group_starts(groups: &[usize], batch: usize) -> Vec<usize> {
+    assert!(
+        !groups.is_empty() && groups.iter().all(|&n| n > 0),
+        "batch-norm groups {groups:?}: each needs a sample"
+    );
+    let starts: Vec<usize> = groups
+        .iter()
+        .scan(0, |acc, &n| {
+            let s = *acc;
+            *acc += n;
+            Some(s)
+        })
+        .collect();
+    assert_eq!(
+        groups.iter().sum::<usize>(),
+        batch,
+        "batch-norm groups {groups:?} do not cover the batch of {batch}"
+    );
+    starts
+}
+
 with_avx2! {
-    /// One channel `c` of [`batch_norm_train`]: its mean and variance, and its planes of `y`
-    /// written through `out`.
+    /// One channel `c` of one group (its `samples`) of [`batch_norm_train`]: its mean and
+    /// variance, and its planes of `y` written through `out`.
+    #[allow(clippy::too_many_arguments)]
     fn bn_channel(
         x: &[f32],
         c: usize,
+        samples: std::ops::Range<usize>,
         dims: [usize; 3],
         gamma: f32,
         beta: f32,
@@ -162,8 +199,10 @@ with_avx2! {
         relu: bool,
         out: Planes,
     ) -> (f32, f32) {
-        let [batch, channels, hw] = dims;
-        let n = (batch * hw) as f64;
+        let [_, channels, hw] = dims;
+        let n = (samples.len() * hw) as f64;
+        let first = samples.start;
+        let x = &x[samples.start * channels * hw..samples.end * channels * hw];
         // Two passes (mean, then centred squares): no cancellation when |mean| >> std.
         // Plain loops rather than `map(..).sum()`, whose fold stayed out of line (baseline code).
         let mut sum = 0.0f64;
@@ -180,24 +219,26 @@ with_avx2! {
         let scale = f64::from(gamma) / (var + epsilon).sqrt();
         let (scale, shift) = (scale as f32, (f64::from(beta) - mean * scale) as f32);
         for (b, p) in planes(x, c, channels, hw).enumerate() {
-            // SAFETY: this task alone writes channel c.
-            let dst = unsafe { out.plane(b, c, channels, hw) };
+            // SAFETY: this task alone writes channel c of these samples.
+            let dst = unsafe { out.plane(first + b, c, channels, hw) };
             affine(dst, p, scale, shift, relu);
         }
         (mean as f32, var as f32)
     }
 }
 
-/// Gradients of [`batch_norm_train`] with respect to `x`, `gamma` and `beta`.
+/// Gradients of [`batch_norm_train`] with respect to `x`, `gamma` and `beta`, for the same
+/// `groups`; `dgamma` and `dbeta` are summed over the groups in order.
 ///
 /// # Shapes
-/// `x`, `dy` `[B, C, HW]`, `gamma`, `beta` and the statistics `[C]` ->
+/// `x`, `dy` `[B, C, HW]`, `gamma`, `beta` `[C]`, the statistics `[G, C]` ->
 /// (`dx` `[B, C, HW]`, `dgamma` `[C]`, `dbeta` `[C]`).
 #[allow(clippy::too_many_arguments)]
 pub fn batch_norm_train_backward(
     x: &[f32],
     dy: &[f32],
     dims: [usize; 3],
+    groups: &[usize],
     gamma: &[f32],
     beta: &[f32],
     stats: &ChannelStats,
@@ -205,36 +246,45 @@ pub fn batch_norm_train_backward(
     relu: bool,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let channels = dims[1];
+    let starts = group_starts(groups, dims[0]);
     let mut dx = vec![0.0f32; x.len()];
     let out = Planes(dx.as_mut_ptr());
-    let grads: Vec<(f32, f32)> = (0..channels)
+    let grads: Vec<(f32, f32)> = (0..groups.len() * channels)
         .into_par_iter()
-        .map(|c| {
-            let (mean, var) = (stats.mean[c], stats.var[c]);
+        .map(|i| {
+            let (g, c) = (i / channels, i % channels);
+            let samples = starts[g]..starts[g] + groups[g];
             bn_backward_channel(
                 x,
                 dy,
                 c,
+                samples,
                 dims,
                 (gamma[c], beta[c]),
-                (mean, var),
+                (stats.mean[i], stats.var[i]),
                 epsilon,
                 relu,
                 out,
             )
         })
         .collect();
-    let (dgamma, dbeta) = grads.into_iter().unzip();
+    let (mut dgamma, mut dbeta) = (vec![0.0f32; channels], vec![0.0f32; channels]);
+    for (i, (dg, db)) in grads.into_iter().enumerate() {
+        dgamma[i % channels] += dg;
+        dbeta[i % channels] += db;
+    }
     (dx, dgamma, dbeta)
 }
 
 with_avx2! {
-    /// One channel `c` of [`batch_norm_train_backward`]: `(dγ, dβ)`, and its planes of `dx`
-    /// written through `out`.
+    /// One channel `c` of one group (its `samples`) of [`batch_norm_train_backward`]:
+    /// `(dγ, dβ)`, and its planes of `dx` written through `out`.
+    #[allow(clippy::too_many_arguments)]
     fn bn_backward_channel(
         x: &[f32],
         dy: &[f32],
         c: usize,
+        samples: std::ops::Range<usize>,
         dims: [usize; 3],
         gamma_beta: (f32, f32),
         mean_var: (f32, f32),
@@ -242,9 +292,12 @@ with_avx2! {
         relu: bool,
         out: Planes,
     ) -> (f32, f32) {
-        let [batch, channels, hw] = dims;
+        let [_, channels, hw] = dims;
         let ((g_c, b_c), (mean, var)) = (gamma_beta, mean_var);
-        let n = (batch * hw) as f32;
+        let n = (samples.len() * hw) as f32;
+        let first = samples.start;
+        let range = samples.start * channels * hw..samples.end * channels * hw;
+        let (x, dy) = (&x[range.clone()], &dy[range]);
         let inv_std = (1.0 / (f64::from(var) + epsilon).sqrt()) as f32;
         // The ReLU mask is recomputed from x (y > 0 <=> x̂·γ + β > 0), so y is not kept.
         let gate = |xh: f32, d: f32| {
@@ -270,8 +323,8 @@ with_avx2! {
             .zip(planes(dy, c, channels, hw))
             .enumerate()
         {
-            // SAFETY: this task alone writes channel c.
-            let dst = unsafe { out.plane(b, c, channels, hw) };
+            // SAFETY: this task alone writes channel c of these samples.
+            let dst = unsafe { out.plane(first + b, c, channels, hw) };
             for ((o, &v), &d) in dst.iter_mut().zip(px).zip(pd) {
                 let xh = (v - mean) * inv_std;
                 *o = k * (n * gate(xh, d) - dbeta - xh * dgamma);
@@ -385,9 +438,18 @@ mod tests {
         let (gamma, beta) = (vec![0.7, 1.3, -0.9], vec![0.1, -0.2, 0.3]);
         for relu in [false, true] {
             let run = || {
-                let (y, stats) = batch_norm_train(&x, dims, &gamma, &beta, 1e-5, relu);
-                let (dx, dg, db) =
-                    batch_norm_train_backward(&x, &d, dims, &gamma, &beta, &stats, 1e-5, relu);
+                let (y, stats) = batch_norm_train(&x, dims, &[dims[0]], &gamma, &beta, 1e-5, relu);
+                let (dx, dg, db) = batch_norm_train_backward(
+                    &x,
+                    &d,
+                    dims,
+                    &[dims[0]],
+                    &gamma,
+                    &beta,
+                    &stats,
+                    1e-5,
+                    relu,
+                );
                 let s = scale_shift(&x, dims, &gamma, &beta, relu);
                 [y, stats.mean, stats.var, dx, dg, db, s].map(|v| bits(&v))
             };
@@ -399,6 +461,66 @@ mod tests {
         assert_eq!(dispatched(run), baseline(run), "elu");
     }
 
+    /// Batch norm over groups of samples gives the bits of one call per group: the outputs and
+    /// statistics of each group's samples, and dγ, dβ the sum of the groups' in group order.
+    #[test]
+    fn groups_give_the_bits_of_one_call_per_group() {
+        use crate::simd::tests::bits;
+        let (channels, hw, groups) = (3, 37, [2usize, 1, 3]);
+        let per_image = channels * hw;
+        let x = values(6 * per_image, 5);
+        let d = values(x.len(), 6);
+        let (gamma, beta) = (vec![0.7, 1.3, -0.9], vec![0.1, -0.2, 0.3]);
+        for relu in [false, true] {
+            let dims = [6, channels, hw];
+            let (y, stats) = batch_norm_train(&x, dims, &groups, &gamma, &beta, 1e-5, relu);
+            let (dx, dg, db) =
+                batch_norm_train_backward(&x, &d, dims, &groups, &gamma, &beta, &stats, 1e-5, relu);
+            let (mut dg_sum, mut db_sum) = (vec![0.0f32; channels], vec![0.0f32; channels]);
+            let mut first = 0;
+            for (g, &n) in groups.iter().enumerate() {
+                let r = first * per_image..(first + n) * per_image;
+                let dims_g = [n, channels, hw];
+                let (yg, sg) =
+                    batch_norm_train(&x[r.clone()], dims_g, &[n], &gamma, &beta, 1e-5, relu);
+                let (dxg, dgg, dbg) = batch_norm_train_backward(
+                    &x[r.clone()],
+                    &d[r.clone()],
+                    dims_g,
+                    &[n],
+                    &gamma,
+                    &beta,
+                    &sg,
+                    1e-5,
+                    relu,
+                );
+                let c = g * channels..(g + 1) * channels;
+                assert_eq!(bits(&y[r.clone()]), bits(&yg), "y, group {g}, relu {relu}");
+                assert_eq!(bits(&dx[r]), bits(&dxg), "dx, group {g}, relu {relu}");
+                assert_eq!(
+                    bits(&stats.mean[c.clone()]),
+                    bits(&sg.mean),
+                    "mean, group {g}"
+                );
+                assert_eq!(bits(&stats.var[c]), bits(&sg.var), "var, group {g}");
+                for k in 0..channels {
+                    dg_sum[k] += dgg[k];
+                    db_sum[k] += dbg[k];
+                }
+                first += n;
+            }
+            assert_eq!(bits(&dg), bits(&dg_sum), "dgamma, relu {relu}");
+            assert_eq!(bits(&db), bits(&db_sum), "dbeta, relu {relu}");
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "do not cover the batch")]
+    fn groups_must_cover_the_batch() {
+        let x = values(2 * 3 * 4, 1);
+        let _ = batch_norm_train(&x, [2, 3, 4], &[1], &[1.0; 3], &[0.0; 3], 1e-5, false);
+    }
+
     /// Central differences of `sum(y · w)` against the analytic gradients, with and without ReLU.
     #[test]
     fn batch_norm_gradients_match_finite_differences() {
@@ -408,12 +530,21 @@ mod tests {
         let (gamma, beta) = (vec![0.7, 1.3, -0.9, 1.1], vec![0.1, -0.2, 0.3, 0.0]);
         for relu in [false, true] {
             let loss = |x: &[f32], g: &[f32], b: &[f32]| {
-                let (y, _) = batch_norm_train(x, dims, g, b, 1e-5, relu);
+                let (y, _) = batch_norm_train(x, dims, &[dims[0]], g, b, 1e-5, relu);
                 y.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
             };
-            let (_, stats) = batch_norm_train(&x, dims, &gamma, &beta, 1e-5, relu);
-            let (dx, dg, db) =
-                batch_norm_train_backward(&x, &w, dims, &gamma, &beta, &stats, 1e-5, relu);
+            let (_, stats) = batch_norm_train(&x, dims, &[dims[0]], &gamma, &beta, 1e-5, relu);
+            let (dx, dg, db) = batch_norm_train_backward(
+                &x,
+                &w,
+                dims,
+                &[dims[0]],
+                &gamma,
+                &beta,
+                &stats,
+                1e-5,
+                relu,
+            );
             let h = 1e-2f32;
             for i in [0, 7, 33, 61, 119] {
                 let (mut xp, mut xm) = (x.clone(), x.clone());

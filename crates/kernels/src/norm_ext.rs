@@ -18,15 +18,17 @@ use crate::norm_cpu::{self, ChannelStats};
 /// Batch norm with batch statistics (+ ReLU) and ELU, forward and backward.
 #[backend_extension(Flex, Autodiff)]
 pub trait NormKernels: Backend {
-    /// Training batch norm, then ReLU if `relu`.
+    /// Training batch norm, then ReLU if `relu`, with statistics per group of consecutive
+    /// samples (`groups` holds each group's sample count and sums to `B`; `[B]` is one group).
     ///
     /// # Shapes
-    /// `x` `[B, C, ...]`, `gamma`, `beta` `[C]` -> (output `[B, C, ...]`, mean `[C]`,
-    /// biased variance `[C]`).
+    /// `x` `[B, C, ...]`, `gamma`, `beta` `[C]` -> (output `[B, C, ...]`, mean `[G, C]`,
+    /// biased variance `[G, C]`).
     fn kernel_batch_norm_train(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
         beta: FloatTensor<Self>,
+        groups: Vec<usize>,
         epsilon: f64,
         relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
@@ -34,7 +36,8 @@ pub trait NormKernels: Backend {
     /// Gradients of [`NormKernels::kernel_batch_norm_train`] given the output gradient.
     ///
     /// # Shapes
-    /// `x`, `grad` `[B, C, ...]`, the rest `[C]` -> (`dx` `[B, C, ...]`, `dgamma`, `dbeta` `[C]`).
+    /// `x`, `grad` `[B, C, ...]`, `gamma`, `beta` `[C]`, `mean`, `variance` `[G, C]` ->
+    /// (`dx` `[B, C, ...]`, `dgamma`, `dbeta` `[C]`).
     #[allow(clippy::too_many_arguments)]
     fn kernel_batch_norm_train_backward(
         x: FloatTensor<Self>,
@@ -43,6 +46,7 @@ pub trait NormKernels: Backend {
         mean: FloatTensor<Self>,
         variance: FloatTensor<Self>,
         grad: FloatTensor<Self>,
+        groups: Vec<usize>,
         epsilon: f64,
         relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
@@ -82,6 +86,7 @@ impl NormKernels for Flex {
         x: FlexTensor,
         gamma: FlexTensor,
         beta: FlexTensor,
+        groups: Vec<usize>,
         epsilon: f64,
         relu: bool,
     ) -> (FlexTensor, FlexTensor, FlexTensor) {
@@ -90,16 +95,17 @@ impl NormKernels for Flex {
             let (y, stats) = norm_cpu::batch_norm_train(
                 &f32s(&x),
                 dims,
+                &groups,
                 &f32s(&gamma),
                 &f32s(&beta),
                 epsilon,
                 relu,
             );
-            let c = dims[1];
+            let gc = [groups.len(), dims[1]];
             (
                 flex_tensor(y, x.layout().shape().to_vec()),
-                flex_tensor(stats.mean, [c]),
-                flex_tensor(stats.var, [c]),
+                flex_tensor(stats.mean, gc),
+                flex_tensor(stats.var, gc),
             )
         })
     }
@@ -111,6 +117,7 @@ impl NormKernels for Flex {
         mean: FlexTensor,
         variance: FlexTensor,
         grad: FlexTensor,
+        groups: Vec<usize>,
         epsilon: f64,
         relu: bool,
     ) -> (FlexTensor, FlexTensor, FlexTensor) {
@@ -124,6 +131,7 @@ impl NormKernels for Flex {
                 &f32s(&x),
                 &f32s(&grad),
                 dims,
+                &groups,
                 &f32s(&gamma),
                 &f32s(&beta),
                 &stats,
@@ -171,13 +179,14 @@ impl NormKernels for Flex {
 struct BatchNormBackward;
 
 impl<B: Backend + NormKernels> Backward<B, 3> for BatchNormBackward {
-    /// x, gamma and beta (checkpointed), the batch statistics, epsilon, ReLU.
+    /// x, gamma and beta (checkpointed), the batch statistics, the groups, epsilon, ReLU.
     type State = (
         NodeId,
         NodeId,
         NodeId,
         B::FloatTensorPrimitive,
         B::FloatTensorPrimitive,
+        Vec<usize>,
         f64,
         bool,
     );
@@ -190,12 +199,12 @@ impl<B: Backend + NormKernels> Backward<B, 3> for BatchNormBackward {
     ) {
         let [node_x, node_gamma, node_beta] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
-        let (x, gamma, beta, mean, variance, epsilon, relu) = ops.state;
+        let (x, gamma, beta, mean, variance, groups, epsilon, relu) = ops.state;
         let x = checkpointer.retrieve_node_output::<B::FloatTensorPrimitive>(x);
         let gamma = checkpointer.retrieve_node_output::<B::FloatTensorPrimitive>(gamma);
         let beta = checkpointer.retrieve_node_output::<B::FloatTensorPrimitive>(beta);
         let (dx, dgamma, dbeta) = B::kernel_batch_norm_train_backward(
-            x, gamma, beta, mean, variance, grad, epsilon, relu,
+            x, gamma, beta, mean, variance, grad, groups, epsilon, relu,
         );
         for (node, g) in [(node_x, dx), (node_gamma, dgamma), (node_beta, dbeta)] {
             if let Some(node) = node {
@@ -225,6 +234,7 @@ impl<B: Backend + NormKernels, C: CheckpointStrategy> NormKernels for Autodiff<B
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
         beta: FloatTensor<Self>,
+        groups: Vec<usize>,
         epsilon: f64,
         relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
@@ -243,6 +253,7 @@ impl<B: Backend + NormKernels, C: CheckpointStrategy> NormKernels for Autodiff<B
                     x.into_primitive(),
                     gamma.into_primitive(),
                     beta.into_primitive(),
+                    groups.clone(),
                     epsilon,
                     relu,
                 );
@@ -252,6 +263,7 @@ impl<B: Backend + NormKernels, C: CheckpointStrategy> NormKernels for Autodiff<B
                     ids.2,
                     mean.clone(),
                     var.clone(),
+                    groups,
                     epsilon,
                     relu,
                 );
@@ -262,6 +274,7 @@ impl<B: Backend + NormKernels, C: CheckpointStrategy> NormKernels for Autodiff<B
                     x.into_primitive(),
                     gamma.into_primitive(),
                     beta.into_primitive(),
+                    groups,
                     epsilon,
                     relu,
                 );
@@ -279,6 +292,7 @@ impl<B: Backend + NormKernels, C: CheckpointStrategy> NormKernels for Autodiff<B
         _mean: FloatTensor<Self>,
         _variance: FloatTensor<Self>,
         _grad: FloatTensor<Self>,
+        _groups: Vec<usize>,
         _epsilon: f64,
         _relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {

@@ -64,6 +64,11 @@ const MIN_CHANNELS: usize = 32;
 /// times shorter here, and 16 of them pack the weights 16 times).
 const MIN_POSITIONS: usize = 256;
 
+/// Output positions over the whole batch from which a layer with fewer than [`MIN_POSITIONS`]
+/// per image takes this path all the same: blocks span images, so a large batch gives the gemms
+/// their width back.
+const MIN_BATCH_POSITIONS: usize = 2048;
+
 /// Whether `g` takes this path: a 3x3, stride-1, undilated convolution at least
 /// [`MIN_CHANNELS`] wide on both sides with at least [`MIN_POSITIONS`] outputs per image, when
 /// enabled. Measured per layer with `bench layers --compare-conv --batch 4` (192x640, 2 cores
@@ -76,7 +81,7 @@ pub(crate) fn applies(g: &Geometry) -> bool {
         && g.stride == [1, 1]
         && g.dilation == [1, 1]
         && g.c_in.min(g.c_out) >= MIN_CHANNELS
-        && positions >= MIN_POSITIONS
+        && (positions >= MIN_POSITIONS || g.batch * positions >= MIN_BATCH_POSITIONS)
         && enabled()
 }
 

@@ -45,7 +45,21 @@ impl PoseNet {
     /// `[B, 6, H, W]` (the two frames concatenated in temporal order) ->
     /// (axisangle `[B, 3]`, translation `[B, 3]`).
     pub fn forward(&self, pair: Tensor<4>) -> (Tensor<2>, Tensor<2>) {
-        let features = self.encoder.forward(pair);
+        let b = pair.dims()[0];
+        self.forward_groups(pair, &[b])
+    }
+
+    /// [`Self::forward`] on several batches of pairs joined along the batch, `groups` holding
+    /// each batch's size: the encoder's training batch norms take each group's own statistics
+    /// (the decoder has none), so the poses equal one forward per group, in one pass.
+    ///
+    /// # Panics
+    /// If `groups` does not sum to `B` or holds a 0.
+    ///
+    /// # Shapes
+    /// As [`Self::forward`].
+    pub fn forward_groups(&self, pair: Tensor<4>, groups: &[usize]) -> (Tensor<2>, Tensor<2>) {
+        let features = self.encoder.forward_groups(pair, groups);
         let last = features
             .into_iter()
             .next_back()

@@ -10,7 +10,7 @@ use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Initializer, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use kernels::{batch_norm, conv2d_module, max_pool2d_module};
+use kernels::{batch_norm_groups, conv2d_module, max_pool2d_module};
 
 /// Monodepth2 normalises the input with one scalar mean and std, not per channel.
 pub const INPUT_MEAN: f32 = 0.45;
@@ -135,15 +135,19 @@ impl BasicBlock {
         }
     }
 
+    /// The block on a batch whose batch norms take statistics per group of consecutive
+    /// samples (`groups` sums to `B`; see [`kernels::batch_norm_groups`]).
+    ///
     /// # Shapes
     /// `[B, c_in, H, W]` -> `[B, c_out, H / stride, W / stride]`.
-    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+    pub fn forward(&self, x: Tensor<4>, groups: &[usize]) -> Tensor<4> {
+        let bn = |bn, x, relu| batch_norm_groups(bn, x, groups, relu);
         let identity = match &self.downsample {
-            Some(d) => batch_norm(&d.bn, conv2d_module(&d.conv, x.clone(), None), false),
+            Some(d) => bn(&d.bn, conv2d_module(&d.conv, x.clone(), None), false),
             None => x.clone(),
         };
-        let out = batch_norm(&self.bn1, conv2d_module(&self.conv1, x, None), true);
-        let out = batch_norm(&self.bn2, conv2d_module(&self.conv2, out, None), false);
+        let out = bn(&self.bn1, conv2d_module(&self.conv1, x, None), true);
+        let out = bn(&self.bn2, conv2d_module(&self.conv2, out, None), false);
         relu(out + identity)
     }
 }
@@ -193,14 +197,28 @@ impl ResnetEncoder {
     /// `[B, w, H/2, W/2]`, `[B, w, H/4, W/4]`, `[B, 2w, H/8, W/8]`, `[B, 4w, H/16, W/16]`,
     /// `[B, 8w, H/32, W/32]` (ceil division for sizes not divisible by 32).
     pub fn forward(&self, x: Tensor<4>) -> Vec<Tensor<4>> {
+        let b = x.dims()[0];
+        self.forward_groups(x, &[b])
+    }
+
+    /// [`Self::forward`] on several independent batches joined along the batch (`groups` holds
+    /// each one's sample count): in training every batch norm takes each group's own
+    /// statistics, so the features equal one forward per group, at the cost of one.
+    ///
+    /// # Panics
+    /// If `groups` does not sum to `B` or holds a 0.
+    ///
+    /// # Shapes
+    /// As [`Self::forward`].
+    pub fn forward_groups(&self, x: Tensor<4>, groups: &[usize]) -> Vec<Tensor<4>> {
         let e = &self.encoder;
         let x = (x - INPUT_MEAN).div_scalar(INPUT_STD);
-        let f0 = batch_norm(&e.bn1, conv2d_module(&e.conv1, x, None), true);
+        let f0 = batch_norm_groups(&e.bn1, conv2d_module(&e.conv1, x, None), groups, true);
         let mut x = max_pool2d_module(&e.maxpool, f0.clone());
         let mut features = vec![f0];
         for layer in [&e.layer1, &e.layer2, &e.layer3, &e.layer4] {
             for block in layer {
-                x = block.forward(x);
+                x = block.forward(x, groups);
             }
             features.push(x.clone());
         }

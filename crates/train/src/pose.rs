@@ -1,13 +1,14 @@
-//! Poses of every (sample, slot): the pose network runs on the pairs the batch's plans need, one
-//! forward per frame pair (that pair of every sample that needs it, `[B_p, 6, H, W]`), then each
-//! sample's [`curriculum::PoseProgram`]s compose them (direct, incremental in both directions,
-//! partial, error-induced) with `[1, 4, 4]` tensors.
+//! Poses of every (sample, slot): the pose network runs on the pairs the batch's plans need, then
+//! each sample's [`curriculum::PoseProgram`]s compose them (direct, incremental in both
+//! directions, partial, error-induced) with `[1, 4, 4]` tensors.
 //!
-//! One forward per frame pair, not one over all pairs: the pose encoder's training-mode batch
-//! norm takes its statistics over the forward's batch, and Monodepth2 and the official code run
-//! the pose network once per frame pair on the (sub-)batch of samples that have it
-//! (docs/decisions.md D11). For a Monodepth2 plan these are its pairs (-1, 0) and (0, 1) on the
-//! batch of B.
+//! Monodepth2 and the official code run the pose network once per frame pair on the (sub-)batch
+//! of samples that have it, and its training-mode batch norm takes its statistics over that
+//! batch (docs/decisions.md D11). Here those forwards are one: every frame pair's group of
+//! samples (`[B_p, 6, H, W]`) joined along the batch, with each batch norm taking each group's
+//! own statistics ([`model::PoseNet::forward_groups`]), which gives the separate forwards'
+//! poses in one pass of large products instead of up to 18 small ones. For a Monodepth2 plan
+//! the groups are its pairs (-1, 0) and (0, 1) on the batch of B.
 
 use std::collections::HashMap;
 
@@ -105,8 +106,65 @@ where
     groups
 }
 
-/// Runs the pose network once per frame pair (see [`pair_groups`]) and composes each slot's
-/// poses.
+/// The pose network's outputs for every (sample, frame pair) of a batch.
+struct Joined {
+    /// Row of each (sample, pair) in `forward` and `inverse`.
+    rows: HashMap<(usize, PosePair), usize>,
+    /// `[N, 4, 4]`: T(earlier -> later) of each row.
+    forward: Tensor<3>,
+    /// `[N, 4, 4]`: its inverse.
+    inverse: Tensor<3>,
+}
+
+/// Runs the pose network once on every frame pair's group (see [`pair_groups`]) joined along
+/// the batch, each group with its own batch statistics; `None` when no plan needs a pair (a
+/// batch of stereo-only samples).
+///
+/// # Shapes
+/// -> `[N, 4, 4]` poses, N = the (sample, pair) entries of all groups.
+fn joined_forward(
+    pose_net: &PoseNet,
+    batch: &Batch,
+    images: &PoseImages,
+    device: &Device,
+) -> Result<Option<Joined>> {
+    let groups = pair_groups(batch.plans.iter().map(|p| p.pose.pairs()));
+    let Some(&(b0, pair0)) = groups.first().and_then(|g| g.first()) else {
+        return Ok(None);
+    };
+    let first = images
+        .get(b0, pair0.earlier)
+        .ok_or_else(|| TrainError::Config("pose input frame missing".into()))?;
+    let (h, w) = (first.height, first.width);
+    let n: usize = groups.iter().map(Vec::len).sum();
+    let mut rows = HashMap::with_capacity(n);
+    let mut data = Vec::with_capacity(n * 6 * h * w);
+    for &(b, pair) in groups.iter().flatten() {
+        rows.insert((b, pair), rows.len());
+        for off in [pair.earlier, pair.later] {
+            let im = images.get(b, off).ok_or_else(|| {
+                TrainError::Config(format!(
+                    "{}: frame {off:+} needed by the pose plan was not loaded",
+                    batch.names[b]
+                ))
+            })?;
+            data.extend_from_slice(&im.data);
+        }
+    }
+    let input = Tensor::<4>::from_data(TensorData::new(data, [n, 6, h, w]), device);
+    let sizes: Vec<usize> = groups.iter().map(Vec::len).collect();
+    let (axisangle, translation) = pose_net.forward_groups(input, &sizes);
+    let forward = transformation_from_parameters(axisangle, translation, false)?;
+    let inverse = invert_rigid(forward.clone())?;
+    Ok(Some(Joined {
+        rows,
+        forward,
+        inverse,
+    }))
+}
+
+/// Runs the pose network on every frame pair's group in one grouped forward
+/// ([`joined_forward`]) and composes each slot's poses.
 ///
 /// # Shapes
 /// -> per slot `[B, 4, 4]` reprojection and error-induced poses.
@@ -116,35 +174,7 @@ pub fn slot_poses(
     images: &PoseImages,
     device: &Device,
 ) -> Result<SlotPoses> {
-    let groups = pair_groups(batch.plans.iter().map(|p| p.pose.pairs()));
-    let mut index: HashMap<(usize, PosePair), (usize, usize)> = HashMap::new();
-    let mut forward = Vec::with_capacity(groups.len());
-    let mut inverse = Vec::with_capacity(groups.len());
-    for (g, entries) in groups.iter().enumerate() {
-        let first = images
-            .get(entries[0].0, entries[0].1.earlier)
-            .ok_or_else(|| TrainError::Config("pose input frame missing".into()))?;
-        let (h, w) = (first.height, first.width);
-        let mut data = Vec::with_capacity(entries.len() * 6 * h * w);
-        for (i, (b, pair)) in entries.iter().enumerate() {
-            index.insert((*b, *pair), (g, i));
-            for off in [pair.earlier, pair.later] {
-                let im = images.get(*b, off).ok_or_else(|| {
-                    TrainError::Config(format!(
-                        "{}: frame {off:+} needed by the pose plan was not loaded",
-                        batch.names[*b]
-                    ))
-                })?;
-                data.extend_from_slice(&im.data);
-            }
-        }
-        let input = Tensor::<4>::from_data(TensorData::new(data, [entries.len(), 6, h, w]), device);
-        let (axisangle, translation) = pose_net.forward(input);
-        let m = transformation_from_parameters(axisangle, translation, false)?;
-        inverse.push(invert_rigid(m.clone())?);
-        forward.push(m);
-    }
-
+    let joined = joined_forward(pose_net, batch, images, device)?;
     let mut algebra = TensorAlgebra::new(device);
     let num_slots = batch.slots.len();
     let mut reprojection = vec![Vec::with_capacity(batch.plans.len()); num_slots];
@@ -153,6 +183,12 @@ pub fn slot_poses(
         for slot in 0..num_slots {
             let (rep, err) = match plan.sources.sources.get(slot) {
                 Some(Source::Mono(j)) => {
+                    let Some(joined) = &joined else {
+                        return Err(TrainError::Config(format!(
+                            "{}: source {j:+} has no frame pair in its pose plan",
+                            batch.names[b]
+                        )));
+                    };
                     let sp = plan.pose.source(*j).ok_or_else(|| {
                         TrainError::Config(format!(
                             "{}: no pose plan for source {j:+}",
@@ -160,9 +196,13 @@ pub fn slot_poses(
                         ))
                     })?;
                     let mut factor = |f: &curriculum::PoseFactor| {
-                        let (g, i) = index[&(b, f.pair)];
-                        let src = if f.invert { &inverse } else { &forward };
-                        src[g].clone().narrow(0, i, 1)
+                        let row = joined.rows[&(b, f.pair)];
+                        let src = if f.invert {
+                            &joined.inverse
+                        } else {
+                            &joined.forward
+                        };
+                        src.clone().narrow(0, row, 1)
                     };
                     let rep = execute(&sp.pose, &mut algebra, &mut factor);
                     let err = match &sp.error_induced {

@@ -564,24 +564,21 @@ fn a_flipped_bit_in_a_checkpoint_is_detected_and_the_previous_one_used() {
     }
 }
 
-/// Issue 12 item 4: in training mode the pose network's batch norm sees one frame pair of every
-/// sample at a time, as Monodepth2's `predict_poses` does (one forward of `[B, 6, H, W]` per
-/// source frame). The slot poses of a Monodepth2 batch equal that per-pair reference.
-#[test]
-fn train_mode_pose_of_each_slot_matches_a_per_pair_forward() {
-    use curriculum::{Curriculum, SampleContext, SequenceRoom, Source};
+/// Samples 1, 5 and 9 of the tiny world planned by `cfg`'s curriculum in its first epoch
+/// (with their temporal neighbours when `neighbours`, else none) and collated.
+fn planned_batch(
+    cfg: &TrainConfig,
+    neighbours: bool,
+    device: &Device,
+) -> (
+    Vec<data::Sample>,
+    train::batch::Batch,
+    train::batch::PoseImages,
+) {
+    use curriculum::{Curriculum, SampleContext, SequenceRoom};
     use data::{Dataset, DatasetConfig, FrameRequest};
     use rand::SeedableRng;
 
-    let _serial = serial();
-    let mut cfg = tiny_config(1, 1);
-    cfg.method.sources = curriculum::SourcesName::Md2Skip1;
-    cfg.method.trimin = false;
-    cfg.method.incremental = false;
-    cfg.method.partial_incremental = false;
-    cfg.method.error_induced = false;
-    cfg.schedule.warmup_epochs = cfg.schedule.epochs;
-    let device = Device::flex().autodiff();
     let dataset = Dataset::new(
         &cfg.data.root,
         &cfg.data.train_split,
@@ -594,11 +591,12 @@ fn train_mode_pose_of_each_slot_matches_a_per_pair_forward() {
     let (mut samples, mut plans) = (Vec::new(), Vec::new());
     for index in [1, 5, 9] {
         let avail = dataset.available_offsets(index);
+        let room = |n: i32| if neighbours { n.max(0) as usize } else { 0 };
         let ctx = SampleContext {
             baseline: dataset.baseline(index),
             room: SequenceRoom {
-                backward: avail.max_backward().max(0) as usize,
-                forward: avail.max_forward().max(0) as usize,
+                backward: room(avail.max_backward()),
+                forward: room(avail.max_forward()),
             },
             stereo_available: avail.stereo,
         };
@@ -613,7 +611,52 @@ fn train_mode_pose_of_each_slot_matches_a_per_pair_forward() {
         );
         plans.push(plan);
     }
-    let (batch, images) = train::batch::collate(&samples, plans, 4, &device).expect("collate");
+    let (batch, images) = train::batch::collate(&samples, plans, 4, device).expect("collate");
+    (samples, batch, images)
+}
+
+/// A batch whose plans need no frame pair (stereo only: no temporal neighbours) runs no pose
+/// forward; its stereo slot takes the known stereo transform.
+#[test]
+fn a_batch_without_frame_pairs_runs_no_pose_forward() {
+    use curriculum::Source;
+
+    let _serial = serial();
+    let cfg = tiny_config(1, 1);
+    assert!(cfg.method.stereo, "the tiny config trains with stereo");
+    let device = Device::flex().autodiff();
+    let (_, batch, images) = planned_batch(&cfg, false, &device);
+    assert!(batch.plans.iter().all(|p| p.pose.pairs().is_empty()));
+    let pose_net = model::PoseNetConfig::new().with_base_width(8).init(&device);
+    let poses = train::pose::slot_poses(&pose_net, &batch, &images, &device).expect("poses");
+    let slot = batch.plans[0]
+        .sources
+        .sources
+        .iter()
+        .position(|s| *s == Source::Stereo)
+        .expect("a stereo slot");
+    let got = poses.reprojection[slot].clone().into_data();
+    let want = batch.stereo_t.clone().into_data();
+    assert_eq!(got, want, "the stereo slot's pose is the stereo transform");
+}
+
+/// Issue 12 item 4: in training mode the pose network's batch norm sees one frame pair of every
+/// sample at a time, as Monodepth2's `predict_poses` does (one forward of `[B, 6, H, W]` per
+/// source frame). The slot poses of a Monodepth2 batch equal that per-pair reference.
+#[test]
+fn train_mode_pose_of_each_slot_matches_a_per_pair_forward() {
+    use curriculum::Source;
+
+    let _serial = serial();
+    let mut cfg = tiny_config(1, 1);
+    cfg.method.sources = curriculum::SourcesName::Md2Skip1;
+    cfg.method.trimin = false;
+    cfg.method.incremental = false;
+    cfg.method.partial_incremental = false;
+    cfg.method.error_induced = false;
+    cfg.schedule.warmup_epochs = cfg.schedule.epochs;
+    let device = Device::flex().autodiff();
+    let (samples, batch, images) = planned_batch(&cfg, true, &device);
     device.seed(11);
     let pose_net = model::PoseNetConfig::new().with_base_width(8).init(&device);
     let poses = train::pose::slot_poses(&pose_net, &batch, &images, &device).expect("poses");

@@ -98,3 +98,93 @@ fn running_statistics_match_pytorch_after_three_steps() {
     check_running_statistics(&Device::flex());
     kernels::with_burn_ops(|| check_running_statistics(&Device::flex()));
 }
+
+/// `kernels::batch_norm_groups` over groups of 2, 1 and 3 samples against one
+/// `kernels::batch_norm` per group on fresh layers: outputs, input and parameter gradients, and
+/// the running statistics after the groups' updates in order. Tolerance 1e-5 relative: the
+/// parameter gradients are summed in another order, and burn's path takes the group sums as
+/// products.
+fn check_groups(device: &Device) {
+    let ad = device.clone().autodiff();
+    let groups = [2usize, 1, 3];
+    let x = Tensor::<4>::random(
+        [6, 5, 3, 4],
+        burn::tensor::Distribution::Normal(0.3, 1.2),
+        &ad,
+    );
+    let gy = Tensor::<4>::random(
+        [6, 5, 3, 4],
+        burn::tensor::Distribution::Normal(0.0, 1.0),
+        &ad,
+    );
+    let layer = || {
+        let mut bn = BatchNormConfig::new(5).init(&ad);
+        bn.gamma = Param::from_tensor(Tensor::from_floats([0.7, 1.3, -0.9, 1.1, 0.5], &ad));
+        bn.beta = Param::from_tensor(Tensor::from_floats([0.1, -0.2, 0.3, 0.0, -0.4], &ad));
+        bn
+    };
+    let close = |a: Tensor<1>, b: Tensor<1>, what: &str| {
+        let (a, b) = (
+            a.into_data().try_to_vec::<f32>().unwrap(),
+            b.into_data().try_to_vec::<f32>().unwrap(),
+        );
+        assert_eq!(a.len(), b.len(), "{what}");
+        for (u, v) in a.iter().zip(&b) {
+            assert!(
+                (u - v).abs() <= 1e-6 * v.abs().max(1.0),
+                "{what}: {u} vs {v}"
+            );
+        }
+    };
+    for relu in [false, true] {
+        let (joined, apart) = (layer(), layer());
+        let xj = x.clone().detach().require_grad();
+        let y = kernels::batch_norm_groups(&joined, xj.clone(), &groups, relu);
+        let gj = (y.clone() * gy.clone()).sum().backward();
+        let xa = x.clone().detach().require_grad();
+        let (mut parts, mut first) = (Vec::new(), 0);
+        for &n in &groups {
+            parts.push(kernels::batch_norm(
+                &apart,
+                xa.clone().narrow(0, first, n),
+                relu,
+            ));
+            first += n;
+        }
+        let want = Tensor::cat(parts, 0);
+        let ga = (want.clone() * gy.clone()).sum().backward();
+        let what = |t: &str| format!("{t}, relu {relu}");
+        close(y.flatten(0, 3), want.flatten(0, 3), &what("output"));
+        close(
+            xj.grad(&gj).expect("dx").flatten(0, 3),
+            xa.grad(&ga).expect("dx").flatten(0, 3),
+            &what("input gradient"),
+        );
+        close(
+            joined.gamma.grad(&gj).unwrap(),
+            apart.gamma.grad(&ga).unwrap(),
+            &what("dgamma"),
+        );
+        close(
+            joined.beta.grad(&gj).unwrap(),
+            apart.beta.grad(&ga).unwrap(),
+            &what("dbeta"),
+        );
+        close(
+            joined.running_mean.value_sync(),
+            apart.running_mean.value_sync(),
+            &what("running mean"),
+        );
+        close(
+            joined.running_var.value_sync(),
+            apart.running_var.value_sync(),
+            &what("running variance"),
+        );
+    }
+}
+
+#[test]
+fn groups_equal_one_call_per_group() {
+    check_groups(&Device::flex());
+    kernels::with_burn_ops(|| check_groups(&Device::flex()));
+}

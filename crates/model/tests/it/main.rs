@@ -3,5 +3,6 @@
 
 mod md2_parity;
 mod monovit_parity;
+mod pose_groups;
 mod weights_io;
 mod wgpu_parity;

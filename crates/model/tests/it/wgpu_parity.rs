@@ -11,6 +11,12 @@ use burn::prelude::*;
 const WGPU_TOL: (f32, f32) = (1e-3, 1e-3);
 
 #[test]
+fn grouped_pose_forward_equals_one_forward_per_group_on_wgpu() {
+    let device = test_support::wgpu_device(|| Device::wgpu(Default::default()));
+    crate::pose_groups::check(&device, WGPU_TOL);
+}
+
+#[test]
 fn md2_networks_match_pytorch_on_wgpu() {
     let device = test_support::wgpu_device(|| Device::wgpu(Default::default()));
     crate::md2_parity::check_depth_and_pose(&device, WGPU_TOL);

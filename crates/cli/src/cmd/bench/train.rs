@@ -6,7 +6,8 @@
 //! each `--batch` (default 1 and 4), beside Monodepth2's own trainer step in PyTorch, and a
 //! BaseBoost boosting step with `k = 7` (tri-minimisation over ±7, ±6, ±5, error-induced
 //! reconstructions, partial incremental pose; scale 0) at 192x640, and the same step with
-//! default.toml's method at its image size and batch (what the default run's boosting epochs pay).
+//! default.toml's method at its image size and batch (what the default run's boosting epochs pay),
+//! beside default.toml's warm-up step (the first steps of its run), and their ratio.
 //! For the last two, the split's baselines are set to 0.01 units so the curriculum reaches the
 //! largest offset; only steps whose samples all got `k = 7` are timed.
 //!
@@ -43,6 +44,15 @@ struct Case {
     reference: Option<String>,
     /// FLOPs of the step's convolutions (forward + backward), where counted.
     conv_flops: Option<f64>,
+    /// Which stage of default.toml's run the case is, for the boosting / warm-up ratio.
+    default_stage: Option<Stage>,
+}
+
+/// A stage of default.toml's run.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    WarmUp,
+    Boosting,
 }
 
 fn base_config(
@@ -73,6 +83,16 @@ fn md2_mono(h: usize, w: usize, batch: usize, data: Option<&Path>) -> anyhow::Re
     m.incremental = false;
     m.partial_incremental = false;
     m.error_induced = false;
+    c.schedule.epochs = 1;
+    c.schedule.warmup_epochs = 1;
+    Ok(c)
+}
+
+/// default.toml's warm-up step at `batch x 3 x h x w`: its method from the first step of the
+/// run (τ = 0.1, offsets up to 2, four scales, direct pose).
+fn warm_up(h: usize, w: usize, batch: usize, data: Option<&Path>) -> anyhow::Result<TrainConfig> {
+    let mut c = base_config(h, w, batch, data)?;
+    c.name = format!("bench-bbd-warmup-b{batch}-{h}x{w}");
     c.schedule.epochs = 1;
     c.schedule.warmup_epochs = 1;
     Ok(c)
@@ -184,6 +204,7 @@ fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
                 only_k: None,
                 reference: Some(format!("md2_train_b{batch}_{h}x{w}")),
                 conv_flops: Some(md2_step_conv_flops(640 / w, batch)),
+                default_stage: None,
             });
         }
     }
@@ -193,16 +214,26 @@ fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
         only_k: Some(BOOST_K),
         reference: None,
         conv_flops: None,
+        default_stage: None,
     });
-    // What the default run's boosting epochs pay per step.
+    // What the default run's warm-up and boosting epochs pay per step.
     let d = TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?;
     let (h, w, b) = (d.data.height, d.data.width, d.run.batch_size);
+    cases.push(Case {
+        name: format!("BBD warm-up step (default.toml), {b}x3x{h}x{w}"),
+        config: warm_up(h, w, b, data)?,
+        only_k: None,
+        reference: None,
+        conv_flops: None,
+        default_stage: Some(Stage::WarmUp),
+    });
     cases.push(Case {
         name: format!("BBD boosting step k={BOOST_K} (default.toml's method), {b}x3x{h}x{w}"),
         config: boosting(h, w, b, d.method.error_induced, data, scratch)?,
         only_k: Some(BOOST_K),
         reference: None,
         conv_flops: None,
+        default_stage: Some(Stage::Boosting),
     });
     if let Some(only) = &args.only {
         cases.retain(|c| c.name.contains(only.as_str()));
@@ -216,6 +247,8 @@ fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
 /// What one case on one backend variant gives: its line of the main table, its rows of the
 /// phase table (ours, then PyTorch's where it ran) and, with `--ops`, its op table.
 struct Timed {
+    /// Our median step time.
+    ms: f64,
     line: String,
     phase_rows: Vec<String>,
     op_table: Option<String>,
@@ -328,6 +361,7 @@ fn time_case(
         .conv_flops
         .map_or("-".into(), |f| format!("{:.0}", layers::gflops(f, ms)));
     Ok(Timed {
+        ms,
         memory_row,
         line: format!(
             "| {label} | {} | {} | {ms:.0} | {cells} | {rate} |",
@@ -356,6 +390,8 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     let mut phase_rows = Vec::new();
     let mut op_tables = Vec::new();
     let mut memory_rows = Vec::new();
+    // (variant, stage, ms) of default.toml's two cases.
+    let mut stages: Vec<(String, Stage, f64)> = Vec::new();
     for case in &cases {
         for &b in backends {
             let device = b.autodiff_device()?;
@@ -364,6 +400,9 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
                 let label = &v.label;
                 let t = time_case(case, label, &device, args, &scratch, &mut reference)?;
                 println!("{}", t.line);
+                if let Some(stage) = case.default_stage {
+                    stages.push((label.clone(), stage, t.ms));
+                }
                 phase_rows.extend(t.phase_rows);
                 op_tables.extend(t.op_table);
                 memory_rows.push(t.memory_row);
@@ -372,6 +411,17 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
     }
     if let Some(note) = reference.note() {
         println!("{note}");
+    }
+    for (label, stage, boost) in &stages {
+        let warm = stages
+            .iter()
+            .find(|(l, s, _)| l == label && *s == Stage::WarmUp);
+        if let (Stage::Boosting, Some((_, _, warm))) = (stage, warm) {
+            println!(
+                "{label}: default.toml's boosting step (k = {BOOST_K}) costs {:.2}x its warm-up step",
+                boost / warm
+            );
+        }
     }
     println!("\nwhere the time goes (median ms per phase, `phase_ms` of metrics.jsonl)");
     println!("| backend | case | {} |", PHASES.join(" | "));
