@@ -7,9 +7,9 @@
 //! BaseBoost boosting step with `k = 7` (tri-minimisation over ±7, ±6, ±5, error-induced
 //! reconstructions, partial incremental pose; scale 0) at 192x640, and the same step with
 //! default.toml's method at its image size and batch (what the default run's boosting epochs pay),
-//! beside default.toml's warm-up step (the first steps of its run), and their ratio.
-//! For the last two, the split's baselines are set to 0.01 units so the curriculum reaches the
-//! largest offset; only steps whose samples all got `k = 7` are timed.
+//! beside default.toml's warm-up step at its largest offset (k = 2), and their ratio. For the
+//! boosting and warm-up cases the split's baselines are set to 0.01 units so the curriculum
+//! reaches the stage's largest offset; only steps whose samples all got it are timed.
 //!
 //! The trainer is stepped by hand so that each of our steps follows one of PyTorch's on the same
 //! shapes (the reference script keeps its trainer between steps): both meet the machine in the
@@ -35,6 +35,8 @@ const MD2_SIZES: [(usize, usize); 2] = [(192, 640), (96, 320)];
 const TINY_BASELINE: f64 = 0.01;
 /// Offset of the boosting case.
 const BOOST_K: usize = 7;
+/// Largest offset of the warm-up stage (τ ≤ 0.5).
+const WARMUP_K: usize = 2;
 
 struct Case {
     name: String,
@@ -88,12 +90,19 @@ fn md2_mono(h: usize, w: usize, batch: usize, data: Option<&Path>) -> anyhow::Re
     Ok(c)
 }
 
-/// default.toml's warm-up step at `batch x 3 x h x w`: its method from the first step of the
-/// run (τ = 0.1, offsets up to 2, four scales, direct pose).
-fn warm_up(h: usize, w: usize, batch: usize, data: Option<&Path>) -> anyhow::Result<TrainConfig> {
-    let mut c = base_config(h, w, batch, data)?;
-    c.name = format!("bench-bbd-warmup-b{batch}-{h}x{w}");
-    c.schedule.epochs = 1;
+/// default.toml's warm-up step at `batch x 3 x h x w` at its largest offset, `k = 2` (the
+/// same tiny baselines as [`boosting`]): what its later warm-up epochs pay.
+fn warm_up(
+    h: usize,
+    w: usize,
+    batch: usize,
+    data: Option<&Path>,
+    scratch: &Path,
+) -> anyhow::Result<TrainConfig> {
+    let mut c = boosting(h, w, batch, false, data, scratch)?;
+    c.name = format!("bench-bbd-warmup-k{WARMUP_K}-b{batch}-{h}x{w}");
+    let d = TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?;
+    c.method.error_induced = d.method.error_induced && d.method.error_induced_in_warmup;
     c.schedule.warmup_epochs = 1;
     Ok(c)
 }
@@ -220,9 +229,9 @@ fn cases(args: &Args, scratch: &Path) -> anyhow::Result<Vec<Case>> {
     let d = TrainConfig::from_toml_str(DEFAULT_CONFIG, Path::new("configs/default.toml"))?;
     let (h, w, b) = (d.data.height, d.data.width, d.run.batch_size);
     cases.push(Case {
-        name: format!("BBD warm-up step (default.toml), {b}x3x{h}x{w}"),
-        config: warm_up(h, w, b, data)?,
-        only_k: None,
+        name: format!("BBD warm-up step k={WARMUP_K} (default.toml's method), {b}x3x{h}x{w}"),
+        config: warm_up(h, w, b, data, scratch)?,
+        only_k: Some(WARMUP_K),
         reference: None,
         conv_flops: None,
         default_stage: Some(Stage::WarmUp),
@@ -418,7 +427,8 @@ pub fn run(backends: &[Backend], args: &Args) -> anyhow::Result<()> {
             .find(|(l, s, _)| l == label && *s == Stage::WarmUp);
         if let (Stage::Boosting, Some((_, _, warm))) = (stage, warm) {
             println!(
-                "{label}: default.toml's boosting step (k = {BOOST_K}) costs {:.2}x its warm-up step",
+                "{label}: default.toml's boosting step (k = {BOOST_K}) costs {:.2}x its warm-up \
+                 step (k = {WARMUP_K})",
                 boost / warm
             );
         }
