@@ -3,7 +3,9 @@
 //! Every subcommand lives in its own module under `cmd/`; this file only parses and dispatches.
 //! The modules beside `cmd/` hold what several commands share.
 
-#![forbid(unsafe_code)]
+// No unsafe code but the one allocator call of `allocator.rs`, which allows it for itself.
+#![deny(unsafe_code)]
+mod allocator;
 mod backend;
 mod cmd;
 mod depth_eval;
@@ -65,6 +67,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    allocator::keep_freed_memory();
     let cli = Cli::parse();
     let level = match (cli.quiet, cli.verbose) {
         (true, _) => "warn",

@@ -330,14 +330,16 @@ fn col2im(g: &Geometry, t: &Tables, dcol: &[f32], ld: usize, tile: Tile, dx: &mu
         });
 }
 
-/// Output positions per image below which the weight gradient is one gemm over the whole
-/// batch, the images' columns side by side ([`Merged`]): per image, the deep layers of small
-/// inputs give an inner dimension too short to run well (the pose network at 64x192 ends at
-/// 2x6 = 12 positions, and the boosting stage runs it up to 18 times a step). Measured on the
-/// boosting step of default.toml at full width (`bench train --ops`, two alternating rounds):
-/// weight gradient 954 and 874 ms per step image by image, 807 and 742 merged; the forward and
-/// the input gradient, merged the same way, did not move (766 / 762 vs 816 / 751 ms), so they
-/// stay image by image.
+/// Output positions per image below which the forward, the input gradient and the weight
+/// gradient run as gemms over runs of images, their columns side by side ([`Merged`]): per
+/// image, the deep layers of small inputs give a gemm dimension too short to run well (the pose
+/// network at 64x192 ends at 2x6 = 12 positions). Measured on the boosting step of default.toml
+/// at full width (`bench train --ops`, two alternating rounds each): with the pose network's
+/// passes separate (batches of 4), weight gradient 954 and 874 ms per step image by image, 807
+/// and 742 merged, while the forward and the input gradient did not move (766 / 762 vs 816 /
+/// 751 ms). With the passes joined into one of 72 pairs (2026-12-24), merging the forward and
+/// the input gradient too: forward 317 / 298 against 322 / 330 ms, input gradient 270 / 244
+/// against 296 / 304.
 const MERGE_POSITIONS: usize = 256;
 
 /// Floats of a merged col matrix: a larger batch goes through [`Merged`] in runs of images
