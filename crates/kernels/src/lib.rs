@@ -300,18 +300,16 @@ pub fn batch_norm_groups(bn: &BatchNorm, x: Tensor<4>, groups: &[usize], relu: b
             Tensor::<2>::from_dispatch(mean),
             Tensor::<2>::from_dispatch(var),
         )
-    } else {
-        if groups.len() == 1 {
-            let r = module::batch_norm_train(x, bn.gamma.val(), bn.beta.val(), bn.epsilon);
-            let y = if relu {
-                activation::relu(r.output)
-            } else {
-                r.output
-            };
-            (y, r.mean.unsqueeze::<2>(), r.variance.unsqueeze::<2>())
+    } else if groups.len() == 1 {
+        let r = module::batch_norm_train(x, bn.gamma.val(), bn.beta.val(), bn.epsilon);
+        let y = if relu {
+            activation::relu(r.output)
         } else {
-            grouped_batch_norm_ops(bn, x, groups, [b, c, h, w], relu)
-        }
+            r.output
+        };
+        (y, r.mean.unsqueeze::<2>(), r.variance.unsqueeze::<2>())
+    } else {
+        grouped_batch_norm_ops(bn, x, groups, [b, c, h, w], relu)
     };
     let m = bn.momentum;
     let (mut running_mean, mut running_var) = (

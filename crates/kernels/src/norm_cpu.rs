@@ -6,7 +6,8 @@
 //! from several more; each pass here reads and writes the activation once per channel, in
 //! parallel over channels.
 //!
-//! Batch norm forward: per channel, the mean and the centred variance (two reading passes, f32
+//! Batch norm forward: per channel (and per group of samples, when the batch joins several
+//! independent passes), the mean and the centred variance (two reading passes, f32
 //! lanes summed in f64), then `y = (x − μ)·γ/σ + β` with
 //! `σ = sqrt(var + eps)` and `var` biased (as burn's running statistics use it), ReLU fused.
 //! Backward (`N` values per channel, `x̂ = (x − μ)/σ`, `g = dy · [y > 0]` with ReLU):
