@@ -659,6 +659,10 @@ mod tests {
         let narrow = geometry(2, [16, 32], [16, 16], 1, Padding::Zeros);
         let small = geometry(2, [32, 32], [15, 16], 1, Padding::Zeros);
         assert!(!applies(&narrow) && !applies(&small));
+        // Small maps take this path when the batch holds enough of them (the joined pose pass).
+        let many = geometry(64, [32, 32], [4, 12], 1, Padding::Zeros);
+        let few = geometry(8, [32, 32], [4, 12], 1, Padding::Zeros);
+        assert!(applies(&many) && !applies(&few));
         for mode in [Padding::Zeros, Padding::Reflect] {
             let g = geometry(2, [32, 40], [17, 16], 1, mode);
             assert!(applies(&g));
