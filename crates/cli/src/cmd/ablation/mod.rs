@@ -419,12 +419,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let warm_dir = seed_dir.join("warmup");
         let w = base.schedule.warmup_epochs;
         let ckpt = warmup_checkpoint(&warm_dir, w);
-        if !ckpt.join("state.json").exists() {
+        let row_dir = |row: u8| -> anyhow::Result<PathBuf> {
+            Ok(seed_dir.join(format!("row{row}-{}", row_entry(row)?.1)))
+        };
+        // A seed whose rows all have their results needs no warm-up, even if its checkpoints
+        // were deleted since (they are the bulk of an ablation's disk).
+        let mut finished = true;
+        for &row in &rows {
+            finished &= row_dir(row)?.join("result.json").exists();
+        }
+        if !finished && !ckpt.join("state.json").exists() {
             train_piece(&warmup_config(&base, seed), &warm_dir, None, Some(w), &args)?;
         }
         for &row in &rows {
             let config = row_config(&base, row, seed)?;
-            let dir = seed_dir.join(format!("row{row}-{}", row_entry(row)?.1));
+            let dir = row_dir(row)?;
             let r = run_row(&config, row, &dir, &ckpt, &syns, &args)?;
             tracing::info!(row, seed, abs_rel = r.abs_rel, a1 = r.a1, "row done");
             results.push(r);
