@@ -2,7 +2,8 @@
 //!
 //! The crate is compiled for the x86-64 baseline (SSE2: 4 lanes, no vector rounding), so that one
 //! binary runs on every x86-64 CPU; `gemm` picks its own kernels at run time. The element-wise
-//! loops (batch norm, ELU, SSIM) are plain Rust that the compiler vectorises; [`with_avx2`]
+//! loops (batch norm, ELU, SSIM, Winograd's input and gradient transforms) are plain Rust that
+//! the compiler vectorises; [`with_avx2`]
 //! compiles such a loop a second time inside a `#[target_feature(enable = "avx2")]` function and
 //! takes that one when the CPU has AVX2, so it runs 8 lanes wide. (A closure handed to a
 //! target-feature function is not reliably inlined into it: the large ones stayed baseline code,

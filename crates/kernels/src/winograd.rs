@@ -33,6 +33,7 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use rayon::prelude::*;
 
 use super::conv_cpu::{Geometry, Padding};
+use crate::simd::with_avx2;
 
 /// 0 = not read yet, 1 = on, 2 = off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
@@ -227,6 +228,7 @@ fn weight_untransform(g: &Geometry, du: &[f32]) -> Vec<f32> {
 
 /// Fills `dst` (`2·tiles + 2` values) with one padded input row: `src` is the source row, or
 /// `None` for a row of zeros; `cols` the column sources, the interior `[lo, hi)` a plain copy.
+#[inline(always)]
 fn gather_row(dst: &mut [f32], src: Option<&[f32]>, cols: &[i32], (lo, hi): (usize, usize)) {
     let Some(src) = src else {
         dst.fill(0.0);
@@ -250,51 +252,53 @@ fn fill(dst: &mut [f32], f: impl Fn(usize) -> f32) {
     }
 }
 
-/// `V = Bᵀ d B` of every tile of a block for every input channel: `x` `[B, c_in, H, W]` ->
-/// `v` `[16, c_in, T]` (T = the block's tiles, row-major by tile row then column).
-///
-/// Whole rows at a time, so every loop runs over contiguous memory: `Bᵀ` on the four input
-/// rows of a tile row (`d0 − d2, d1 + d2, d2 − d1, d1 − d3`), then `B` across the columns
-/// with each row split into even and odd columns (tile `tx` reads columns `2tx .. 2tx + 3`).
-fn input_transform(g: &Geometry, plan: &Plan, x: &[f32], block: (usize, usize), v: &mut [f32]) {
-    let [h, w] = g.in_hw;
-    let tw = plan.tiles[1];
-    let t_len = plan.block_tiles(block);
-    let stride = g.c_in * t_len;
-    let len = 2 * tw + 2;
-    let mut d = vec![0.0f32; 4 * len];
-    let mut even = vec![0.0f32; tw + 1];
-    let mut odd = vec![0.0f32; tw + 1];
-    for c in 0..g.c_in {
-        for (i, tr) in (block.0..block.1).enumerate() {
-            let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
-            let plane = &x[(b * g.c_in + c) * h * w..][..h * w];
-            for (r, row) in d.chunks_exact_mut(len).enumerate() {
-                let src = plan.rows[2 * ty + r];
-                let src = (src >= 0).then(|| &plane[src as usize * w..][..w]);
-                gather_row(row, src, &plan.cols, plan.col_interior);
-            }
-            let (d0, rest) = d.split_at(len);
-            let (d1, rest) = rest.split_at(len);
-            let (d2, d3) = rest.split_at(len);
-            let base = c * t_len + i * tw;
-            for r in 0..4 {
-                for (j, (e, o)) in even.iter_mut().zip(odd.iter_mut()).enumerate() {
-                    let (u, u1) = (2 * j, 2 * j + 1);
-                    (*e, *o) = match r {
-                        0 => (d0[u] - d2[u], d0[u1] - d2[u1]),
-                        1 => (d1[u] + d2[u], d1[u1] + d2[u1]),
-                        2 => (d2[u] - d1[u], d2[u1] - d1[u1]),
-                        _ => (d1[u] - d3[u], d1[u1] - d3[u1]),
-                    };
+with_avx2! {
+    /// `V = Bᵀ d B` of every tile of a block for every input channel: `x` `[B, c_in, H, W]` ->
+    /// `v` `[16, c_in, T]` (T = the block's tiles, row-major by tile row then column).
+    ///
+    /// Whole rows at a time, so every loop runs over contiguous memory: `Bᵀ` on the four input
+    /// rows of a tile row (`d0 − d2, d1 + d2, d2 − d1, d1 − d3`), then `B` across the columns
+    /// with each row split into even and odd columns (tile `tx` reads columns `2tx .. 2tx + 3`).
+    fn input_transform(g: &Geometry, plan: &Plan, x: &[f32], block: (usize, usize), v: &mut [f32]) {
+        let [h, w] = g.in_hw;
+        let tw = plan.tiles[1];
+        let t_len = plan.block_tiles(block);
+        let stride = g.c_in * t_len;
+        let len = 2 * tw + 2;
+        let mut d = vec![0.0f32; 4 * len];
+        let mut even = vec![0.0f32; tw + 1];
+        let mut odd = vec![0.0f32; tw + 1];
+        for c in 0..g.c_in {
+            for (i, tr) in (block.0..block.1).enumerate() {
+                let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
+                let plane = &x[(b * g.c_in + c) * h * w..][..h * w];
+                for (r, row) in d.chunks_exact_mut(len).enumerate() {
+                    let src = plan.rows[2 * ty + r];
+                    let src = (src >= 0).then(|| &plane[src as usize * w..][..w]);
+                    gather_row(row, src, &plan.cols, plan.col_interior);
                 }
-                let (e0, e1) = (&even[..tw], &even[1..]);
-                let (o0, o1) = (&odd[..tw], &odd[1..]);
-                let at = |k: usize| (r * 4 + k) * stride + base;
-                fill(&mut v[at(0)..][..tw], |t| e0[t] - e1[t]);
-                fill(&mut v[at(1)..][..tw], |t| o0[t] + e1[t]);
-                fill(&mut v[at(2)..][..tw], |t| e1[t] - o0[t]);
-                fill(&mut v[at(3)..][..tw], |t| o0[t] - o1[t]);
+                let (d0, rest) = d.split_at(len);
+                let (d1, rest) = rest.split_at(len);
+                let (d2, d3) = rest.split_at(len);
+                let base = c * t_len + i * tw;
+                for r in 0..4 {
+                    for (j, (e, o)) in even.iter_mut().zip(odd.iter_mut()).enumerate() {
+                        let (u, u1) = (2 * j, 2 * j + 1);
+                        (*e, *o) = match r {
+                            0 => (d0[u] - d2[u], d0[u1] - d2[u1]),
+                            1 => (d1[u] + d2[u], d1[u1] + d2[u1]),
+                            2 => (d2[u] - d1[u], d2[u1] - d1[u1]),
+                            _ => (d1[u] - d3[u], d1[u1] - d3[u1]),
+                        };
+                    }
+                    let (e0, e1) = (&even[..tw], &even[1..]);
+                    let (o0, o1) = (&odd[..tw], &odd[1..]);
+                    let at = |k: usize| (r * 4 + k) * stride + base;
+                    fill(&mut v[at(0)..][..tw], |t| e0[t] - e1[t]);
+                    fill(&mut v[at(1)..][..tw], |t| o0[t] + e1[t]);
+                    fill(&mut v[at(2)..][..tw], |t| e1[t] - o0[t]);
+                    fill(&mut v[at(3)..][..tw], |t| o0[t] - o1[t]);
+                }
             }
         }
     }
@@ -366,59 +370,61 @@ unsafe fn output_transform(
     }
 }
 
-/// `dM = A dY Aᵀ` of every tile of a block: `dy` `[B, c_out, out_h, out_w]` -> `dm` `[16,
-/// c_out, T]` (positions past the output count as zero gradient). The two output rows of a
-/// tile row, split into even and odd columns, give `A` over the rows (`y0, y0 + y1, y0 − y1,
-/// −y1`), then the same across the columns.
-fn grad_transform(g: &Geometry, plan: &Plan, dy: &[f32], block: (usize, usize), dm: &mut [f32]) {
-    let [oh, ow] = plan.out_hw;
-    let tw = plan.tiles[1];
-    let t_len = plan.block_tiles(block);
-    let stride = g.c_out * t_len;
-    // Output rows 0 and 1 of the tile row, even then odd columns: [y0e, y0o, y1e, y1o].
-    let mut y = vec![0.0f32; 4 * tw];
-    for co in 0..g.c_out {
-        for (i, tr) in (block.0..block.1).enumerate() {
-            let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
-            let plane = &dy[(b * g.c_out + co) * oh * ow..][..oh * ow];
-            for half in 0..2 {
-                let row = 2 * ty + half;
-                let (ev, od) = y[2 * half * tw..][..2 * tw].split_at_mut(tw);
-                if row >= oh {
-                    ev.fill(0.0);
-                    od.fill(0.0);
-                    continue;
-                }
-                let src = &plane[row * ow..][..ow];
-                for tx in 0..tw {
-                    ev[tx] = src[2 * tx];
-                    od[tx] = if 2 * tx + 1 < ow {
-                        src[2 * tx + 1]
-                    } else {
-                        0.0
-                    };
-                }
-            }
-            let part = |p: usize| &y[p * tw..][..tw];
-            let [y0e, y0o, y1e, y1o] = [part(0), part(1), part(2), part(3)];
-            let base = co * t_len + i * tw;
-            for r in 0..4 {
-                for k in 0..4 {
-                    let dst = &mut dm[(r * 4 + k) * stride + base..][..tw];
-                    for (tx, d) in dst.iter_mut().enumerate() {
-                        // A over the rows, then across the columns.
-                        let (e, o) = match r {
-                            0 => (y0e[tx], y0o[tx]),
-                            1 => (y0e[tx] + y1e[tx], y0o[tx] + y1o[tx]),
-                            2 => (y0e[tx] - y1e[tx], y0o[tx] - y1o[tx]),
-                            _ => (-y1e[tx], -y1o[tx]),
+with_avx2! {
+    /// `dM = A dY Aᵀ` of every tile of a block: `dy` `[B, c_out, out_h, out_w]` -> `dm` `[16,
+    /// c_out, T]` (positions past the output count as zero gradient). The two output rows of a
+    /// tile row, split into even and odd columns, give `A` over the rows (`y0, y0 + y1, y0 − y1,
+    /// −y1`), then the same across the columns.
+    fn grad_transform(g: &Geometry, plan: &Plan, dy: &[f32], block: (usize, usize), dm: &mut [f32]) {
+        let [oh, ow] = plan.out_hw;
+        let tw = plan.tiles[1];
+        let t_len = plan.block_tiles(block);
+        let stride = g.c_out * t_len;
+        // Output rows 0 and 1 of the tile row, even then odd columns: [y0e, y0o, y1e, y1o].
+        let mut y = vec![0.0f32; 4 * tw];
+        for co in 0..g.c_out {
+            for (i, tr) in (block.0..block.1).enumerate() {
+                let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
+                let plane = &dy[(b * g.c_out + co) * oh * ow..][..oh * ow];
+                for half in 0..2 {
+                    let row = 2 * ty + half;
+                    let (ev, od) = y[2 * half * tw..][..2 * tw].split_at_mut(tw);
+                    if row >= oh {
+                        ev.fill(0.0);
+                        od.fill(0.0);
+                        continue;
+                    }
+                    let src = &plane[row * ow..][..ow];
+                    for tx in 0..tw {
+                        ev[tx] = src[2 * tx];
+                        od[tx] = if 2 * tx + 1 < ow {
+                            src[2 * tx + 1]
+                        } else {
+                            0.0
                         };
-                        *d = match k {
-                            0 => e,
-                            1 => e + o,
-                            2 => e - o,
-                            _ => -o,
-                        };
+                    }
+                }
+                let part = |p: usize| &y[p * tw..][..tw];
+                let [y0e, y0o, y1e, y1o] = [part(0), part(1), part(2), part(3)];
+                let base = co * t_len + i * tw;
+                for r in 0..4 {
+                    for k in 0..4 {
+                        let dst = &mut dm[(r * 4 + k) * stride + base..][..tw];
+                        for (tx, d) in dst.iter_mut().enumerate() {
+                            // A over the rows, then across the columns.
+                            let (e, o) = match r {
+                                0 => (y0e[tx], y0o[tx]),
+                                1 => (y0e[tx] + y1e[tx], y0o[tx] + y1o[tx]),
+                                2 => (y0e[tx] - y1e[tx], y0o[tx] - y1o[tx]),
+                                _ => (-y1e[tx], -y1o[tx]),
+                            };
+                            *d = match k {
+                                0 => e,
+                                1 => e + o,
+                                2 => e - o,
+                                _ => -o,
+                            };
+                        }
                     }
                 }
             }
@@ -615,6 +621,24 @@ mod tests {
             let dy = values(g.batch * g.c_out * oh * ow, 5);
             let got = weight_grad(&g, &x, &dy);
             assert_close(&got, &weight_grad_im2col(&g, &x, &dy), &g);
+        }
+    }
+
+    /// The transforms compiled for AVX2 give the baseline build's bits (no FMA contraction),
+    /// in the forward and in the weight gradient (which runs both transforms on the inputs).
+    #[test]
+    fn the_avx2_transforms_give_the_baseline_bits() {
+        use crate::simd::tests::{baseline, bits, dispatched};
+        for g in cases() {
+            let x = values(g.batch * g.c_in * g.in_hw[0] * g.in_hw[1], 6);
+            let w = values(g.c_out * g.c_in * 9, 7);
+            let [oh, ow] = g.out_hw().unwrap();
+            let dy = values(g.batch * g.c_out * oh * ow, 8);
+            let run = || {
+                let y = bits(&forward(&g, &x, &w, None));
+                (y, bits(&weight_grad(&g, &x, &dy)))
+            };
+            assert_eq!(dispatched(run), baseline(run), "{g:?}");
         }
     }
 
