@@ -15,7 +15,7 @@
 
 use rayon::prelude::*;
 
-use crate::simd::with_avx2;
+use crate::simd::with_simd;
 
 /// Per-channel statistics of one batch-norm call.
 #[derive(Debug, Clone, PartialEq)]
@@ -112,7 +112,7 @@ pub fn scale_shift(
     y
 }
 
-with_avx2! {
+with_simd! {
     /// `dst = src·a + b`, then ReLU when `relu`.
     fn affine(dst: &mut [f32], src: &[f32], a: f32, b: f32, relu: bool) {
         if relu {
@@ -185,7 +185,7 @@ fn group_starts(groups: &[usize], batch: usize) -> Vec<usize> {
     starts
 }
 
-with_avx2! {
+with_simd! {
     /// One channel `c` of one group (its `samples`) of [`batch_norm_train`]: its mean and
     /// variance, and its planes of `y` written through `out`.
     #[allow(clippy::too_many_arguments)]
@@ -277,7 +277,7 @@ pub fn batch_norm_train_backward(
     (dx, dgamma, dbeta)
 }
 
-with_avx2! {
+with_simd! {
     /// One channel `c` of one group (its `samples`) of [`batch_norm_train_backward`]:
     /// `(dγ, dβ)`, and its planes of `dx` written through `out`.
     #[allow(clippy::too_many_arguments)]
@@ -350,7 +350,7 @@ pub fn elu(x: &[f32]) -> Vec<f32> {
     y
 }
 
-with_avx2! {
+with_simd! {
     fn elu_chunk(d: &mut [f32], s: &[f32]) {
         for (o, &v) in d.iter_mut().zip(s) {
             // `v <= 0` is false for NaN, which passes through as it does in PyTorch.
@@ -376,8 +376,8 @@ fn expm1_nonpositive(x: f32) -> f32 {
                             + x * (1.0 / 720.0
                                 + x * (1.0 / 5040.0 + x * (1.0 / 40320.0 + x / 362_880.0))))))));
     // n = round(x / ln 2) by adding 1.5·2²³, which leaves n in the low mantissa bits (SSE2, the
-    // baseline target, has no vector rounding instruction; the AVX2 version keeps the trick so
-    // that both give the same bits).
+    // baseline target, has no vector rounding instruction; the AVX2 and AVX-512 versions keep the
+    // trick so that all give the same bits).
     const ROUND: f32 = 12_582_912.0;
     let t = x * std::f32::consts::LOG2_E + ROUND;
     let n = t - ROUND;
@@ -405,7 +405,7 @@ pub fn elu_backward(y: &[f32], dy: &[f32]) -> Vec<f32> {
     dx
 }
 
-with_avx2! {
+with_simd! {
     fn elu_backward_chunk(d: &mut [f32], ys: &[f32], ds: &[f32]) {
         for ((o, &v), &g) in d.iter_mut().zip(ys).zip(ds) {
             *o = if v > 0.0 { g } else { g * (v + 1.0) };
@@ -427,11 +427,11 @@ mod tests {
             .collect()
     }
 
-    /// The AVX2 and the baseline (SSE2) versions give the same bits (on a CPU without AVX2
-    /// both runs take the baseline).
+    /// The AVX-512, AVX2 and baseline (SSE2) versions give the same bits (on a CPU without an
+    /// extension, its run takes the next narrower version).
     #[test]
     fn both_versions_give_the_same_bits() {
-        use crate::simd::tests::{baseline, bits, dispatched};
+        use crate::simd::tests::{avx2_only, baseline, bits, dispatched};
         // Odd plane: vector body and scalar tail; values across both ELU branches, and NaN.
         let dims = [2, 3, 683];
         let mut x = values(2 * 3 * 683, 3);
@@ -454,12 +454,16 @@ mod tests {
                 let s = scale_shift(&x, dims, &gamma, &beta, relu);
                 [y, stats.mean, stats.var, dx, dg, db, s].map(|v| bits(&v))
             };
-            assert_eq!(dispatched(run), baseline(run), "batch norm, relu {relu}");
+            let base = baseline(run);
+            assert_eq!(dispatched(run), base, "batch norm, relu {relu}");
+            assert_eq!(avx2_only(run), base, "batch norm, relu {relu}");
         }
         x[17] = f32::NAN;
         x[18] = -90.0;
         let run = || [elu(&x), elu_backward(&x, &d)].map(|v| bits(&v));
-        assert_eq!(dispatched(run), baseline(run), "elu");
+        let base = baseline(run);
+        assert_eq!(dispatched(run), base, "elu");
+        assert_eq!(avx2_only(run), base, "elu");
     }
 
     /// Batch norm over groups of samples gives the bits of one call per group: the outputs and

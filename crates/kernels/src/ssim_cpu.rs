@@ -14,7 +14,7 @@
 
 use rayon::prelude::*;
 
-use crate::simd::with_avx2;
+use crate::simd::with_simd;
 
 /// SSIM stabiliser of the means, `(0.01 · L)²` with dynamic range `L = 1` (the one home of
 /// this constant: `losses::ssim` uses it too).
@@ -137,7 +137,7 @@ fn moments(x: &[f32], y: &[f32], hw: [usize; 2]) -> [Vec<f32>; 3] {
     means
 }
 
-with_avx2! {
+with_simd! {
     /// Plane `p` of [`ssim`] into `dst`.
     fn ssim_plane(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], p: usize, dst: &mut [f32]) {
         let plane = hw[0] * hw[1];
@@ -165,7 +165,7 @@ pub fn ssim(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2]) -> Vec<f32> {
     out
 }
 
-with_avx2! {
+with_simd! {
     /// Plane `p` of [`ssim_backward`] into `dst`.
     fn ssim_backward_plane(
         x: &[f32],
@@ -324,16 +324,19 @@ mod tests {
         }
     }
 
-    /// The AVX2 and the baseline versions give the same bits (both baseline without AVX2).
+    /// The AVX-512, AVX2 and baseline versions give the same bits (on a CPU without an
+    /// extension, its run takes the next narrower version).
     #[test]
     fn both_versions_give_the_same_bits() {
-        use crate::simd::tests::{baseline, bits, dispatched};
+        use crate::simd::tests::{avx2_only, baseline, bits, dispatched};
         let hw = [9, 37];
         let n = 9 * 37;
         let (y, x, g) = (values(n, 0.3), values(n, 1.7), values(n, 4.1));
         let owned = terms(&y, hw);
         let t = target(&y, &owned);
         let run = || [ssim(&x, t, hw), ssim_backward(&x, t, hw, &g)].map(|v| bits(&v));
-        assert_eq!(dispatched(run), baseline(run));
+        let base = baseline(run);
+        assert_eq!(dispatched(run), base);
+        assert_eq!(avx2_only(run), base);
     }
 }

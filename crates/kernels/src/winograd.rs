@@ -33,7 +33,7 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use rayon::prelude::*;
 
 use super::conv_cpu::{Geometry, Padding};
-use crate::simd::with_avx2;
+use crate::simd::with_simd;
 
 /// 0 = not read yet, 1 = on, 2 = off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
@@ -252,7 +252,7 @@ fn fill(dst: &mut [f32], f: impl Fn(usize) -> f32) {
     }
 }
 
-with_avx2! {
+with_simd! {
     /// `V = Bᵀ d B` of every tile of a block for every input channel: `x` `[B, c_in, H, W]` ->
     /// `v` `[16, c_in, T]` (T = the block's tiles, row-major by tile row then column).
     ///
@@ -370,7 +370,7 @@ unsafe fn output_transform(
     }
 }
 
-with_avx2! {
+with_simd! {
     /// `dM = A dY Aᵀ` of every tile of a block: `dy` `[B, c_out, out_h, out_w]` -> `dm` `[16,
     /// c_out, T]` (positions past the output count as zero gradient). The two output rows of a
     /// tile row, split into even and odd columns, give `A` over the rows (`y0, y0 + y1, y0 − y1,
@@ -624,11 +624,11 @@ mod tests {
         }
     }
 
-    /// The transforms compiled for AVX2 give the baseline build's bits (no FMA contraction),
-    /// in the forward and in the weight gradient (which runs both transforms on the inputs).
+    /// The transforms compiled for AVX-512 and AVX2 give the baseline build's bits (no FMA
+    /// contraction), in the forward and in the weight gradient (which runs both transforms).
     #[test]
-    fn the_avx2_transforms_give_the_baseline_bits() {
-        use crate::simd::tests::{baseline, bits, dispatched};
+    fn both_versions_give_the_same_bits() {
+        use crate::simd::tests::{avx2_only, baseline, bits, dispatched};
         for g in cases() {
             let x = values(g.batch * g.c_in * g.in_hw[0] * g.in_hw[1], 6);
             let w = values(g.c_out * g.c_in * 9, 7);
@@ -638,7 +638,9 @@ mod tests {
                 let y = bits(&forward(&g, &x, &w, None));
                 (y, bits(&weight_grad(&g, &x, &dy)))
             };
-            assert_eq!(dispatched(run), baseline(run), "{g:?}");
+            let base = baseline(run);
+            assert_eq!(dispatched(run), base, "{g:?}");
+            assert_eq!(avx2_only(run), base, "{g:?}");
         }
     }
 
