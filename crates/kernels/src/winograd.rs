@@ -1,6 +1,6 @@
-//! Winograd F(2x2, 3x3) for the 3x3, stride-1 convolutions that carry nearly all of the depth
-//! and pose networks' FLOPs: forward and weight gradient (the input gradient of a stride-1
-//! convolution is itself a stride-1 forward, [`super::conv_cpu::input_grad`]).
+//! Winograd F(2x2, 3x3) and F(4x4, 3x3) for the 3x3, stride-1 convolutions that carry nearly
+//! all of the depth and pose networks' FLOPs: forward and weight gradient (the input gradient of
+//! a stride-1 convolution is itself a stride-1 forward, [`super::conv_cpu::input_grad`]).
 //!
 //! Each 2x2 output tile is `Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A` with `d` the tile's 4x4 input window
 //! (Lavin & Gray 2016). Summed over input channels, the element-wise product of the 16
@@ -16,7 +16,10 @@
 //! pair where im2col + gemm does 36: 2.25x fewer. The transforms are exact in real arithmetic;
 //! in f32 they add a few roundings (`G` holds halves), so results differ from im2col + gemm at
 //! the level of float reordering (tested against the definition and the adjoint identities, and
-//! through the networks against PyTorch).
+//! through the networks against PyTorch). F(4x4, 3x3) ([`f4`]: 6x6 windows, 36 gemms, 4x fewer
+//! multiply-adds than im2col + gemm, error about 2e-6 of the output's magnitude in the tests)
+//! takes the layers whose output is at least [`MIN_F4_SIDE`] on both sides; the same driver
+//! runs both ([`Variant`]).
 //!
 //! Padding (zeros or reflection) reads through per-axis source tables, as im2col does, so no
 //! padded copy of the input is made; tile positions past the output read zeros and write nothing.
@@ -34,6 +37,8 @@ use rayon::prelude::*;
 
 use super::conv_cpu::{Geometry, Padding};
 use crate::simd::with_simd;
+
+mod f4;
 
 /// 0 = not read yet, 1 = on, 2 = off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
@@ -86,8 +91,65 @@ pub(crate) fn applies(g: &Geometry) -> bool {
         && enabled()
 }
 
-/// Transformed positions per tile.
+/// Transformed positions per tile of F(2x2, 3x3).
 const XI: usize = 16;
+
+/// Which Winograd algorithm a layer takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Variant {
+    /// F(2x2, 3x3): 16 transformed positions per 2x2 output tile.
+    F2,
+    /// F(4x4, 3x3): 36 per 4x4 tile ([`f4`]).
+    F4,
+}
+
+impl Variant {
+    /// Output tile side.
+    fn m(self) -> usize {
+        match self {
+            Self::F2 => 2,
+            Self::F4 => 4,
+        }
+    }
+
+    /// Transformed positions per tile.
+    fn xi(self) -> usize {
+        match self {
+            Self::F2 => XI,
+            Self::F4 => f4::XI,
+        }
+    }
+
+    /// The variant for `g`: `BASEBOOST_WINOGRAD=f2` or `f4` in the environment decides for
+    /// every layer; otherwise F(4x4, 3x3) where the output is at least [`MIN_F4_SIDE`] on both
+    /// sides.
+    fn choose(g: &Geometry) -> Self {
+        static FORCED: std::sync::OnceLock<Option<Variant>> = std::sync::OnceLock::new();
+        let forced = FORCED.get_or_init(|| match std::env::var("BASEBOOST_WINOGRAD").as_deref() {
+            Ok("f2") => Some(Variant::F2),
+            Ok("f4") => Some(Variant::F4),
+            _ => None,
+        });
+        if let Some(v) = *forced {
+            return v;
+        }
+        let [oh, ow] = g.out_hw().expect("checked by `supported`");
+        if oh.min(ow) >= MIN_F4_SIDE {
+            Self::F4
+        } else {
+            Self::F2
+        }
+    }
+}
+
+/// Output side (rows and columns) from which a layer takes F(4x4, 3x3). Measured per layer at
+/// batch 4 (2 cores of an AMD EPYC with AVX-512, 2026-12-24, a training run beside it): faster
+/// than F(2x2, 3x3) at 48x160 and 96x320 (forward 25-35% less time on the encoder's layer1 and
+/// the decoder's upconv(2,1) and upconv(1,1), weight gradient up to 28% less), level or slower
+/// at 24x80 and 12x40, and slower on every layer of the 64x192 training size (16x48, 32x96),
+/// where the 36 weight matrices per layer and the shorter tile rows cost more than the
+/// multiply-adds saved.
+const MIN_F4_SIDE: usize = 48;
 
 /// Floats of one block's transformed inputs `[16, c_in, T]` to aim for (about a core's L2 with
 /// the block's outputs beside it); a block is at least one row of tiles.
@@ -98,17 +160,18 @@ const BLOCK_FLOATS: usize = 1 << 17;
 const MIN_BLOCK_TILES: usize = 96;
 
 /// Source index of every padded position along one axis (`-1`: a zero), long enough for the
-/// last tile's window (`2·tiles + 2` positions); positions past the padded extent, which only
+/// last tile's window (`m·tiles + 2` positions for tile side `m`); positions past the padded extent, which only
 /// feed outputs that are not written, read zeros.
 fn sources(
     n: usize,
     (pad_begin, pad_end): (usize, usize),
     tiles: usize,
+    m: usize,
     mode: Padding,
 ) -> Vec<i32> {
     let extent = n + pad_begin + pad_end;
     let n = n as isize;
-    (0..2 * tiles + 2)
+    (0..m * tiles + 2)
         .map(|u| {
             let i = u as isize - pad_begin as isize;
             let v = if (0..n).contains(&i) {
@@ -138,26 +201,86 @@ struct Plan {
     col_interior: (usize, usize),
     /// Tile rows per block; a tile row is `(image, tile row)`, numbered `b·tiles[0] + ty`.
     block_rows: usize,
+    variant: Variant,
 }
 
 impl Plan {
     fn new(g: &Geometry) -> Self {
+        Self::with_variant(g, Variant::choose(g))
+    }
+
+    fn with_variant(g: &Geometry, variant: Variant) -> Self {
         let out_hw = g.out_hw().expect("checked by `supported`");
-        let tiles = [out_hw[0].div_ceil(2), out_hw[1].div_ceil(2)];
+        let m = variant.m();
+        let tiles = [out_hw[0].div_ceil(m), out_hw[1].div_ceil(m)];
         let wide = g.c_in.max(g.c_out);
-        let block_rows = (BLOCK_FLOATS / (XI * wide * tiles[1]).max(1))
+        let block_rows = (BLOCK_FLOATS / (variant.xi() * wide * tiles[1]).max(1))
             .max(MIN_BLOCK_TILES.div_ceil(tiles[1]))
             .max(1);
         Self {
             out_hw,
             tiles,
-            rows: sources(g.in_hw[0], g.padding[0], tiles[0], g.mode),
-            cols: sources(g.in_hw[1], g.padding[1], tiles[1], g.mode),
+            rows: sources(g.in_hw[0], g.padding[0], tiles[0], m, g.mode),
+            cols: sources(g.in_hw[1], g.padding[1], tiles[1], m, g.mode),
             col_interior: {
                 let lo = g.padding[1].0;
-                (lo, (lo + g.in_hw[1]).min(2 * tiles[1] + 2).max(lo))
+                (lo, (lo + g.in_hw[1]).min(m * tiles[1] + 2).max(lo))
             },
             block_rows,
+            variant,
+        }
+    }
+
+    /// `U = G g Gᵀ` of this plan's variant: `[c_out, c_in, 3, 3]` -> `[ξ, c_out, c_in]`.
+    fn weight_transform(&self, g: &Geometry, weight: &[f32]) -> Vec<f32> {
+        match self.variant {
+            Variant::F2 => weight_transform(g, weight),
+            Variant::F4 => f4::weight_transform(g, weight),
+        }
+    }
+
+    /// `dW = Gᵀ dU G` of this plan's variant.
+    fn weight_untransform(&self, g: &Geometry, du: &[f32]) -> Vec<f32> {
+        match self.variant {
+            Variant::F2 => weight_untransform(g, du),
+            Variant::F4 => f4::weight_untransform(g, du),
+        }
+    }
+
+    /// `V = Bᵀ d B` of one block, this plan's variant.
+    fn input_transform(&self, g: &Geometry, x: &[f32], block: (usize, usize), v: &mut [f32]) {
+        match self.variant {
+            Variant::F2 => input_transform(g, self, x, block, v),
+            Variant::F4 => f4::input_transform(g, self, x, block, v),
+        }
+    }
+
+    /// `dM = A dY Aᵀ` of one block, this plan's variant.
+    fn grad_transform(&self, g: &Geometry, dy: &[f32], block: (usize, usize), dm: &mut [f32]) {
+        match self.variant {
+            Variant::F2 => grad_transform(g, self, dy, block, dm),
+            Variant::F4 => f4::grad_transform(g, self, dy, block, dm),
+        }
+    }
+
+    /// `Aᵀ m A` (+ bias) of one block into the output, this plan's variant.
+    ///
+    /// # Safety
+    /// As [`output_transform`].
+    unsafe fn output_transform(
+        &self,
+        g: &Geometry,
+        m: &[f32],
+        block: (usize, usize),
+        bias: Option<&[f32]>,
+        out: super::conv_cpu::SharedMut,
+    ) {
+        // SAFETY: the caller's contract, passed on.
+        unsafe {
+            match self.variant {
+                Variant::F2 => output_transform(g, self, m, block, bias, out),
+                Variant::F4 => f4::output_transform(g, self, m, block, bias, out),
+            }
         }
     }
 
@@ -459,8 +582,19 @@ fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
 /// `x` `[B, c_in, H, W]`, `weight` `[c_out, c_in, 3, 3]`, `bias` `[c_out]` ->
 /// `[B, c_out, out_h, out_w]` (row-major, returned flat).
 pub(crate) fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
-    let plan = Plan::new(g);
-    let u = weight_transform(g, weight);
+    forward_with(g, &Plan::new(g), x, weight, bias)
+}
+
+/// [`forward`] on a given plan (its variant).
+fn forward_with(
+    g: &Geometry,
+    plan: &Plan,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+) -> Vec<f32> {
+    let u = plan.weight_transform(g, weight);
+    let xi_n = plan.variant.xi();
     let [oh, ow] = plan.out_hw;
     let mut out = vec![0.0f32; g.batch * g.c_out * oh * ow];
     let dst = super::conv_cpu::SharedMut::new(&mut out);
@@ -468,10 +602,10 @@ pub(crate) fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f3
     let few = blocks.len() < 2 * rayon::current_num_threads();
     let run = |&block: &(usize, usize)| {
         let t = plan.block_tiles(block);
-        with_scratch(XI * (g.c_in + g.c_out) * t, |buf| {
-            let (v, m) = buf.split_at_mut(XI * g.c_in * t);
-            input_transform(g, &plan, x, block, v);
-            for xi in 0..XI {
+        with_scratch(xi_n * (g.c_in + g.c_out) * t, |buf| {
+            let (v, m) = buf.split_at_mut(xi_n * g.c_in * t);
+            plan.input_transform(g, x, block, v);
+            for xi in 0..xi_n {
                 super::conv_cpu::product(
                     (g.c_out, t, g.c_in),
                     &mut m[xi * g.c_out * t..][..g.c_out * t],
@@ -483,7 +617,7 @@ pub(crate) fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f3
                 );
             }
             // SAFETY: blocks are disjoint ranges of tile rows, so each writes its own rows.
-            unsafe { output_transform(g, &plan, m, block, bias, dst) };
+            unsafe { plan.output_transform(g, m, block, bias, dst) };
         });
     };
     if few {
@@ -501,20 +635,25 @@ pub(crate) fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f3
 /// # Shapes
 /// `x` `[B, c_in, H, W]`, `dy` `[B, c_out, out_h, out_w]` -> `[c_out, c_in, 3, 3]`.
 pub(crate) fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
-    let plan = Plan::new(g);
+    weight_grad_with(g, &Plan::new(g), x, dy)
+}
+
+/// [`weight_grad`] on a given plan (its variant).
+fn weight_grad_with(g: &Geometry, plan: &Plan, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let blocks = plan.blocks(g);
     let pairs = g.c_out * g.c_in;
+    let xi_n = plan.variant.xi();
     let threads = rayon::current_num_threads();
     let few = blocks.len() < 2 * threads;
     let sum = |run: &[(usize, usize)]| {
-        let mut du = vec![0.0f32; XI * pairs];
+        let mut du = vec![0.0f32; xi_n * pairs];
         for &block in run {
             let t = plan.block_tiles(block);
-            with_scratch(XI * (g.c_in + g.c_out) * t, |buf| {
-                let (v, dm) = buf.split_at_mut(XI * g.c_in * t);
-                input_transform(g, &plan, x, block, v);
-                grad_transform(g, &plan, dy, block, dm);
-                for xi in 0..XI {
+            with_scratch(xi_n * (g.c_in + g.c_out) * t, |buf| {
+                let (v, dm) = buf.split_at_mut(xi_n * g.c_in * t);
+                plan.input_transform(g, x, block, v);
+                plan.grad_transform(g, dy, block, dm);
+                for xi in 0..xi_n {
                     super::conv_cpu::product(
                         (g.c_out, g.c_in, t),
                         &mut du[xi * pairs..][..pairs],
@@ -537,13 +676,13 @@ pub(crate) fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
             .map(sum)
             .collect();
         let mut parts = parts.into_iter();
-        let mut du = parts.next().unwrap_or_else(|| vec![0.0; XI * pairs]);
+        let mut du = parts.next().unwrap_or_else(|| vec![0.0; xi_n * pairs]);
         for part in parts {
             du.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
         }
         du
     };
-    weight_untransform(g, &du)
+    plan.weight_untransform(g, &du)
 }
 
 #[cfg(test)]
@@ -586,30 +725,41 @@ mod tests {
         ]
     }
 
-    /// `got` within 1e-5 of `want`'s largest magnitude everywhere: f32 sums in another order,
-    /// plus the transforms' roundings.
-    fn assert_close(got: &[f32], want: &[f32], g: &Geometry) {
+    const VARIANTS: [Variant; 2] = [Variant::F2, Variant::F4];
+
+    /// `got` within `tol` of `want`'s largest magnitude everywhere: f32 sums in another order,
+    /// plus the transforms' roundings. F(2x2, 3x3) is held to 1e-5, F(4x4, 3x3), whose
+    /// transforms have larger coefficients, to 5e-5.
+    fn assert_close(got: &[f32], want: &[f32], g: &Geometry, v: Variant) {
         assert_eq!(got.len(), want.len());
+        let tol = match v {
+            Variant::F2 => 1e-5,
+            Variant::F4 => 5e-5,
+        };
         let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
         let diff = got
             .iter()
             .zip(want)
             .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
-        assert!(diff < 1e-5 * scale, "{g:?}: {}", diff / scale);
+        assert!(diff < tol * scale, "{v:?} {g:?}: {}", diff / scale);
     }
 
     #[test]
     fn forward_matches_im2col() {
         let cases = cases();
-        assert!(Plan::new(&cases[5]).blocks(&cases[5]).len() >= 4);
-        assert!(Plan::new(&cases[4]).block_rows > Plan::new(&cases[4]).tiles[0]);
+        let plan = |g: &Geometry| Plan::with_variant(g, Variant::F2);
+        assert!(plan(&cases[5]).blocks(&cases[5]).len() >= 4);
+        assert!(plan(&cases[4]).block_rows > plan(&cases[4]).tiles[0]);
         for g in cases {
             assert!(g.supported());
             let x = values(g.batch * g.c_in * g.in_hw[0] * g.in_hw[1], 1);
             let w = values(g.c_out * g.c_in * 9, 2);
             let bias = values(g.c_out, 3);
-            let got = forward(&g, &x, &w, Some(&bias));
-            assert_close(&got, &forward_im2col(&g, &x, &w, Some(&bias)), &g);
+            let want = forward_im2col(&g, &x, &w, Some(&bias));
+            for v in VARIANTS {
+                let got = forward_with(&g, &Plan::with_variant(&g, v), &x, &w, Some(&bias));
+                assert_close(&got, &want, &g, v);
+            }
         }
     }
 
@@ -619,8 +769,11 @@ mod tests {
             let x = values(g.batch * g.c_in * g.in_hw[0] * g.in_hw[1], 4);
             let [oh, ow] = g.out_hw().unwrap();
             let dy = values(g.batch * g.c_out * oh * ow, 5);
-            let got = weight_grad(&g, &x, &dy);
-            assert_close(&got, &weight_grad_im2col(&g, &x, &dy), &g);
+            let want = weight_grad_im2col(&g, &x, &dy);
+            for v in VARIANTS {
+                let got = weight_grad_with(&g, &Plan::with_variant(&g, v), &x, &dy);
+                assert_close(&got, &want, &g, v);
+            }
         }
     }
 
@@ -634,13 +787,16 @@ mod tests {
             let w = values(g.c_out * g.c_in * 9, 7);
             let [oh, ow] = g.out_hw().unwrap();
             let dy = values(g.batch * g.c_out * oh * ow, 8);
-            let run = || {
-                let y = bits(&forward(&g, &x, &w, None));
-                (y, bits(&weight_grad(&g, &x, &dy)))
-            };
-            let base = baseline(run);
-            assert_eq!(dispatched(run), base, "{g:?}");
-            assert_eq!(avx2_only(run), base, "{g:?}");
+            for v in VARIANTS {
+                let plan = Plan::with_variant(&g, v);
+                let run = || {
+                    let y = bits(&forward_with(&g, &plan, &x, &w, None));
+                    (y, bits(&weight_grad_with(&g, &plan, &x, &dy)))
+                };
+                let base = baseline(run);
+                assert_eq!(dispatched(run), base, "{v:?} {g:?}");
+                assert_eq!(avx2_only(run), base, "{v:?} {g:?}");
+            }
         }
     }
 
@@ -689,10 +845,16 @@ mod tests {
         let many = geometry(64, [32, 32], [4, 12], 1, Padding::Zeros);
         let few = geometry(8, [32, 32], [4, 12], 1, Padding::Zeros);
         assert!(applies(&many) && !applies(&few));
-        for mode in [Padding::Zeros, Padding::Reflect] {
-            let g = geometry(2, [32, 40], [17, 16], 1, mode);
+        // F(2x2, 3x3) at 17x16, F(4x4, 3x3) from 48x48 on.
+        let shapes = [([17, 16], Variant::F2), ([48, 50], Variant::F4)];
+        for (mode, (hw, variant)) in [Padding::Zeros, Padding::Reflect]
+            .into_iter()
+            .flat_map(|m| shapes.map(|s| (m, s)))
+        {
+            let g = geometry(2, [32, 40], hw, 1, mode);
             assert!(applies(&g));
-            let x = values(g.batch * g.c_in * 17 * 16, 6);
+            assert_eq!(Plan::new(&g).variant, variant);
+            let x = values(g.batch * g.c_in * hw[0] * hw[1], 6);
             let w = values(g.c_out * g.c_in * 9, 7);
             let y = conv_cpu::forward(&g, &x, &w, None);
             let dy = values(y.len(), 8);
@@ -703,8 +865,14 @@ mod tests {
             let (lhs, scale) = dot(&dy, &y);
             let (via_x, _) = dot(&conv_cpu::input_grad(&g, &w, &dy), &x);
             let (via_w, _) = dot(&conv_cpu::weight_grad(&g, &x, &dy), &w);
-            assert!((via_x - lhs).abs() < 1e-6 * scale, "input grad {mode:?}");
-            assert!((via_w - lhs).abs() < 1e-6 * scale, "weight grad {mode:?}");
+            assert!(
+                (via_x - lhs).abs() < 1e-6 * scale,
+                "input grad {mode:?} {hw:?}"
+            );
+            assert!(
+                (via_w - lhs).abs() < 1e-6 * scale,
+                "weight grad {mode:?} {hw:?}"
+            );
         }
     }
 
@@ -712,11 +880,16 @@ mod tests {
     fn sources_reflect_and_pad() {
         // Three positions padded by one on each side: extent 5, windows reach position 5.
         assert_eq!(
-            sources(3, (1, 1), 2, Padding::Zeros),
+            sources(3, (1, 1), 2, 2, Padding::Zeros),
             vec![-1, 0, 1, 2, -1, -1]
         );
         assert_eq!(
-            sources(3, (1, 1), 2, Padding::Reflect),
+            sources(3, (1, 1), 2, 2, Padding::Reflect),
+            vec![1, 0, 1, 2, 1, -1]
+        );
+        // F(4x4, 3x3): one 4-wide tile reads 6 positions.
+        assert_eq!(
+            sources(3, (1, 1), 1, 4, Padding::Reflect),
             vec![1, 0, 1, 2, 1, -1]
         );
     }
