@@ -12,8 +12,9 @@
 //!
 //! 36 multiply-adds per 16 outputs and channel pair where F(2x2, 3x3) does 64 and im2col + gemm
 //! 144, and 2.25 transformed values per output instead of 4. The price is precision: the
-//! transforms' larger coefficients give about 4e-6 of the output's magnitude over a 64-channel
-//! sum in f32 (F(2x2, 3x3): about 1e-7), which the tests bound.
+//! transforms' larger coefficients gave errors of about 4e-6 of the output's magnitude over a
+//! 64-channel sum in f32 (one tile, against a float64 sum), and 2e-6 against im2col + gemm in
+//! the tests, which bound it at 5e-5.
 //!
 //! Every function mirrors its F(2x2, 3x3) twin in the parent module, with the same layouts
 //! (`[36, C, T]`, position `ξ = 6·r + c` for row transform `r` and column transform `c`), whole
