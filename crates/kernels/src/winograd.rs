@@ -160,8 +160,8 @@ const BLOCK_FLOATS: usize = 1 << 17;
 const MIN_BLOCK_TILES: usize = 96;
 
 /// Source index of every padded position along one axis (`-1`: a zero), long enough for the
-/// last tile's window (`m·tiles + 2` positions for tile side `m`); positions past the padded extent, which only
-/// feed outputs that are not written, read zeros.
+/// last tile's window (`m·tiles + 2` positions for tile side `m`); positions past the padded
+/// extent, which only feed outputs that are not written, read zeros.
 fn sources(
     n: usize,
     (pad_begin, pad_end): (usize, usize),
