@@ -151,7 +151,7 @@ impl Variant {
 /// multiply-adds saved.
 const MIN_F4_SIDE: usize = 48;
 
-/// Floats of one block's transformed inputs `[16, c_in, T]` to aim for (about a core's L2 with
+/// Floats of one block's transformed inputs `[ξ, c_in, T]` to aim for (about a core's L2 with
 /// the block's outputs beside it); a block is at least one row of tiles.
 const BLOCK_FLOATS: usize = 1 << 17;
 
@@ -349,7 +349,7 @@ fn weight_untransform(g: &Geometry, du: &[f32]) -> Vec<f32> {
     dw
 }
 
-/// Fills `dst` (`2·tiles + 2` values) with one padded input row: `src` is the source row, or
+/// Fills `dst` (`m·tiles + 2` values) with one padded input row: `src` is the source row, or
 /// `None` for a row of zeros; `cols` the column sources, the interior `[lo, hi)` a plain copy.
 #[inline(always)]
 fn gather_row(dst: &mut [f32], src: Option<&[f32]>, cols: &[i32], (lo, hi): (usize, usize)) {
@@ -629,7 +629,7 @@ fn forward_with(
 }
 
 /// Weight gradient of a geometry that [`applies`]: fixed contiguous runs of blocks, one per
-/// thread, each summing `dM_ξ · V_ξᵀ` into its own `[16, c_out, c_in]`; the parts are added in
+/// thread, each summing `dM_ξ · V_ξᵀ` into its own `[ξ, c_out, c_in]`; the parts are added in
 /// order (the result does not depend on scheduling), then transformed back.
 ///
 /// # Shapes
@@ -722,6 +722,7 @@ mod tests {
             geometry(4, [40, 24], [6, 10], 1, Padding::Zeros),
             geometry(1, [8, 3], [100, 200], 1, Padding::Reflect),
             geometry(2, [1, 2], [9, 5], 2, Padding::Zeros),
+            geometry(1, [8, 3], [200, 160], 1, Padding::Zeros),
         ]
     }
 
@@ -749,6 +750,8 @@ mod tests {
         let cases = cases();
         let plan = |g: &Geometry| Plan::with_variant(g, Variant::F2);
         assert!(plan(&cases[5]).blocks(&cases[5]).len() >= 4);
+        let f4 = Plan::with_variant(&cases[7], Variant::F4);
+        assert!(f4.blocks(&cases[7]).len() >= 4);
         assert!(plan(&cases[4]).block_rows > plan(&cases[4]).tiles[0]);
         for g in cases {
             assert!(g.supported());
@@ -853,7 +856,9 @@ mod tests {
         {
             let g = geometry(2, [32, 40], hw, 1, mode);
             assert!(applies(&g));
-            assert_eq!(Plan::new(&g).variant, variant);
+            if std::env::var_os("BASEBOOST_WINOGRAD").is_none() {
+                assert_eq!(Plan::new(&g).variant, variant);
+            }
             let x = values(g.batch * g.c_in * hw[0] * hw[1], 6);
             let w = values(g.c_out * g.c_in * 9, 7);
             let y = conv_cpu::forward(&g, &x, &w, None);

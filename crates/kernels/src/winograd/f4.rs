@@ -35,7 +35,7 @@ fn row(buf: &[f32], i: usize, pairs: usize) -> &[f32] {
 }
 
 /// `unroll!(K in [0, 1] => { body })`: `body` once per value, with `K` a constant in each copy,
-/// so that the `match` of [`bt`], [`at`] and [`a`] on it is resolved at compile time and the
+/// so that the `match` of [`bt`], [`at`], [`a`], [`gk`] and [`gt`] on it is resolved at compile time and the
 /// loops inside vectorise.
 macro_rules! unroll {
     ($k:ident in [$($v:literal),*] => $body:block) => {
