@@ -427,6 +427,33 @@ with_simd! {
     }
 }
 
+/// The output rows of tile row `ty` of image `b`, channel `co`: `(i, row)` for the rows
+/// `m·ty + i` that lie inside the output (`i < m`, the tile side), each `out_w` long.
+///
+/// # Safety
+/// `out` must be valid for the whole output `[B, c_out, out_h, out_w]`, and no other thread may
+/// touch these rows while the slices live.
+unsafe fn output_rows<'a>(
+    g: &Geometry,
+    plan: &Plan,
+    out: super::conv_cpu::SharedMut,
+    b: usize,
+    co: usize,
+    ty: usize,
+) -> impl Iterator<Item = (usize, &'a mut [f32])> {
+    let [oh, ow] = plan.out_hw;
+    let plane = (b * g.c_out + co) * oh * ow;
+    let m = plan.variant.m();
+    (0..m).take_while(move |i| m * ty + i < oh).map(move |i| {
+        let y = m * ty + i;
+        // SAFETY: row y < oh of this plane lies inside the output, and the caller keeps it to
+        // this task alone.
+        (i, unsafe {
+            std::slice::from_raw_parts_mut(out.at(plane + y * ow), ow)
+        })
+    })
+}
+
 /// `Aᵀ m A` of every tile of a block, plus the bias, into the output: `m` `[16, c_out, T]` ->
 /// `out` `[B, c_out, out_h, out_w]` (the block's rows only). Row-wise like
 /// [`input_transform`]: `A` across the columns (`m0 + m1 + m2`, `m1 − m2 − m3`) gives each
@@ -442,7 +469,7 @@ unsafe fn output_transform(
     bias: Option<&[f32]>,
     out: super::conv_cpu::SharedMut,
 ) {
-    let [oh, ow] = plan.out_hw;
+    let ow = plan.out_hw[1];
     let tw = plan.tiles[1];
     let t_len = plan.block_tiles(block);
     let stride = g.c_out * t_len;
@@ -463,15 +490,8 @@ unsafe fn output_transform(
                     od[tx] = m1[tx] - m2[tx] - m3[tx];
                 }
             }
-            let plane = (b * g.c_out + co) * oh * ow;
-            for half in 0..2 {
-                let y = 2 * ty + half;
-                if y >= oh {
-                    break;
-                }
-                // SAFETY: row y < oh of this plane lies inside the output, and this block's
-                // rows belong to this task alone (the caller's contract).
-                let row = unsafe { std::slice::from_raw_parts_mut(out.at(plane + y * ow), ow) };
+            // SAFETY: the caller's contract (this block's rows are this task's alone).
+            for (half, row) in unsafe { output_rows(g, plan, out, b, co, ty) } {
                 let part = |p: usize| &cols[p * tw..][..tw];
                 for (parity, col0) in [(0, 0), (1, 4)] {
                     let [a, b1, c1, d1] =

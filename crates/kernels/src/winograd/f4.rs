@@ -22,7 +22,7 @@
 //! every loop runs over contiguous memory.
 
 use super::super::conv_cpu::{Geometry, SharedMut};
-use super::{Plan, gather_row};
+use super::{Plan, gather_row, output_rows};
 use crate::simd::with_simd;
 
 /// Transformed positions per tile.
@@ -261,7 +261,6 @@ pub(super) unsafe fn output_transform(
     bias: Option<&[f32]>,
     out: SharedMut,
 ) {
-    let [oh, ow] = plan.out_hw;
     let tw = plan.tiles[1];
     let t_len = plan.block_tiles(block);
     let stride = g.c_out * t_len;
@@ -273,15 +272,8 @@ pub(super) unsafe fn output_transform(
             let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
             let base = co * t_len + i * tw;
             let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[xi * stride + base..][..tw]);
-            let plane = (b * g.c_out + co) * oh * ow;
-            for half in 0..4 {
-                let y = 4 * ty + half;
-                if y >= oh {
-                    break;
-                }
-                // SAFETY: row y < oh of this plane lies inside the output, and this block's
-                // rows belong to this task alone (the caller's contract).
-                let row = unsafe { std::slice::from_raw_parts_mut(out.at(plane + y * ow), ow) };
+            // SAFETY: the caller's contract (this block's rows are this task's alone).
+            for (half, row) in unsafe { output_rows(g, plan, out, b, co, ty) } {
                 output_row(&ms, &mut cols, &mut line, half, b0, row);
             }
         }
