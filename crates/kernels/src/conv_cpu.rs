@@ -21,6 +21,7 @@
 
 use rayon::prelude::*;
 
+use crate::simd::with_simd;
 use crate::winograd;
 
 /// How positions outside the input are read.
@@ -226,8 +227,11 @@ fn im2col(g: &Geometry, t: &Tables, x: &[f32], tile: Tile, col: &mut [f32]) {
     }
 }
 
+with_simd! {
 /// Fills the `kh·kw` col rows of one input channel `plane` `[H, W]`: row `i·kw + j` at
-/// `rows[(i·kw + j)·ld..]`, `tile.len` values each.
+/// `rows[(i·kw + j)·ld..]`, `tile.len` values each. Compiled for the widest SIMD the CPU has,
+/// for the stride-2 copies (7x7 `conv1`: 49 col rows per channel, the gather outweighs its gemm
+/// with 64 output channels).
 fn im2col_channel(
     g: &Geometry,
     t: &Tables,
@@ -259,8 +263,17 @@ fn im2col_channel(
                 }
                 if hi > lo {
                     let start = ((lo * sw) as isize + offset) as usize;
+                    let n = hi - lo;
                     if sw == 1 {
-                        dst[lo..hi].copy_from_slice(&src[start..start + (hi - lo)]);
+                        dst[lo..hi].copy_from_slice(&src[start..start + n]);
+                    } else if sw == 2 {
+                        // Pairs, so that the compiler turns the even picks into shuffles.
+                        let s = &src[start..start + 2 * n - 1];
+                        let (body, last) = dst[lo..hi].split_at_mut(n - 1);
+                        for (d, pair) in body.iter_mut().zip(s.chunks_exact(2)) {
+                            *d = pair[0];
+                        }
+                        last[0] = s[2 * (n - 1)];
                     } else {
                         for (k, d) in dst[lo..hi].iter_mut().enumerate() {
                             *d = src[start + k * sw];
@@ -274,6 +287,7 @@ fn im2col_channel(
             }
         }
     }
+}
 }
 
 /// Adds `dcol` `[K, tile]` (row stride `ld`) into one image's gradient `dx` `[c_in, H, W]`
