@@ -343,6 +343,13 @@ impl RunLog {
             "step (grey lines: epoch starts; dark dashed line: boosting stage starts)"
         };
         let mut p = Panel::new(title, x_label, y_label);
+        // The legend goes to the upper corner away from the boosting line's label (at its top).
+        let last = self.steps.last().map_or(0.0, |s| s.step as f64);
+        p.legend = if markers.iter().any(|(x, _)| *x > 0.5 * last) {
+            Legend::UpperLeft
+        } else {
+            Legend::UpperRight
+        };
         p.vlines = self.epoch_starts();
         p.markers = markers;
         p.x_integer = true;
@@ -385,7 +392,6 @@ impl RunLog {
     /// The share of scale-0 pixels won by an identity term and at a depth limit, per step.
     fn signals_panel(&self) -> Panel {
         let mut automask = self.per_step("Automask and collapse signals", "scale-0 pixels (%)");
-        automask.legend = Legend::UpperRight;
         let pct = |f: fn(&StepRecord) -> f64| -> Vec<(f64, f64)> {
             self.steps
                 .iter()
@@ -653,6 +659,29 @@ mod tests {
         let path = dir.join("metrics.jsonl");
         std::fs::write(&path, text).unwrap();
         path
+    }
+
+    /// A per-step panel's legend goes to the upper corner away from the boosting line.
+    #[test]
+    fn per_step_legends_keep_off_the_boosting_line() {
+        let log = |boost_from: usize| RunLog {
+            steps: (1..=12)
+                .map(|step| StepRecord {
+                    step,
+                    stage: Some(if step >= boost_from {
+                        curriculum::Stage::Boosting
+                    } else {
+                        curriculum::Stage::WarmUp
+                    }),
+                    ..StepRecord::default()
+                })
+                .collect(),
+            validations: Vec::new(),
+        };
+        assert_eq!(log(9).signals_panel().legend, Legend::UpperLeft);
+        assert_eq!(log(9).loss_terms_panel().legend, Legend::UpperLeft);
+        assert_eq!(log(4).signals_panel().legend, Legend::UpperRight);
+        assert_eq!(log(99).loss_panel().legend, Legend::UpperRight);
     }
 
     /// The rows the trainer writes read back as the same type, field for field.
