@@ -34,8 +34,11 @@ pub enum NoiseSource {
 struct SplitMix64(u64);
 
 impl SplitMix64 {
+    /// The state's increment per draw.
+    const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
+
     fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        self.0 = self.0.wrapping_add(Self::GAMMA);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -48,16 +51,30 @@ impl SplitMix64 {
     }
 }
 
+/// Box–Muller pairs per parallel task: large enough that a task's start-up is noise.
+const PAIRS_PER_TASK: usize = 1 << 14;
+
 /// `len` standard-normal samples from `seed` (Box–Muller, both outputs used).
+///
+/// SplitMix64's state after `j` draws is `seed + j·γ`, so a task that starts at pair `p` starts
+/// its own generator at draw `2p`: the tasks run in parallel (the loss otherwise waits on this
+/// one thread for about 4 M samples per Monodepth2 step at 4x192x640) and the result has the
+/// same bits as one sequential pass.
 pub fn standard_normal(seed: u64, len: usize) -> Vec<f32> {
-    let mut rng = SplitMix64(seed);
-    let mut out = Vec::with_capacity(len + 1);
-    while out.len() < len {
-        let r = (-2.0 * rng.next_open01().ln()).sqrt();
-        let phi = std::f64::consts::TAU * rng.next_open01();
-        out.push((r * phi.cos()) as f32);
-        out.push((r * phi.sin()) as f32);
-    }
+    use rayon::prelude::*;
+    let mut out = vec![0.0f32; len.div_ceil(2) * 2];
+    out.par_chunks_mut(2 * PAIRS_PER_TASK)
+        .enumerate()
+        .for_each(|(task, chunk)| {
+            let first_draw = (2 * task * PAIRS_PER_TASK) as u64;
+            let mut rng = SplitMix64(seed.wrapping_add(first_draw.wrapping_mul(SplitMix64::GAMMA)));
+            for pair in chunk.chunks_exact_mut(2) {
+                let r = (-2.0 * rng.next_open01().ln()).sqrt();
+                let phi = std::f64::consts::TAU * rng.next_open01();
+                pair[0] = (r * phi.cos()) as f32;
+                pair[1] = (r * phi.sin()) as f32;
+            }
+        });
     out.truncate(len);
     out
 }
@@ -110,10 +127,13 @@ pub(crate) fn identity_noise_maps(
                 });
             }
             let draws = standard_normal(*seed, maps * n);
-            let scaled: Vec<f32> = draws
-                .iter()
-                .map(|v| (*v as f64 * IDENTITY_NOISE_STD) as f32)
-                .collect();
+            let scaled: Vec<f32> = {
+                use rayon::prelude::*;
+                draws
+                    .par_iter()
+                    .map(|v| (*v as f64 * IDENTITY_NOISE_STD) as f32)
+                    .collect()
+            };
             let all = Tensor::<4>::from_data(TensorData::new(scaled, [maps, b, h, w]), device);
             Ok(Some(
                 slots
@@ -127,7 +147,29 @@ pub(crate) fn identity_noise_maps(
 
 #[cfg(test)]
 mod tests {
-    use super::standard_normal;
+    use super::{SplitMix64, standard_normal};
+
+    /// The definition: one generator, pairs in order.
+    fn sequential(seed: u64, len: usize) -> Vec<f32> {
+        let mut rng = SplitMix64(seed);
+        let mut out = Vec::new();
+        while out.len() < len {
+            let r = (-2.0 * rng.next_open01().ln()).sqrt();
+            let phi = std::f64::consts::TAU * rng.next_open01();
+            out.push((r * phi.cos()) as f32);
+            out.push((r * phi.sin()) as f32);
+        }
+        out.truncate(len);
+        out
+    }
+
+    #[test]
+    fn parallel_draws_have_the_bits_of_one_sequential_pass() {
+        // Several tasks, an odd length, and a seed whose state wraps around.
+        for (seed, len) in [(3u64, 100_001usize), (u64::MAX - 5, 70_000), (11, 1)] {
+            assert_eq!(standard_normal(seed, len), sequential(seed, len), "seed {seed}");
+        }
+    }
 
     #[test]
     fn standard_normal_is_reproducible_and_has_unit_moments() {

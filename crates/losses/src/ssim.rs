@@ -62,16 +62,15 @@ impl SsimTarget {
     /// # Shapes
     /// `y`: `[B, C, H, W]` (`H, W ≥ 2`).
     pub fn new(y: Tensor<4>) -> Result<Self> {
-        let [_, c, h, w] = y.dims();
+        let [_, _, h, w] = y.dims();
         check_size(h, w)?;
         let y = y.detach();
-        let pooled = mean_filter3(reflection_pad1(Tensor::cat(
-            vec![y.clone(), y.clone() * y.clone()],
-            1,
-        ))); // [B, 2C, H, W]
-        let mu_y = pooled.clone().narrow(1, 0, c);
+        // Two pools rather than one over `cat([y, y²])`: a channel slice of the joint result is
+        // not contiguous, and the kernels would copy it on every candidate, forward and backward.
+        let mu_y = mean_filter3(reflection_pad1(y.clone())); // [B, C, H, W]
+        let mu_y2 = mean_filter3(reflection_pad1(y.clone() * y.clone())); // [B, C, H, W]
         let mu_yy = mu_y.clone() * mu_y.clone();
-        let var_term = pooled.narrow(1, c, c) - mu_yy.clone() + SSIM_C2;
+        let var_term = mu_y2 - mu_yy.clone() + SSIM_C2;
         Ok(Self {
             y,
             mean_term: mu_yy + SSIM_C1,
