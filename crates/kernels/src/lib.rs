@@ -12,7 +12,7 @@
 //!   skip concatenated): one pass each way ([`pool_cpu`]).
 //! - [`adam_step`]: an Adam / AdamW parameter update in one in-place pass ([`adam_cpu`]).
 //! - [`ssim_dissimilarity`]: Monodepth2's SSIM of an image against a target's terms, one pass
-//!   each way ([`ssim_cpu`]).
+//!   each way ([`ssim_cpu`]); [`photometric_error`] the whole `α·SSIM + (1 − α)·L1` error.
 //! - [`grid_sample_border`]: bilinear, border-padded, corner-aligned grid sampling (the inverse
 //!   warp's sampler), one pass each way ([`grid_cpu`]).
 //!
@@ -482,6 +482,16 @@ pub fn adam_step<const D: usize>(
     (p, m, v)
 }
 
+/// Whether the SSIM kernels take `x` against these target terms: flex, f32, every term of `x`'s
+/// shape, planes at least 2x2 (the reflection padding).
+fn ssim_kernel_fits(x: &Tensor<4>, terms: [&Tensor<4>; 4]) -> bool {
+    let [_, _, h, w] = x.dims();
+    let same = terms
+        .iter()
+        .all(|t| t.dims() == x.dims() && t.dtype() == DType::F32);
+    fast_f32(x) && same && h >= 2 && w >= 2
+}
+
 /// Monodepth2's per-pixel SSIM dissimilarity of `x` against a target given by its image `y`, `μ_y`,
 /// `μ_y² + C1` and `σ_y² + C2` (all data: no gradient flows to them), on flex in one pass each
 /// way ([`ssim_cpu`]). `None` elsewhere (other backends, other dtypes, planes under 2x2): the
@@ -496,11 +506,7 @@ pub fn ssim_dissimilarity(
     mean_term: &Tensor<4>,
     var_term: &Tensor<4>,
 ) -> Option<Tensor<4>> {
-    let [_, _, h, w] = x.dims();
-    let same = [y, mu_y, mean_term, var_term]
-        .iter()
-        .all(|t| t.dims() == x.dims() && t.dtype() == DType::F32);
-    if !(fast_f32(x) && same && h >= 2 && w >= 2) {
+    if !ssim_kernel_fits(x, [y, mu_y, mean_term, var_term]) {
         return None;
     }
     Some(Tensor::from_dispatch(
@@ -510,6 +516,35 @@ pub fn ssim_dissimilarity(
             mu_y.clone().into_dispatch(),
             mean_term.clone().into_dispatch(),
             var_term.clone().into_dispatch(),
+        ),
+    ))
+}
+
+/// Monodepth2's per-pixel photometric error of `x` against a target given by its SSIM terms (see
+/// [`ssim_dissimilarity`]): `α·mean_c ssim + (1 − α)·mean_c |x − y|`, on flex in one pass each
+/// way ([`ssim_cpu::photometric`]). `None` where [`ssim_dissimilarity`] is `None`.
+///
+/// # Shapes
+/// all `[B, C, H, W]` -> `[B, 1, H, W]`.
+pub fn photometric_error(
+    x: &Tensor<4>,
+    y: &Tensor<4>,
+    mu_y: &Tensor<4>,
+    mean_term: &Tensor<4>,
+    var_term: &Tensor<4>,
+    alpha: f32,
+) -> Option<Tensor<4>> {
+    if !ssim_kernel_fits(x, [y, mu_y, mean_term, var_term]) {
+        return None;
+    }
+    Some(Tensor::from_dispatch(
+        <Dispatch as SsimKernels>::kernel_photometric(
+            x.clone().into_dispatch(),
+            y.clone().into_dispatch(),
+            mu_y.clone().into_dispatch(),
+            mean_term.clone().into_dispatch(),
+            var_term.clone().into_dispatch(),
+            alpha,
         ),
     ))
 }

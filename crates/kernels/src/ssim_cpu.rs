@@ -244,6 +244,81 @@ pub fn ssim_backward(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], grad: &[
     dx
 }
 
+/// Monodepth2's photometric error `α·mean_c ssim(x, y) + (1 − α)·mean_c |x − y|` per pixel, the
+/// SSIM term as in [`ssim`]: one pass over `x` instead of the ten tensor ops (and their
+/// backward) that compose it from [`ssim`]'s output.
+///
+/// # Shapes
+/// `x` and every target term `[B, C, H, W]` (flat, `c` channels) -> `[B, 1, H, W]`.
+pub fn photometric(
+    x: &[f32],
+    t: SsimTargetTerms<'_>,
+    [c, h, w]: [usize; 3],
+    alpha: f32,
+) -> Vec<f32> {
+    let plane = h * w;
+    let s = ssim(x, t, [h, w]);
+    let mut out = vec![0.0f32; x.len() / c.max(1)];
+    let (inv_c, beta) = (1.0 / c as f32, 1.0 - alpha);
+    out.par_chunks_mut(plane).enumerate().for_each(|(b, dst)| {
+        let at = |ch: usize| (b * c + ch) * plane;
+        for (i, d) in dst.iter_mut().enumerate() {
+            let (mut ss, mut l1) = (0.0f32, 0.0f32);
+            for ch in 0..c {
+                ss += s[at(ch) + i];
+                l1 += (x[at(ch) + i] - t.y[at(ch) + i]).abs();
+            }
+            *d = ss * inv_c * alpha + l1 * inv_c * beta;
+        }
+    });
+    out
+}
+
+/// Gradient of [`photometric`] with respect to `x`: the SSIM part through [`ssim_backward`],
+/// the L1 part `(1 − α)/C · sign(x − y)` (0 where they are equal, as `abs`'s gradient is).
+///
+/// # Shapes
+/// `x`, target terms `[B, C, H, W]`, `grad` `[B, 1, H, W]` -> `[B, C, H, W]`.
+pub fn photometric_backward(
+    x: &[f32],
+    t: SsimTargetTerms<'_>,
+    [c, h, w]: [usize; 3],
+    alpha: f32,
+    grad: &[f32],
+) -> Vec<f32> {
+    let plane = h * w;
+    let inv_c = 1.0 / c as f32;
+    // The SSIM term's gradient per channel is the pixel's gradient times α / C.
+    let mut g_ssim = vec![0.0f32; x.len()];
+    g_ssim
+        .par_chunks_mut(plane)
+        .enumerate()
+        .for_each(|(p, dst)| {
+            let g = &grad[(p / c) * plane..][..plane];
+            dst.iter_mut()
+                .zip(g)
+                .for_each(|(d, g)| *d = g * alpha * inv_c);
+        });
+    let mut dx = ssim_backward(x, t, [h, w], &g_ssim);
+    let beta = (1.0 - alpha) * inv_c;
+    dx.par_chunks_mut(plane).enumerate().for_each(|(p, dst)| {
+        let g = &grad[(p / c) * plane..][..plane];
+        let (xs, ys) = (&x[p * plane..][..plane], &t.y[p * plane..][..plane]);
+        for (((d, g), x), y) in dst.iter_mut().zip(g).zip(xs).zip(ys) {
+            let diff = x - y;
+            let sign = if diff > 0.0 {
+                1.0
+            } else if diff < 0.0 {
+                -1.0
+            } else {
+                0.0
+            };
+            *d += g * beta * sign;
+        }
+    });
+    dx
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -311,6 +386,52 @@ mod tests {
                 .sum()
         };
         for j in [0, 6, 17, 34] {
+            let eps = 1e-3;
+            let (mut up, mut down) = (x.clone(), x.clone());
+            up[j] += eps;
+            down[j] -= eps;
+            let fd = (loss(&up) - loss(&down)) / (2.0 * f64::from(eps));
+            assert!(
+                (fd - f64::from(dx[j])).abs() < 2e-3 * fd.abs().max(1.0),
+                "element {j}: {fd} vs {}",
+                dx[j]
+            );
+        }
+    }
+
+    #[test]
+    fn photometric_is_the_weighted_channel_means_and_its_gradient_matches_finite_differences() {
+        let (c, hw) = (3, [4, 6]);
+        let n = 2 * c * 24;
+        let (y, x, g) = (values(n, 0.3), values(n, 1.7), values(2 * 24, 4.1));
+        // The target's terms plane by plane ([`terms`] takes one plane).
+        let mut owned = (Vec::new(), Vec::new(), Vec::new());
+        for plane in y.chunks(24) {
+            let (mu, a, v) = terms(plane, hw);
+            owned.0.extend(mu);
+            owned.1.extend(a);
+            owned.2.extend(v);
+        }
+        let t = target(&y, &owned);
+        let alpha = 0.85;
+        let pe = photometric(&x, t, [c, 4, 6], alpha);
+        let s = ssim(&x, t, hw);
+        for (b, i) in [(0, 0), (0, 13), (1, 23)] {
+            let at = |ch: usize| (b * c + ch) * 24 + i;
+            let ss: f32 = (0..c).map(|ch| s[at(ch)]).sum::<f32>() / c as f32;
+            let l1: f32 = (0..c).map(|ch| (x[at(ch)] - y[at(ch)]).abs()).sum::<f32>() / c as f32;
+            let want = alpha * ss + (1.0 - alpha) * l1;
+            assert!((pe[b * 24 + i] - want).abs() < 1e-6, "pixel ({b}, {i})");
+        }
+        let dx = photometric_backward(&x, t, [c, 4, 6], alpha, &g);
+        let loss = |x: &[f32]| -> f64 {
+            photometric(x, t, [c, 4, 6], alpha)
+                .iter()
+                .zip(&g)
+                .map(|(p, g)| f64::from(p * g))
+                .sum()
+        };
+        for j in [0, 5, 30, 77, 143] {
             let eps = 1e-3;
             let (mut up, mut down) = (x.clone(), x.clone());
             up[j] += eps;

@@ -1,6 +1,7 @@
 //! The SSIM dissimilarity as a burn backend extension: flex runs [`crate::ssim_cpu`], autodiff
 //! records one node whose backward (to `x` only: the target's terms are data) calls the same
-//! kernels. [`crate::ssim_dissimilarity`] routes other backends to the caller's tensor ops.
+//! kernels. [`crate::ssim_dissimilarity`] and [`crate::photometric_error`] route other backends to
+//! the caller's tensor ops.
 
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Flex, backend_extension};
@@ -41,6 +42,40 @@ pub trait SsimKernels: Backend {
         var_term: FloatTensor<Self>,
         grad: FloatTensor<Self>,
     ) -> FloatTensor<Self>;
+
+    /// `α·mean_c ssim(x, y) + (1 − α)·mean_c |x − y|` per pixel ([`ssim_cpu::photometric`]).
+    ///
+    /// # Shapes
+    /// `x` and the target's terms `[B, C, H, W]` -> `[B, 1, H, W]`.
+    fn kernel_photometric(
+        x: FloatTensor<Self>,
+        y: FloatTensor<Self>,
+        mu_y: FloatTensor<Self>,
+        mean_term: FloatTensor<Self>,
+        var_term: FloatTensor<Self>,
+        alpha: f32,
+    ) -> FloatTensor<Self>;
+
+    /// Gradient of [`SsimKernels::kernel_photometric`] with respect to `x`.
+    ///
+    /// # Shapes
+    /// `x` and the target's terms `[B, C, H, W]`, `grad` `[B, 1, H, W]` -> `[B, C, H, W]`.
+    #[allow(clippy::too_many_arguments)]
+    fn kernel_photometric_backward(
+        x: FloatTensor<Self>,
+        y: FloatTensor<Self>,
+        mu_y: FloatTensor<Self>,
+        mean_term: FloatTensor<Self>,
+        var_term: FloatTensor<Self>,
+        alpha: f32,
+        grad: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+}
+
+/// `[C, H, W]` of a `[B, C, H, W]` tensor.
+fn chw(t: &FlexTensor) -> [usize; 3] {
+    let s = t.layout().shape();
+    [s[1], s[2], s[3]]
 }
 
 fn hw(t: &FlexTensor) -> [usize; 2] {
@@ -96,6 +131,64 @@ impl SsimKernels for Flex {
             })
         })
     }
+
+    fn kernel_photometric(
+        x: FlexTensor,
+        y: FlexTensor,
+        mu_y: FlexTensor,
+        mean_term: FlexTensor,
+        var_term: FlexTensor,
+        alpha: f32,
+    ) -> FlexTensor {
+        crate::op_clock::timed("photometric forward", || {
+            with_terms(&y, &mu_y, &mean_term, &var_term, |terms| {
+                let out = ssim_cpu::photometric(&f32s(&x), terms, chw(&x), alpha);
+                let [b, _, h, w] = dims4(&x);
+                flex_tensor(out, [b, 1, h, w])
+            })
+        })
+    }
+
+    fn kernel_photometric_backward(
+        x: FlexTensor,
+        y: FlexTensor,
+        mu_y: FlexTensor,
+        mean_term: FlexTensor,
+        var_term: FlexTensor,
+        alpha: f32,
+        grad: FlexTensor,
+    ) -> FlexTensor {
+        crate::op_clock::timed("photometric backward", || {
+            with_terms(&y, &mu_y, &mean_term, &var_term, |terms| {
+                let dx =
+                    ssim_cpu::photometric_backward(&f32s(&x), terms, chw(&x), alpha, &f32s(&grad));
+                flex_tensor(dx, x.layout().shape().to_vec())
+            })
+        })
+    }
+}
+
+fn dims4(t: &FlexTensor) -> [usize; 4] {
+    let s = t.layout().shape();
+    [s[0], s[1], s[2], s[3]]
+}
+
+#[derive(Debug)]
+struct PhotometricBackward {
+    alpha: f32,
+}
+
+impl<B: Backend + SsimKernels> Backward<B, 1> for PhotometricBackward {
+    /// `x`, `y`, `μ_y`, `μ_y² + C1`, `σ_y² + C2`.
+    type State = [B::FloatTensorPrimitive; 5];
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [x, y, mu_y, a, v] = ops.state;
+        let alpha = self.alpha;
+        unary::<B, _>(ops.parents, ops.node, grads, |grad| {
+            B::kernel_photometric_backward(x, y, mu_y, a, v, alpha, grad)
+        });
+    }
 }
 
 #[derive(Debug)]
@@ -149,5 +242,51 @@ impl<B: Backend + SsimKernels, C: CheckpointStrategy> SsimKernels for Autodiff<B
         _grad: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
         panic!("the SSIM backward is not differentiable");
+    }
+
+    fn kernel_photometric(
+        x: FloatTensor<Self>,
+        y: FloatTensor<Self>,
+        mu_y: FloatTensor<Self>,
+        mean_term: FloatTensor<Self>,
+        var_term: FloatTensor<Self>,
+        alpha: f32,
+    ) -> FloatTensor<Self> {
+        // As for SSIM: the target's terms are data, only x is tracked.
+        let prep = PhotometricBackward { alpha }
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful();
+        let (x, y, mu_y, a, v) = (
+            x.into_primitive(),
+            y.into_primitive(),
+            mu_y.into_primitive(),
+            mean_term.into_primitive(),
+            var_term.into_primitive(),
+        );
+        let out = B::kernel_photometric(
+            x.clone(),
+            y.clone(),
+            mu_y.clone(),
+            a.clone(),
+            v.clone(),
+            alpha,
+        );
+        match prep {
+            OpsKind::Tracked(prep) => prep.finish([x, y, mu_y, a, v], out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        }
+    }
+
+    fn kernel_photometric_backward(
+        _x: FloatTensor<Self>,
+        _y: FloatTensor<Self>,
+        _mu_y: FloatTensor<Self>,
+        _mean_term: FloatTensor<Self>,
+        _var_term: FloatTensor<Self>,
+        _alpha: f32,
+        _grad: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        panic!("the photometric backward is not differentiable");
     }
 }

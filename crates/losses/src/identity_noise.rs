@@ -167,7 +167,11 @@ mod tests {
     fn parallel_draws_have_the_bits_of_one_sequential_pass() {
         // Several tasks, an odd length, and a seed whose state wraps around.
         for (seed, len) in [(3u64, 100_001usize), (u64::MAX - 5, 70_000), (11, 1)] {
-            assert_eq!(standard_normal(seed, len), sequential(seed, len), "seed {seed}");
+            assert_eq!(
+                standard_normal(seed, len),
+                sequential(seed, len),
+                "seed {seed}"
+            );
         }
     }
 

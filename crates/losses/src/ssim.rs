@@ -84,6 +84,12 @@ impl SsimTarget {
         &self.y
     }
 
+    /// The target's image, `μ_y`, `μ_y² + C1` and `σ_y² + C2`, each `[B, C, H, W]`, as the
+    /// kernels take them.
+    pub(crate) fn terms(&self) -> [&Tensor<4>; 4] {
+        [&self.y, &self.mu_y, &self.mean_term, &self.var_term]
+    }
+
     /// Per-pixel SSIM dissimilarity of `x` against this target; see [`ssim`].
     ///
     /// # Shapes
