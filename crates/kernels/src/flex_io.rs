@@ -22,3 +22,9 @@ pub(crate) fn f32s(t: &FlexTensor) -> Cow<'_, [f32]> {
 pub(crate) fn flex_tensor(values: Vec<f32>, shape: impl Into<Vec<usize>>) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(values, shape.into()))
 }
+
+/// The shape of a 4-d flex tensor.
+pub(crate) fn dims4(t: &FlexTensor) -> [usize; 4] {
+    let s = t.layout().shape();
+    [s[0], s[1], s[2], s[3]]
+}

@@ -12,7 +12,7 @@ use burn_autodiff::grads::Gradients;
 use burn_autodiff::ops::{Backward, Ops, OpsKind, unary};
 use burn_flex::FlexTensor;
 
-use crate::flex_io::{f32s, flex_tensor};
+use crate::flex_io::{dims4, f32s, flex_tensor};
 use crate::pool_cpu::{self, PoolWindow};
 
 /// Max pooling and the decoder's nearest x2 upsampling (with or without a concatenated skip).
@@ -56,11 +56,6 @@ pub trait PoolKernels: Backend {
         grad: FloatTensor<Self>,
         c_x: usize,
     ) -> (FloatTensor<Self>, FloatTensor<Self>);
-}
-
-fn dims4(t: &FlexTensor) -> [usize; 4] {
-    let s = t.layout().shape();
-    [s[0], s[1], s[2], s[3]]
 }
 
 impl PoolKernels for Flex {

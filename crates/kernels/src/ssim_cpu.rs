@@ -350,6 +350,28 @@ mod tests {
         }
     }
 
+    /// `dx[j]` against central differences of `loss` at `x` (step 1e-3, tolerance 2e-3
+    /// relative, absolute below 1).
+    fn assert_finite_differences(
+        x: &[f32],
+        dx: &[f32],
+        loss: impl Fn(&[f32]) -> f64,
+        at: &[usize],
+    ) {
+        for &j in at {
+            let eps = 1e-3;
+            let (mut up, mut down) = (x.to_vec(), x.to_vec());
+            up[j] += eps;
+            down[j] -= eps;
+            let fd = (loss(&up) - loss(&down)) / (2.0 * f64::from(eps));
+            assert!(
+                (fd - f64::from(dx[j])).abs() < 2e-3 * fd.abs().max(1.0),
+                "element {j}: {fd} vs {}",
+                dx[j]
+            );
+        }
+    }
+
     #[test]
     fn the_window_adjoints_are_adjoint() {
         // <S a, b> = <a, Sᵀ b> for every plane size down to the smallest (2).
@@ -385,18 +407,7 @@ mod tests {
                 .map(|(s, g)| f64::from(s * g))
                 .sum()
         };
-        for j in [0, 6, 17, 34] {
-            let eps = 1e-3;
-            let (mut up, mut down) = (x.clone(), x.clone());
-            up[j] += eps;
-            down[j] -= eps;
-            let fd = (loss(&up) - loss(&down)) / (2.0 * f64::from(eps));
-            assert!(
-                (fd - f64::from(dx[j])).abs() < 2e-3 * fd.abs().max(1.0),
-                "element {j}: {fd} vs {}",
-                dx[j]
-            );
-        }
+        assert_finite_differences(&x, &dx, loss, &[0, 6, 17, 34]);
     }
 
     #[test]
@@ -431,18 +442,7 @@ mod tests {
                 .map(|(p, g)| f64::from(p * g))
                 .sum()
         };
-        for j in [0, 5, 30, 77, 143] {
-            let eps = 1e-3;
-            let (mut up, mut down) = (x.clone(), x.clone());
-            up[j] += eps;
-            down[j] -= eps;
-            let fd = (loss(&up) - loss(&down)) / (2.0 * f64::from(eps));
-            assert!(
-                (fd - f64::from(dx[j])).abs() < 2e-3 * fd.abs().max(1.0),
-                "element {j}: {fd} vs {}",
-                dx[j]
-            );
-        }
+        assert_finite_differences(&x, &dx, loss, &[0, 5, 30, 77, 143]);
     }
 
     /// The AVX-512, AVX2 and baseline versions give the same bits (on a CPU without an

@@ -12,7 +12,7 @@ use burn_autodiff::grads::Gradients;
 use burn_autodiff::ops::{Backward, Ops, OpsKind, unary};
 use burn_flex::FlexTensor;
 
-use crate::flex_io::{f32s, flex_tensor};
+use crate::flex_io::{dims4, f32s, flex_tensor};
 use crate::ssim_cpu::{self, SsimTargetTerms};
 
 /// SSIM dissimilarity of `x` against a target's precomputed terms, and its gradient.
@@ -168,41 +168,46 @@ impl SsimKernels for Flex {
     }
 }
 
-fn dims4(t: &FlexTensor) -> [usize; 4] {
-    let s = t.layout().shape();
-    [s[0], s[1], s[2], s[3]]
+/// Which of the two kernels a tracked node ran: its backward calls the matching gradient.
+#[derive(Debug, Clone, Copy)]
+enum TermsBackward {
+    Ssim,
+    Photometric { alpha: f32 },
 }
 
-#[derive(Debug)]
-struct PhotometricBackward {
-    alpha: f32,
-}
-
-impl<B: Backend + SsimKernels> Backward<B, 1> for PhotometricBackward {
+impl<B: Backend + SsimKernels> Backward<B, 1> for TermsBackward {
     /// `x`, `y`, `μ_y`, `μ_y² + C1`, `σ_y² + C2`.
     type State = [B::FloatTensorPrimitive; 5];
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
         let [x, y, mu_y, a, v] = ops.state;
-        let alpha = self.alpha;
-        unary::<B, _>(ops.parents, ops.node, grads, |grad| {
-            B::kernel_photometric_backward(x, y, mu_y, a, v, alpha, grad)
+        unary::<B, _>(ops.parents, ops.node, grads, |grad| match self {
+            Self::Ssim => B::kernel_ssim_backward(x, y, mu_y, a, v, grad),
+            Self::Photometric { alpha } => {
+                B::kernel_photometric_backward(x, y, mu_y, a, v, alpha, grad)
+            }
         });
     }
 }
 
-#[derive(Debug)]
-struct SsimBackward;
-
-impl<B: Backend + SsimKernels> Backward<B, 1> for SsimBackward {
-    /// `x`, `y`, `μ_y`, `μ_y² + C1`, `σ_y² + C2`.
-    type State = [B::FloatTensorPrimitive; 5];
-
-    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let [x, y, mu_y, a, v] = ops.state;
-        unary::<B, _>(ops.parents, ops.node, grads, |grad| {
-            B::kernel_ssim_backward(x, y, mu_y, a, v, grad)
-        });
+/// Runs `kind`'s forward on the inner backend with only `x` tracked: the target's terms are
+/// data (the caller detaches them).
+fn tracked_on_x<B: Backend + SsimKernels, C: CheckpointStrategy>(
+    kind: TermsBackward,
+    x: FloatTensor<Autodiff<B, C>>,
+    terms: [FloatTensor<Autodiff<B, C>>; 4],
+) -> FloatTensor<Autodiff<B, C>> {
+    let prep = kind.prepare::<C>([x.node()]).compute_bound().stateful();
+    let x = x.into_primitive();
+    let [y, mu_y, a, v] = terms.map(|t| t.into_primitive());
+    let (xc, yc, mc, ac, vc) = (x.clone(), y.clone(), mu_y.clone(), a.clone(), v.clone());
+    let out = match kind {
+        TermsBackward::Ssim => B::kernel_ssim(xc, yc, mc, ac, vc),
+        TermsBackward::Photometric { alpha } => B::kernel_photometric(xc, yc, mc, ac, vc, alpha),
+    };
+    match prep {
+        OpsKind::Tracked(prep) => prep.finish([x, y, mu_y, a, v], out),
+        OpsKind::UnTracked(prep) => prep.finish(out),
     }
 }
 
@@ -214,23 +219,7 @@ impl<B: Backend + SsimKernels, C: CheckpointStrategy> SsimKernels for Autodiff<B
         mean_term: FloatTensor<Self>,
         var_term: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        // The target's terms are data (the caller detaches them): only x is tracked.
-        let prep = SsimBackward
-            .prepare::<C>([x.node()])
-            .compute_bound()
-            .stateful();
-        let (x, y, mu_y, a, v) = (
-            x.into_primitive(),
-            y.into_primitive(),
-            mu_y.into_primitive(),
-            mean_term.into_primitive(),
-            var_term.into_primitive(),
-        );
-        let out = B::kernel_ssim(x.clone(), y.clone(), mu_y.clone(), a.clone(), v.clone());
-        match prep {
-            OpsKind::Tracked(prep) => prep.finish([x, y, mu_y, a, v], out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        }
+        tracked_on_x::<B, C>(TermsBackward::Ssim, x, [y, mu_y, mean_term, var_term])
     }
 
     fn kernel_ssim_backward(
@@ -252,30 +241,8 @@ impl<B: Backend + SsimKernels, C: CheckpointStrategy> SsimKernels for Autodiff<B
         var_term: FloatTensor<Self>,
         alpha: f32,
     ) -> FloatTensor<Self> {
-        // As for SSIM: the target's terms are data, only x is tracked.
-        let prep = PhotometricBackward { alpha }
-            .prepare::<C>([x.node()])
-            .compute_bound()
-            .stateful();
-        let (x, y, mu_y, a, v) = (
-            x.into_primitive(),
-            y.into_primitive(),
-            mu_y.into_primitive(),
-            mean_term.into_primitive(),
-            var_term.into_primitive(),
-        );
-        let out = B::kernel_photometric(
-            x.clone(),
-            y.clone(),
-            mu_y.clone(),
-            a.clone(),
-            v.clone(),
-            alpha,
-        );
-        match prep {
-            OpsKind::Tracked(prep) => prep.finish([x, y, mu_y, a, v], out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        }
+        let kind = TermsBackward::Photometric { alpha };
+        tracked_on_x::<B, C>(kind, x, [y, mu_y, mean_term, var_term])
     }
 
     fn kernel_photometric_backward(
