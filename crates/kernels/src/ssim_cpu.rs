@@ -245,7 +245,7 @@ pub fn ssim_backward(x: &[f32], t: SsimTargetTerms<'_>, hw: [usize; 2], grad: &[
 }
 
 /// Monodepth2's photometric error `α·mean_c ssim(x, y) + (1 − α)·mean_c |x − y|` per pixel, the
-/// SSIM term as in [`ssim`]: one pass over `x` instead of the ten tensor ops (and their
+/// SSIM term as in [`ssim`]: one pass over `x` instead of the seven tensor ops (and their
 /// backward) that compose it from [`ssim`]'s output.
 ///
 /// # Shapes

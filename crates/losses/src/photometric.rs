@@ -32,14 +32,12 @@ impl PhotometricTarget {
     /// # Shapes
     /// `pred`: `[B, C, H, W]` (the target's shape) -> `[B, 1, H, W]`.
     pub fn error(&self, pred: Tensor<4>) -> Result<Tensor<4>> {
+        // One kernel pass each way on flex instead of the ops below and their backward (`None`
+        // elsewhere, and for a `pred` of another shape, which the path below reports).
         let [y, mu_y, mean_term, var_term] = self.ssim.terms();
-        if pred.dims() == y.dims() {
-            // One kernel pass each way on flex instead of the ops below and their backward.
-            let alpha = SSIM_WEIGHT as f32;
-            if let Some(pe) = kernels::photometric_error(&pred, y, mu_y, mean_term, var_term, alpha)
-            {
-                return Ok(pe);
-            }
+        let alpha = SSIM_WEIGHT as f32;
+        if let Some(pe) = kernels::photometric_error(&pred, y, mu_y, mean_term, var_term, alpha) {
+            return Ok(pe);
         }
         let s = self.ssim.dissimilarity(pred.clone())?.mean_dim(1); // [B, 1, H, W]
         let l1 = (pred - self.ssim.image().clone()).abs().mean_dim(1); // [B, 1, H, W]
