@@ -12,8 +12,15 @@
 //! ("borders are out of bounds"), so a coordinate that lands on the last column or row has no
 //! coordinate gradient. A corner outside the image (the right or lower neighbour of a pixel on
 //! the last column or row) has weight 0. A non-finite coordinate samples the border.
+//!
+//! The per-pixel loops go through [`with_simd`]: at the x86-64 baseline `floor` is a call into
+//! libm for every coordinate, with AVX2 or AVX-512 one instruction, and the three passes of a
+//! 4x3x192x640 training step took 30% less time (docs/benchmarks.md, 2026-12-25). The
+//! arithmetic is the same in every version, so they give the same bits (tested).
 
 use rayon::prelude::*;
+
+use crate::simd::with_simd;
 
 /// Sizes of one sampling: `source` `[batch, channels, src_hw]`, `grid` `[batch, out_hw, 2]`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,7 +64,7 @@ struct Tap {
 
 /// One axis: clipped pixel coordinate, its lower cell index, whether the upper neighbour
 /// exists, and the derivative of the clipped coordinate.
-#[inline]
+#[inline(always)]
 fn axis(g: f32, size: usize) -> (usize, bool, f32, f32) {
     let max = (size - 1) as f32;
     let scale = max / 2.0;
@@ -75,7 +82,7 @@ fn axis(g: f32, size: usize) -> (usize, bool, f32, f32) {
     )
 }
 
-#[inline]
+#[inline(always)]
 fn tap(gx: f32, gy: f32, [hs, ws]: [usize; 2]) -> Tap {
     let (x0, has_x1, tx, dix) = axis(gx, ws);
     let (y0, has_y1, ty, diy) = axis(gy, hs);
@@ -92,7 +99,7 @@ fn tap(gx: f32, gy: f32, [hs, ws]: [usize; 2]) -> Tap {
 
 impl Tap {
     /// Corner weights: upper-left, upper-right, lower-left, lower-right.
-    #[inline]
+    #[inline(always)]
     fn weights(&self) -> [f32; 4] {
         let (ex, sy) = (1.0 - self.tx, 1.0 - self.ty);
         [ex * sy, self.tx * sy, ex * self.ty, self.tx * self.ty]
@@ -100,7 +107,7 @@ impl Tap {
 
     /// Corner values of one source plane (an absent corner reads the upper-left one; its weight
     /// is 0).
-    #[inline]
+    #[inline(always)]
     fn corners(&self, plane: &[f32]) -> [f32; 4] {
         let i = self.base;
         [
@@ -113,7 +120,7 @@ impl Tap {
 
     /// Corner values with PyTorch's zero for a corner outside the image (needed for the
     /// coordinate gradient, where the values enter as differences).
-    #[inline]
+    #[inline(always)]
     fn corners_or_zero(&self, plane: &[f32]) -> [f32; 4] {
         let [a, b, c, d] = self.corners(plane);
         let (has_x, has_y) = (self.dx != 0, self.dy != 0);
@@ -133,12 +140,17 @@ fn taps(d: &GridDims, grid: &[f32]) -> Vec<Tap> {
     let mut taps = vec![Tap::default(); n];
     taps.par_chunks_mut(4096)
         .zip(grid.par_chunks(2 * 4096))
-        .for_each(|(t, g)| {
-            for (t, g) in t.iter_mut().zip(g.chunks_exact(2)) {
-                *t = tap(g[0], g[1], d.src_hw);
-            }
-        });
+        .for_each(|(t, g)| taps_run(d, g, t));
     taps
+}
+
+with_simd! {
+    /// The taps of a run of pixels: `grid` `[n, 2]` -> `taps` `[n]`.
+    fn taps_run(d: &GridDims, grid: &[f32], taps: &mut [Tap]) {
+        for (t, g) in taps.iter_mut().zip(grid.chunks_exact(2)) {
+            *t = tap(g[0], g[1], d.src_hw);
+        }
+    }
 }
 
 /// Rows of output per task inside one plane: enough work per task, several tasks per plane
@@ -176,6 +188,16 @@ pub fn forward(d: &GridDims, source: &[f32], grid: &[f32]) -> Vec<f32> {
     tasks.into_par_iter().for_each(|(b, i, mut planes)| {
         let src = &source[b * c * shw..][..c * shw];
         let grid = &grid[2 * (b * hw + i * chunk)..][..2 * planes[0].len()];
+        forward_run(d, src, grid, &mut planes);
+    });
+    out
+}
+
+with_simd! {
+    /// [`forward`] of a run of pixels of one image: `src` `[C, Hs, Ws]`, `grid` `[n, 2]` ->
+    /// `planes`, the run's `n` pixels in each of the `C` output planes.
+    fn forward_run(d: &GridDims, src: &[f32], grid: &[f32], planes: &mut [&mut [f32]]) {
+        let shw = d.src_plane();
         for (p, g) in grid.chunks_exact(2).enumerate() {
             let t = tap(g[0], g[1], d.src_hw);
             let [wa, wb, wc, we] = t.weights();
@@ -184,8 +206,7 @@ pub fn forward(d: &GridDims, source: &[f32], grid: &[f32]) -> Vec<f32> {
                 dst[p] = wa * a + wb * r + wc * l + we * e;
             }
         }
-    });
-    out
+    }
 }
 
 /// Gradient with respect to the grid.
@@ -206,24 +227,33 @@ pub fn grid_grad(d: &GridDims, source: &[f32], grid: &[f32], grad: &[f32]) -> Ve
                 .zip(grid.par_chunks(2 * chunk))
                 .enumerate()
                 .for_each(|(i, (out, grid))| {
-                    let first = i * chunk;
-                    let pixels = out.chunks_exact_mut(2).zip(grid.chunks_exact(2));
-                    for (p, (o, g)) in pixels.enumerate() {
-                        let t = tap(g[0], g[1], d.src_hw);
-                        let (mut gx, mut gy) = (0.0f32, 0.0f32);
-                        for ch in 0..c {
-                            let plane = b * c + ch;
-                            let [a, r, l, e] = t.corners_or_zero(&source[plane * shw..][..shw]);
-                            let go = grad[plane * hw + first + p];
-                            gx += ((r - a) * (1.0 - t.ty) + (e - l) * t.ty) * go;
-                            gy += ((l - a) * (1.0 - t.tx) + (e - r) * t.tx) * go;
-                        }
-                        o[0] = gx * t.dix;
-                        o[1] = gy * t.diy;
-                    }
+                    let source = &source[b * c * shw..][..c * shw];
+                    let grad = &grad[b * c * hw..][..c * hw];
+                    grid_grad_run(d, source, grad, i * chunk, grid, out);
                 });
         });
     out
+}
+
+with_simd! {
+    /// [`grid_grad`] of a run of pixels of one image, from pixel `first` on: `source` `[C, Hs,
+    /// Ws]`, `grad` `[C, H, W]`, `grid` `[n, 2]` -> `out` `[n, 2]`.
+    fn grid_grad_run(d: &GridDims, source: &[f32], grad: &[f32], first: usize, grid: &[f32], out: &mut [f32]) {
+        let (hw, shw) = (d.out_plane(), d.src_plane());
+        let pixels = out.chunks_exact_mut(2).zip(grid.chunks_exact(2));
+        for (p, (o, g)) in pixels.enumerate() {
+            let t = tap(g[0], g[1], d.src_hw);
+            let (mut gx, mut gy) = (0.0f32, 0.0f32);
+            for ch in 0..d.channels {
+                let [a, r, l, e] = t.corners_or_zero(&source[ch * shw..][..shw]);
+                let go = grad[ch * hw + first + p];
+                gx += ((r - a) * (1.0 - t.ty) + (e - l) * t.ty) * go;
+                gy += ((l - a) * (1.0 - t.tx) + (e - r) * t.tx) * go;
+            }
+            o[0] = gx * t.dix;
+            o[1] = gy * t.diy;
+        }
+    }
 }
 
 /// Gradient with respect to the source: each output gradient scattered onto its four corners.
@@ -244,17 +274,24 @@ pub fn source_grad(d: &GridDims, grid: &[f32], grad: &[f32]) -> Vec<f32> {
         .enumerate()
         .for_each(|(plane, dst)| {
             let taps = &taps[(plane / d.channels) * hw..][..hw];
-            let grad = &grad[plane * hw..][..hw];
-            for (t, &g) in taps.iter().zip(grad) {
-                let [wa, wb, wc, we] = t.weights();
-                let i = t.base;
-                dst[i] += wa * g;
-                dst[i + t.dx] += wb * g;
-                dst[i + t.dy] += wc * g;
-                dst[i + t.dx + t.dy] += we * g;
-            }
+            scatter_plane(taps, &grad[plane * hw..][..hw], dst);
         });
     out
+}
+
+with_simd! {
+    /// [`source_grad`] of one plane: `grad` `[H·W]` scattered through `taps` onto `dst`
+    /// `[Hs·Ws]`.
+    fn scatter_plane(taps: &[Tap], grad: &[f32], dst: &mut [f32]) {
+        for (t, &g) in taps.iter().zip(grad) {
+            let [wa, wb, wc, we] = t.weights();
+            let i = t.base;
+            dst[i] += wa * g;
+            dst[i + t.dx] += wb * g;
+            dst[i + t.dy] += wc * g;
+            dst[i + t.dx + t.dy] += we * g;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -349,6 +386,34 @@ mod tests {
             let fd = loss(&d, &up, &grid, &w) - loss(&d, &src, &grid, &w);
             assert!((fd - f64::from(gs[i])).abs() < 1e-4, "source {i}");
         }
+    }
+
+    #[test]
+    fn every_simd_version_gives_the_same_bits() {
+        use crate::simd::tests::{avx2_only, baseline, bits, dispatched};
+        let d = GridDims {
+            batch: 2,
+            channels: 3,
+            src_hw: [9, 13],
+            out_hw: [7, 11],
+        };
+        let src = values(d.batch * d.channels * d.src_plane(), 5);
+        // Past the border on every side as well as inside.
+        let grid: Vec<f32> = values(2 * d.batch * d.out_plane(), 6)
+            .iter()
+            .map(|v| 1.3 * v)
+            .collect();
+        let w = values(d.batch * d.channels * d.out_plane(), 8);
+        let run = || {
+            (
+                bits(&forward(&d, &src, &grid)),
+                bits(&grid_grad(&d, &src, &grid, &w)),
+                bits(&source_grad(&d, &grid, &w)),
+            )
+        };
+        let base = baseline(run);
+        assert_eq!(dispatched(run), base);
+        assert_eq!(avx2_only(run), base);
     }
 
     #[test]

@@ -2,15 +2,15 @@
 //!
 //! The crate is compiled for the x86-64 baseline (SSE2: 4 lanes, no vector rounding), so that one
 //! binary runs on every x86-64 CPU; `gemm` picks its own kernels at run time. The element-wise
-//! loops (batch norm, ELU, SSIM, the Winograd transforms) are plain Rust that
+//! loops (batch norm, ELU, SSIM, grid sampling, the Winograd transforms) are plain Rust that
 //! the compiler vectorises; [`with_simd`] compiles such a loop twice more, inside
 //! `#[target_feature]` functions for AVX-512F (16 lanes) and for AVX2 (8 lanes), and takes the
 //! widest the CPU has. (A closure handed to a target-feature function is not reliably inlined
 //! into it: the large ones stayed baseline code, seen in the disassembly; a named
 //! `#[inline(always)]` function always is.) `avx512f` also enables FMA, but Rust never
 //! contracts `a * b + c` into one rounding and no such loop calls `mul_add`, so every version
-//! gives the same bits (checked per kernel in `norm_cpu`'s, `ssim_cpu`'s and `winograd`'s
-//! tests).
+//! gives the same bits (checked per kernel in `norm_cpu`'s, `ssim_cpu`'s, `grid_cpu`'s and
+//! `winograd`'s tests).
 
 /// `with_simd! { fn name(args) -> R { body } }` defines `name`, which runs `body` compiled inside
 /// a `#[target_feature(enable = "avx512f,avx2")]` function when the CPU has AVX-512F, inside an
