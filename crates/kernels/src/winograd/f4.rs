@@ -19,7 +19,8 @@
 //! Every function mirrors its F(2x2, 3x3) twin in the parent module, with the same layouts
 //! (`[36, C, T]`, position `ξ = 6·r + c` for row transform `r` and column transform `c`), whole
 //! rows at a time; the columns of a row are split into their four phases (column mod 4) so that
-//! every loop runs over contiguous memory.
+//! every loop runs over contiguous memory. The output transform runs its two stages over all the
+//! tiles of a block at once, the loops' length the block's rather than one tile row's.
 
 use super::super::conv_cpu::{Geometry, SharedMut};
 use super::{Plan, gather_row, output_rows};
@@ -248,8 +249,10 @@ with_simd! {
 }
 
 /// `Aᵀ m A` of every tile of a block, plus the bias, into the output: `m` `[36, c_out, T]` ->
-/// `out` `[B, c_out, out_h, out_w]` (the block's rows only). `A` across the columns gives each
-/// transformed row's four output-column phases, then `Aᵀ` over the rows.
+/// `out` `[B, c_out, out_h, out_w]` (the block's rows only). Per channel, `A` across the columns
+/// and `Aᵀ` over the rows run over all the block's tiles at once ([`output_tiles`]: loops as
+/// long as the block, not one tile row, whose 40-odd tiles left a fifth of each loop to scalar
+/// remainders), then each output row takes its four column phases.
 ///
 /// # Safety
 /// `out` must be valid for the whole output, and no other thread may write this block's rows.
@@ -264,63 +267,65 @@ pub(super) unsafe fn output_transform(
     let tw = plan.tiles[1];
     let t_len = plan.block_tiles(block);
     let stride = g.c_out * t_len;
-    let mut cols = vec![0.0f32; 24 * tw];
-    let mut line = vec![0.0f32; 4 * tw];
+    let mut cols = vec![0.0f32; 24 * t_len];
+    let mut lines = vec![0.0f32; 16 * t_len];
     for co in 0..g.c_out {
         let b0 = bias.map_or(0.0, |b| b[co]);
+        let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[xi * stride + co * t_len..][..t_len]);
+        output_tiles(&ms, &mut cols, b0, &mut lines);
         for (i, tr) in (block.0..block.1).enumerate() {
             let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
-            let base = co * t_len + i * tw;
-            let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[xi * stride + base..][..tw]);
             // SAFETY: the caller's contract (this block's rows are this task's alone).
             for (half, row) in unsafe { output_rows(g, plan, out, b, co, ty) } {
-                output_row(&ms, &mut cols, &mut line, half, b0, row);
+                let phases: [&[f32]; 4] =
+                    std::array::from_fn(|j| &lines[(4 * half + j) * t_len + i * tw..][..tw]);
+                interleave(phases, row);
             }
         }
     }
 }
 
 with_simd! {
-    /// Output row `half` (0-3) of one tile row of one channel: `ms` the 36 transformed rows,
-    /// `cols` scratch `[6, 4, tw]` (filled when `half` is 0, reused after), `line` scratch
-    /// `[4, tw]` (the row's four column phases), `row` the output row (`ow ≤ 4·tw` values).
-    fn output_row(ms: &[&[f32]; XI], cols: &mut [f32], line: &mut [f32], half: usize, b0: f32, row: &mut [f32]) {
-        let tw = ms[0].len();
-        if half == 0 {
-            for r in 0..6 {
-                let m: [&[f32]; 6] = std::array::from_fn(|c| &ms[6 * r + c][..tw]);
-                let [m0, m1, m2, m3, m4, m5] = m;
-                unroll!(J in [0, 1, 2, 3] => {
-                    let dst = &mut cols[(4 * r + J) * tw..][..tw];
-                    for (tx, o) in dst.iter_mut().enumerate() {
-                        *o = at(J, [m0[tx], m1[tx], m2[tx], m3[tx], m4[tx], m5[tx]]);
-                    }
-                });
-            }
-        }
-        for j in 0..4 {
-            let s: [&[f32]; 6] = std::array::from_fn(|r| &cols[(4 * r + j) * tw..][..tw]);
-            let [s0, s1, s2, s3, s4, s5] = s;
-            let dst = &mut line[j * tw..][..tw];
-            unroll!(I in [0, 1, 2, 3] => {
-                if half == I {
-                    for (tx, o) in dst.iter_mut().enumerate() {
-                        *o = b0 + at(I, [s0[tx], s1[tx], s2[tx], s3[tx], s4[tx], s5[tx]]);
-                    }
+    /// `A` across the columns, then `Aᵀ` over the rows, plus the bias, of every tile of a block
+    /// in one channel: `ms` its 36 transformed rows (`T` values each), `cols` scratch `[6, 4,
+    /// T]` -> `lines` `[4, 4, T]` (output row within the tile, column phase, tile).
+    fn output_tiles(ms: &[&[f32]; XI], cols: &mut [f32], b0: f32, lines: &mut [f32]) {
+        let n = ms[0].len();
+        for r in 0..6 {
+            let m: [&[f32]; 6] = std::array::from_fn(|c| &ms[6 * r + c][..n]);
+            let [m0, m1, m2, m3, m4, m5] = m;
+            unroll!(J in [0, 1, 2, 3] => {
+                let dst = &mut cols[(4 * r + J) * n..][..n];
+                for (t, o) in dst.iter_mut().enumerate() {
+                    *o = at(J, [m0[t], m1[t], m2[t], m3[t], m4[t], m5[t]]);
                 }
             });
         }
-        let (l0, rest) = line.split_at(tw);
-        let (l1, rest) = rest.split_at(tw);
-        let (l2, l3) = rest.split_at(tw);
-        let quads = row.len() / 4;
-        let (full, tail) = row.split_at_mut(4 * quads);
-        for (tx, quad) in full.chunks_exact_mut(4).enumerate() {
-            quad.copy_from_slice(&[l0[tx], l1[tx], l2[tx], l3[tx]]);
+        for j in 0..4 {
+            let s: [&[f32]; 6] = std::array::from_fn(|r| &cols[(4 * r + j) * n..][..n]);
+            let [s0, s1, s2, s3, s4, s5] = s;
+            unroll!(I in [0, 1, 2, 3] => {
+                let dst = &mut lines[(4 * I + j) * n..][..n];
+                for (t, o) in dst.iter_mut().enumerate() {
+                    *o = b0 + at(I, [s0[t], s1[t], s2[t], s3[t], s4[t], s5[t]]);
+                }
+            });
         }
-        for (j, o) in tail.iter_mut().enumerate() {
-            *o = [l0, l1, l2, l3][j][quads];
-        }
+    }
+}
+
+/// One output row from its four column phases: `row[4tx + j] = phases[j][tx]` (`row` may end
+/// inside the last tile).
+#[inline]
+fn interleave(phases: [&[f32]; 4], row: &mut [f32]) {
+    let [l0, l1, l2, l3] = phases;
+    let quads = row.len() / 4;
+    let (full, tail) = row.split_at_mut(4 * quads);
+    for (tx, quad) in full.chunks_exact_mut(4).enumerate() {
+        quad.copy_from_slice(&[l0[tx], l1[tx], l2[tx], l3[tx]]);
+    }
+    for (j, o) in tail.iter_mut().enumerate() {
+        *o = phases[j][quads];
     }
 }
 
