@@ -455,9 +455,10 @@ unsafe fn output_rows<'a>(
 }
 
 /// `Aᵀ m A` of every tile of a block, plus the bias, into the output: `m` `[16, c_out, T]` ->
-/// `out` `[B, c_out, out_h, out_w]` (the block's rows only). Row-wise like
-/// [`input_transform`]: `A` across the columns (`m0 + m1 + m2`, `m1 − m2 − m3`) gives each
-/// transformed row's even and odd output columns, then `Aᵀ` over the rows.
+/// `out` `[B, c_out, out_h, out_w]` (the block's rows only). Per channel, `A` across the columns
+/// (`m0 + m1 + m2`, `m1 − m2 − m3`: each transformed row's even and odd output columns) and
+/// `Aᵀ` over the rows run over all the block's tiles at once ([`output_tiles`]), as in
+/// [`f4::output_transform`]; then each output row takes its even and odd columns.
 ///
 /// # Safety
 /// `out` must be valid for the whole output, and no other thread may write this block's rows.
@@ -469,45 +470,56 @@ unsafe fn output_transform(
     bias: Option<&[f32]>,
     out: super::conv_cpu::SharedMut,
 ) {
-    let ow = plan.out_hw[1];
     let tw = plan.tiles[1];
     let t_len = plan.block_tiles(block);
     let stride = g.c_out * t_len;
-    // Per transformed row r: its even (r) and odd (4 + r) output columns.
-    let mut cols = vec![0.0f32; 8 * tw];
+    let mut cols = vec![0.0f32; 8 * t_len];
+    let mut lines = vec![0.0f32; 4 * t_len];
     for co in 0..g.c_out {
         let b0 = bias.map_or(0.0, |b| b[co]);
+        let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[xi * stride + co * t_len..][..t_len]);
+        output_tiles(&ms, &mut cols, b0, &mut lines);
         for (i, tr) in (block.0..block.1).enumerate() {
             let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
-            let base = co * t_len + i * tw;
-            let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[xi * stride + base..][..tw]);
-            for r in 0..4 {
-                let (ev, od) = cols.split_at_mut(4 * tw);
-                let (ev, od) = (&mut ev[r * tw..][..tw], &mut od[r * tw..][..tw]);
-                let [m0, m1, m2, m3] = [ms[r * 4], ms[r * 4 + 1], ms[r * 4 + 2], ms[r * 4 + 3]];
-                for tx in 0..tw {
-                    ev[tx] = m0[tx] + m1[tx] + m2[tx];
-                    od[tx] = m1[tx] - m2[tx] - m3[tx];
-                }
-            }
             // SAFETY: the caller's contract (this block's rows are this task's alone).
             for (half, row) in unsafe { output_rows(g, plan, out, b, co, ty) } {
-                let part = |p: usize| &cols[p * tw..][..tw];
-                for (parity, col0) in [(0, 0), (1, 4)] {
-                    let [a, b1, c1, d1] =
-                        [part(col0), part(col0 + 1), part(col0 + 2), part(col0 + 3)];
-                    for tx in 0..tw {
-                        let x = 2 * tx + parity;
-                        if x < ow {
-                            row[x] = b0
-                                + if half == 0 {
-                                    a[tx] + b1[tx] + c1[tx]
-                                } else {
-                                    b1[tx] - c1[tx] - d1[tx]
-                                };
-                        }
-                    }
+                let line = |parity: usize| &lines[(2 * half + parity) * t_len + i * tw..][..tw];
+                let (even, odd) = (line(0), line(1));
+                let pairs = row.len() / 2;
+                let (full, tail) = row.split_at_mut(2 * pairs);
+                for ((pair, &e), &o) in full.chunks_exact_mut(2).zip(even).zip(odd) {
+                    (pair[0], pair[1]) = (e, o);
                 }
+                if let Some(last) = tail.first_mut() {
+                    *last = even[pairs];
+                }
+            }
+        }
+    }
+}
+
+with_simd! {
+    /// `A` across the columns, then `Aᵀ` over the rows, plus the bias, of every tile of a block
+    /// in one channel: `ms` its 16 transformed rows (`T` values each), `cols` scratch `[4, 2, T]`
+    /// -> `lines` `[2, 2, T]` (output row within the tile, column parity, tile).
+    fn output_tiles(ms: &[&[f32]; XI], cols: &mut [f32], b0: f32, lines: &mut [f32]) {
+        let n = ms[0].len();
+        for r in 0..4 {
+            let [m0, m1, m2, m3] = [&ms[4 * r][..n], &ms[4 * r + 1][..n], &ms[4 * r + 2][..n], &ms[4 * r + 3][..n]];
+            let (ev, od) = cols[2 * r * n..][..2 * n].split_at_mut(n);
+            for t in 0..n {
+                ev[t] = m0[t] + m1[t] + m2[t];
+                od[t] = m1[t] - m2[t] - m3[t];
+            }
+        }
+        for parity in 0..2 {
+            let part = |r: usize| &cols[(2 * r + parity) * n..][..n];
+            let [a, b1, c1, d1] = [part(0), part(1), part(2), part(3)];
+            let (top, bottom) = lines.split_at_mut(2 * n);
+            let (top, bottom) = (&mut top[parity * n..][..n], &mut bottom[parity * n..][..n]);
+            for t in 0..n {
+                top[t] = b0 + (a[t] + b1[t] + c1[t]);
+                bottom[t] = b0 + (b1[t] - c1[t] - d1[t]);
             }
         }
     }
