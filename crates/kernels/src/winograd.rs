@@ -39,6 +39,7 @@ use super::conv_cpu::{Geometry, Padding};
 use crate::simd::with_simd;
 
 mod f4;
+mod product;
 
 /// 0 = not read yet, 1 = on, 2 = off.
 static ENABLED: AtomicU8 = AtomicU8::new(0);
@@ -638,13 +639,11 @@ fn forward_with(
             let (v, m) = buf.split_at_mut(xi_n * g.c_in * t);
             plan.input_transform(g, x, block, v);
             for xi in 0..xi_n {
-                super::conv_cpu::product(
+                product::product(
                     (g.c_out, t, g.c_in),
                     &mut m[xi * g.c_out * t..][..g.c_out * t],
                     &u[xi * g.c_out * g.c_in..][..g.c_out * g.c_in],
                     &v[xi * g.c_in * t..][..g.c_in * t],
-                    false,
-                    false,
                     few,
                 );
             }
