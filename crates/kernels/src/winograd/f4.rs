@@ -329,65 +329,75 @@ fn interleave(phases: [&[f32]; 4], row: &mut [f32]) {
     }
 }
 
-with_simd! {
-    /// `dM = A dY Aᵀ` of every tile of a block: `dy` `[B, c_out, out_h, out_w]` -> `dm` `[36,
-    /// c_out, T]` (positions past the output count as zero gradient). The four output rows of a
-    /// tile row, split into their column phases, give `A` over the rows, then across the
-    /// columns.
-    pub(super) fn grad_transform(g: &Geometry, plan: &Plan, dy: &[f32], block: (usize, usize), dm: &mut [f32]) {
-        let [oh, ow] = plan.out_hw;
-        let tw = plan.tiles[1];
-        let t_len = plan.block_tiles(block);
-        let stride = g.c_out * t_len;
-        // Output row i of the tile row, phase j: y[(4i + j)·tw ..].
-        let mut y = vec![0.0f32; 16 * tw];
-        let mut row4 = vec![0.0f32; 4 * tw];
-        let mut e = vec![0.0f32; 4 * tw];
-        for co in 0..g.c_out {
-            for (i, tr) in (block.0..block.1).enumerate() {
-                let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
-                let plane = &dy[(b * g.c_out + co) * oh * ow..][..oh * ow];
-                for half in 0..4 {
-                    let row = 4 * ty + half;
-                    let ys = &mut y[4 * half * tw..][..4 * tw];
-                    if row >= oh {
-                        ys.fill(0.0);
-                        continue;
+/// `dM = A dY Aᵀ` of every tile of a block: `dy` `[B, c_out, out_h, out_w]` -> `dm` `[36,
+/// c_out, T]` (positions past the output count as zero gradient). Per channel, the four output
+/// rows of every tile row are split into their column phases, then `A` over the rows and `A`
+/// across the columns run over all the block's tiles at once ([`grad_tiles`]; one tile row at a
+/// time, the loops were 40-odd long and the transform cost twice the output transform).
+pub(super) fn grad_transform(
+    g: &Geometry,
+    plan: &Plan,
+    dy: &[f32],
+    block: (usize, usize),
+    dm: &mut [f32],
+) {
+    let [oh, ow] = plan.out_hw;
+    let tw = plan.tiles[1];
+    let t_len = plan.block_tiles(block);
+    let stride = g.c_out * t_len;
+    // Output row i of a tile, phase j, tile: ys[(4i + j)·T + tile].
+    let mut ys = vec![0.0f32; 16 * t_len];
+    let mut e = vec![0.0f32; 4 * t_len];
+    let mut row4 = vec![0.0f32; 4 * tw];
+    for co in 0..g.c_out {
+        for (i, tr) in (block.0..block.1).enumerate() {
+            let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
+            let plane = &dy[(b * g.c_out + co) * oh * ow..][..oh * ow];
+            for half in 0..4 {
+                let row = 4 * ty + half;
+                let phase = |j: usize| (4 * half + j) * t_len + i * tw;
+                if row >= oh {
+                    for j in 0..4 {
+                        ys[phase(j)..][..tw].fill(0.0);
                     }
-                    row4[..ow].copy_from_slice(&plane[row * ow..][..ow]);
-                    row4[ow..].fill(0.0);
-                    let (y0, rest) = ys.split_at_mut(tw);
-                    let (y1, rest) = rest.split_at_mut(tw);
-                    let (y2, y3) = rest.split_at_mut(tw);
-                    for (tx, quad) in row4.chunks_exact(4).enumerate() {
-                        y0[tx] = quad[0];
-                        y1[tx] = quad[1];
-                        y2[tx] = quad[2];
-                        y3[tx] = quad[3];
+                    continue;
+                }
+                row4[..ow].copy_from_slice(&plane[row * ow..][..ow]);
+                row4[ow..].fill(0.0);
+                for (tx, quad) in row4.chunks_exact(4).enumerate() {
+                    for (j, &v) in quad.iter().enumerate() {
+                        ys[phase(j) + tx] = v;
                     }
                 }
-                let base = co * t_len + i * tw;
-                unroll!(R in [0, 1, 2, 3, 4, 5] => {
-                    // A over the rows, per phase j: e[j·tw + tx].
-                    for j in 0..4 {
-                        let rows: [&[f32]; 4] = std::array::from_fn(|i| &y[(4 * i + j) * tw..][..tw]);
-                        let [y0, y1, y2, y3] = rows;
-                        let dst = &mut e[j * tw..][..tw];
-                        for (tx, o) in dst.iter_mut().enumerate() {
-                            *o = a(R, [y0[tx], y1[tx], y2[tx], y3[tx]]);
-                        }
-                    }
-                    // Then across the columns.
-                    let es: [&[f32]; 4] = std::array::from_fn(|j| &e[j * tw..][..tw]);
-                    let [e0, e1, e2, e3] = es;
-                    unroll!(C in [0, 1, 2, 3, 4, 5] => {
-                        let dst = &mut dm[(6 * R + C) * stride + base..][..tw];
-                        for (tx, o) in dst.iter_mut().enumerate() {
-                            *o = a(C, [e0[tx], e1[tx], e2[tx], e3[tx]]);
-                        }
-                    });
-                });
             }
         }
+        grad_tiles(&ys, &mut e, dm, co * t_len, stride);
+    }
+}
+
+with_simd! {
+    /// `A` over the rows, then across the columns, of every tile of a block in one channel:
+    /// `ys` `[4, 4, T]` (output row within the tile, column phase, tile), `e` scratch `[4, T]`
+    /// -> rows `6R + C` of `dm` (at `offset + (6R + C)·stride`, `T` values each).
+    fn grad_tiles(ys: &[f32], e: &mut [f32], dm: &mut [f32], offset: usize, stride: usize) {
+        let n = ys.len() / 16;
+        unroll!(R in [0, 1, 2, 3, 4, 5] => {
+            for j in 0..4 {
+                let rows: [&[f32]; 4] = std::array::from_fn(|i| &ys[(4 * i + j) * n..][..n]);
+                let [y0, y1, y2, y3] = rows;
+                let dst = &mut e[j * n..][..n];
+                for (t, o) in dst.iter_mut().enumerate() {
+                    *o = a(R, [y0[t], y1[t], y2[t], y3[t]]);
+                }
+            }
+            let es: [&[f32]; 4] = std::array::from_fn(|j| &e[j * n..][..n]);
+            let [e0, e1, e2, e3] = es;
+            unroll!(C in [0, 1, 2, 3, 4, 5] => {
+                let dst = &mut dm[(6 * R + C) * stride + offset..][..n];
+                for (t, o) in dst.iter_mut().enumerate() {
+                    *o = a(C, [e0[t], e1[t], e2[t], e3[t]]);
+                }
+            });
+        });
     }
 }
