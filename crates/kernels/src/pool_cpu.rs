@@ -7,6 +7,8 @@
 
 use rayon::prelude::*;
 
+use crate::simd::with_simd;
+
 /// A max pool's window: kernel, stride and symmetric zero-free padding (padded taps are skipped,
 /// as PyTorch's `-inf` padding does), dilation 1, floor mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -133,19 +135,116 @@ pub fn max_pool_backward(
     let [oh, ow] = win.out_hw(hw).expect("pool window fits the plane");
     let (plane_len, w) = (hw[0] * hw[1], hw[1]);
     let cols = win.col_windows(w, ow);
-    let mut dx = vec![0.0; x.len()];
-    dx.par_chunks_mut(plane_len)
+    let stem = win.kernel == [3, 3] && win.stride == [2, 2] && win.padding == [1, 1];
+    // Each task zeroes its own planes just before adding into them, while they are in cache:
+    // zeroed up front (one thread, tens of MB) they were cold again by the time of the adds.
+    let mut dx: Vec<f32> = Vec::with_capacity(x.len());
+    dx.spare_capacity_mut()[..x.len()]
+        .par_chunks_mut(plane_len)
         .zip(x.par_chunks(plane_len))
         .zip(y.par_chunks(oh * ow).zip(grad.par_chunks(oh * ow)))
-        .for_each(|((dst, plane), (y, g))| {
+        .for_each_init(StemRows::default, |rows, ((dst, plane), (y, g))| {
+            let dst = zeroed(dst);
+            if stem {
+                // Outputs in row-major order, as below, so the sums are the same.
+                for (&i, &gv) in rows.first_max(plane, hw, y, ow).iter().zip(g) {
+                    dst[i as usize] += gv;
+                }
+                return;
+            }
             for (oy, (y_row, g_row)) in y.chunks(ow).zip(g.chunks(ow)).enumerate() {
-                let rows = win.row_window(hw[0], oy);
+                let window = win.row_window(hw[0], oy);
                 for ((&max, &gv), &c) in y_row.iter().zip(g_row).zip(&cols) {
-                    dst[PoolWindow::first_max(plane, w, rows, c, max)] += gv;
+                    dst[PoolWindow::first_max(plane, w, window, c, max)] += gv;
                 }
             }
         });
+    // SAFETY: the planes cover the whole length, and every task zeroed its planes (a task that
+    // panicked would not get here).
+    unsafe { dx.set_len(x.len()) };
     dx
+}
+
+/// `buf` set to zeros, as the initialised slice it then is.
+fn zeroed(buf: &mut [std::mem::MaybeUninit<f32>]) -> &mut [f32] {
+    for v in buf.iter_mut() {
+        v.write(0.0);
+    }
+    // SAFETY: every element was just written, and `MaybeUninit<f32>` has `f32`'s layout.
+    unsafe { &mut *(buf as *mut [std::mem::MaybeUninit<f32>] as *mut [f32]) }
+}
+
+/// [`PoolWindow::first_max`] of every output of one plane for the ResNet stem's window (3x3,
+/// stride 2, padding 1), in vector loops: the plane is split into its even and odd columns, so
+/// that the taps of consecutive outputs are consecutive (output `ox` reads columns `2ox − 1`,
+/// `2ox` and `2ox + 1`: odd `ox − 1`, even `ox`, odd `ox`). The taps are visited in the same
+/// reverse order with the same test, so the same maximum is found. Buffers kept between planes.
+#[derive(Default)]
+struct StemRows {
+    even: Vec<f32>,
+    odd: Vec<f32>,
+    at: Vec<u32>,
+}
+
+impl StemRows {
+    /// The in-plane index of each output's first maximum: `plane` `[h, w]`, `max` the outputs
+    /// `[oh, ow]` -> one index per output, `[oh, ow]`.
+    fn first_max(&mut self, plane: &[f32], [h, w]: [usize; 2], max: &[f32], ow: usize) -> &[u32] {
+        let (we, wo) = (w.div_ceil(2), w / 2);
+        self.even.resize(h * we, 0.0);
+        self.odd.resize(h * wo, 0.0);
+        self.at.resize(max.len(), 0);
+        split_columns(plane, w, &mut self.even, &mut self.odd);
+        stem_first_max(&self.even, &self.odd, [h, w], max, ow, &mut self.at);
+        &self.at
+    }
+}
+
+with_simd! {
+    /// `plane` `[h, w]` -> its even columns `[h, ⌈w/2⌉]` and odd columns `[h, ⌊w/2⌋]`.
+    fn split_columns(plane: &[f32], w: usize, even: &mut [f32], odd: &mut [f32]) {
+        let (we, wo) = (w.div_ceil(2), w / 2);
+        for (r, row) in plane.chunks_exact(w).enumerate() {
+            let (e, o) = (&mut even[r * we..][..we], &mut odd[r * wo..][..wo]);
+            for (j, (e, o)) in e.iter_mut().zip(o.iter_mut()).enumerate() {
+                *e = row[2 * j];
+                *o = row[2 * j + 1];
+            }
+            if we > wo {
+                e[wo] = row[2 * wo];
+            }
+        }
+    }
+}
+
+with_simd! {
+    /// The first maximum's index of every output (see [`StemRows`]): `at[oy·ow + ox]`.
+    fn stem_first_max(even: &[f32], odd: &[f32], hw: [usize; 2], max: &[f32], ow: usize, at: &mut [u32]) {
+        let [h, w] = hw;
+        let (we, wo) = (w.div_ceil(2), w / 2);
+        for (oy, (at, max)) in at.chunks_exact_mut(ow).zip(max.chunks_exact(ow)).enumerate() {
+            let (r0, r1) = ((2 * oy).saturating_sub(1), (2 * oy + 2).min(h));
+            for r in (r0..r1).rev() {
+                let (e, o) = (&even[r * we..][..we], &odd[r * wo..][..wo]);
+                let base = (r * w) as u32;
+                // Columns 2ox + 1, then 2ox, then 2ox − 1.
+                let n = wo.min(ow);
+                select_hits(&mut at[..n], &o[..n], &max[..n], base + 1);
+                select_hits(at, &e[..ow], max, base);
+                let n = (ow - 1).min(wo);
+                select_hits(&mut at[1..][..n], &o[..n], &max[1..][..n], base + 1);
+            }
+        }
+    }
+}
+
+/// `at[i] = first + 2i` where `taps[i]` equals `max[i]` (NaN matches NaN), else unchanged.
+#[inline(always)]
+fn select_hits(at: &mut [u32], taps: &[f32], max: &[f32], first: u32) {
+    for (i, ((a, &v), &m)) in at.iter_mut().zip(taps).zip(max).enumerate() {
+        let hit = v == m || (v.is_nan() && m.is_nan());
+        *a = if hit { first + 2 * i as u32 } else { *a };
+    }
 }
 
 /// `cat([upsample_nearest_x2(x), skip], dim = 1)` in one pass.
@@ -254,6 +353,45 @@ mod tests {
         want[4] = 3.0;
         want[5] = 4.0;
         assert_eq!(dx, want);
+    }
+
+    /// The stem's vector path against the per-window search it replaces, on planes with ties,
+    /// NaNs, signed zeros and odd and even sides, in every SIMD version.
+    #[test]
+    fn the_stem_path_routes_like_the_window_search() {
+        use crate::simd::tests::{avx2_only, baseline, bits, dispatched};
+        for hw in [[4, 4], [5, 7], [7, 6], [1, 1], [2, 9], [32, 96]] {
+            let planes = 3;
+            let n = hw[0] * hw[1];
+            let x: Vec<f32> = (0..planes * n)
+                .map(|i| match i % 13 {
+                    0 => f32::NAN,
+                    1 => -0.0,
+                    2 => 0.0,
+                    k => ((i * 7 + k) % 5) as f32 - 2.0,
+                })
+                .collect();
+            let y = max_pool(&STEM, &x, hw);
+            let g: Vec<f32> = (0..y.len()).map(|i| 1.0 + (i % 7) as f32 * 0.25).collect();
+            let [oh, ow] = STEM.out_hw(hw).unwrap();
+            let cols = STEM.col_windows(hw[1], ow);
+            let mut want = vec![0.0f32; x.len()];
+            for p in 0..planes {
+                let plane = &x[p * n..][..n];
+                for oy in 0..oh {
+                    let rows = STEM.row_window(hw[0], oy);
+                    for (ox, &c) in cols.iter().enumerate() {
+                        let o = (p * oh + oy) * ow + ox;
+                        let at = PoolWindow::first_max(plane, hw[1], rows, c, y[o]);
+                        want[p * n + at] += g[o];
+                    }
+                }
+            }
+            let run = || max_pool_backward(&STEM, &x, hw, &y, &g);
+            for got in [baseline(run), avx2_only(run), dispatched(run)] {
+                assert_eq!(bits(&got), bits(&want), "{hw:?}");
+            }
+        }
     }
 
     #[test]
