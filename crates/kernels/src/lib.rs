@@ -4,8 +4,9 @@
 //!
 //! - [`conv2d`]: convolution with zero or reflection padding, forward and both gradients as one
 //!   gemm each ([`conv_cpu`] has the formulation and why burn-flex's own path is slow); the wide
-//!   3x3 stride-1 layers as Winograd F(2x2, 3x3), 16 smaller gemms with 2.25x fewer
-//!   multiply-adds ([`winograd`]).
+//!   3x3 stride-1 layers as Winograd F(2x2, 3x3) or F(4x4, 3x3), 16 or 36 smaller products with
+//!   2.25x or 4x fewer multiply-adds, the forward's products through an AVX-512 kernel of their
+//!   own where the CPU has it ([`winograd`]).
 //! - [`batch_norm`]: training batch norm with its ReLU fused, in three passes forward and two
 //!   backward ([`norm_cpu`]); [`elu`]: one pass each way.
 //! - [`max_pool2d_module`] and [`upsample_cat`] (the decoder's nearest x2 upsampling with its

@@ -24,6 +24,10 @@
 //! Padding (zeros or reflection) reads through per-axis source tables, as im2col does, so no
 //! padded copy of the input is made; tile positions past the output read zeros and write nothing.
 //!
+//! The forward's products `U_ξ · V_ξ` run through a register-tiled AVX-512 kernel ([`product`]:
+//! no packing, the same sums and bits as `gemm`); the weight gradient's, whose `V_ξ` is read
+//! transposed, stay on `gemm`.
+//!
 //! Measured on 2 cores with AVX-512 (docs/benchmarks.md, 2026-12-24): 5-12% faster than im2col +
 //! gemm over the depth network's convolutions at batch 4, level within noise in whole training
 //! steps, where the gemm already runs near the machine's product rate.
