@@ -22,7 +22,7 @@
 use rayon::prelude::*;
 
 use crate::simd::with_simd;
-use crate::winograd;
+use crate::{conv_single, winograd};
 
 /// How positions outside the input are read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -690,7 +690,8 @@ impl SharedMut {
     }
 }
 
-/// Forward convolution. 3x3 stride-1 layers take [`winograd`] (2.25x fewer multiply-adds);
+/// Forward convolution. 3x3 stride-1 layers to one channel take a direct kernel
+/// (`conv_single`), the other 3x3 stride-1 layers [`winograd`] (2.25x fewer multiply-adds);
 /// every other geometry im2col + gemm: tiles of output rows run in parallel, each gathering its
 /// col tile and multiplying it on one thread (what burn-flex's forward does too, with
 /// 512-position tiles).
@@ -699,7 +700,9 @@ impl SharedMut {
 /// `x` `[B, c_in, H, W]`, `weight` `[c_out, c_in, kh, kw]`, `bias` `[c_out]` ->
 /// `[B, c_out, out_h, out_w]` (row-major, returned flat).
 pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Vec<f32> {
-    if winograd::applies(g) {
+    if conv_single::applies(g) {
+        conv_single::forward(g, x, weight, bias)
+    } else if winograd::applies(g) {
         winograd::forward(g, x, weight, bias)
     } else {
         forward_im2col(g, x, weight, bias)
@@ -969,8 +972,8 @@ fn fold_reflection(g: &Geometry, mut padded: Vec<f32>) -> Vec<f32> {
     padded
 }
 
-/// Gradient of the loss with respect to the weight: [`winograd`]'s for 3x3 stride-1 layers;
-/// otherwise one gemm over the batch for small outputs ([`Merged`]), else tiles in parallel, each thread summing
+/// Gradient of the loss with respect to the weight: `conv_single`'s for 3x3 stride-1 layers to
+/// one channel, [`winograd`]'s for the other 3x3 stride-1 layers; otherwise one gemm over the batch for small outputs ([`Merged`]), else tiles in parallel, each thread summing
 /// `dy[:, tile] · col_tileᵀ` into its own `[c_out, K]`; the parts are added at the end. (The
 /// gemm's inner dimension is P, up to 10^5, while `c_out x K` can be as small as 16 x 144,
 /// which gemm alone would not spread over threads.)
@@ -978,7 +981,9 @@ fn fold_reflection(g: &Geometry, mut padded: Vec<f32>) -> Vec<f32> {
 /// # Shapes
 /// `x` `[B, c_in, H, W]`, `dy` `[B, c_out, out_h, out_w]` -> `[c_out, c_in, kh, kw]`.
 pub fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
-    if winograd::applies(g) {
+    if conv_single::applies(g) {
+        conv_single::weight_grad(g, x, dy)
+    } else if winograd::applies(g) {
         winograd::weight_grad(g, x, dy)
     } else {
         weight_grad_im2col(g, x, dy)

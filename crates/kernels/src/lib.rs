@@ -41,6 +41,7 @@ pub mod adam_cpu;
 mod adam_ext;
 pub mod conv_cpu;
 mod conv_ext;
+mod conv_single;
 mod flex_io;
 pub mod grid_cpu;
 mod grid_ext;
