@@ -6,7 +6,7 @@
 
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -216,6 +216,43 @@ pub struct Dataset {
     config: DatasetConfig,
     frames: HashMap<(String, Side), BTreeSet<u32>>,
     sizes: Mutex<HashMap<String, SizeRef>>,
+    cache: FrameCache,
+}
+
+/// Bytes of resized frames a [`Dataset`] keeps: 1 GiB, about 22 000 frames at 64x192 and four
+/// scales, 2 400 at 192x640.
+const FRAME_CACHE_BYTES: usize = 1 << 30;
+
+/// A frame's scales as resized from its file (flipped or not), before colour jitter, with the
+/// file's full size.
+type Scaled = Arc<(Vec<Rgb8>, (usize, usize))>;
+
+/// The resized scales of each frame loaded so far, keyed by file and flip, up to
+/// [`FRAME_CACHE_BYTES`] (then new frames are computed and not kept).
+///
+/// Why: decoding a PNG and resizing it (Lanczos) was 9% of the process's time in the boosting
+/// step of `default.toml` on 2 cores, on the loader thread beside the step, and every frame is
+/// loaded again by each sample whose window holds it (up to 15 in the boosting stage) and in
+/// every epoch. The result is the same bits either way: the cache only skips a recomputation.
+#[derive(Debug, Default)]
+struct FrameCache {
+    entries: Mutex<(HashMap<(PathBuf, bool), Scaled>, usize)>,
+}
+
+impl FrameCache {
+    fn get(&self, key: &(PathBuf, bool)) -> Option<Scaled> {
+        let entries = self.entries.lock().unwrap_or_else(|e| e.into_inner());
+        entries.0.get(key).cloned()
+    }
+
+    fn insert(&self, key: (PathBuf, bool), value: Scaled) {
+        let bytes: usize = value.0.iter().map(|im| im.data.len()).sum();
+        let mut entries = self.entries.lock().unwrap_or_else(|e| e.into_inner());
+        if entries.1 + bytes <= FRAME_CACHE_BYTES && !entries.0.contains_key(&key) {
+            entries.1 += bytes;
+            entries.0.insert(key, value);
+        }
+    }
 }
 
 /// The image that fixed a drive's size, and that size `(width, height)`.
@@ -290,6 +327,7 @@ impl Dataset {
             config,
             frames,
             sizes: Mutex::new(HashMap::new()),
+            cache: FrameCache::default(),
         })
     }
 
@@ -410,18 +448,29 @@ impl Dataset {
                     ),
                 });
             }
-            let mut full = self.load_checked(&l.folder, &path)?;
-            full_size = (full.width, full.height);
-            if flipped {
-                full = full.flip_horizontal();
-            }
+            let key = (path, flipped);
+            let scaled = match self.cache.get(&key) {
+                Some(scaled) => scaled,
+                None => {
+                    let mut full = self.load_checked(&l.folder, &key.0)?;
+                    let size = (full.width, full.height);
+                    if flipped {
+                        full = full.flip_horizontal();
+                    }
+                    let scales = resize_chain(&full, c.width, c.height, c.num_scales);
+                    let scaled = Arc::new((scales, size));
+                    self.cache.insert(key, scaled.clone());
+                    scaled
+                }
+            };
+            full_size = scaled.1;
             let params = match c.jitter_mode {
                 ColorJitter::PerSample => shared,
                 // Frame 0 keeps the shared draw so PerFrame differs only in the other frames.
                 ColorJitter::PerFrame if fi == 0 => shared,
                 ColorJitter::PerFrame => JitterParams::sample(&mut rng),
             };
-            frames.push(self.scaled_frame(id, &full, jittered.then_some(params)));
+            frames.push(self.scaled_frame(id, &scaled.0, jittered.then_some(params)));
         }
         let intrinsics = (0..c.num_scales)
             .map(|s| {
@@ -446,11 +495,15 @@ impl Dataset {
         })
     }
 
-    /// Frame `id` at every scale from its full-size image, and its augmented copies
-    /// (colour-jittered with `jitter`, or plain copies without).
-    fn scaled_frame(&self, id: FrameId, full: &Rgb8, jitter: Option<JitterParams>) -> SampleFrame {
+    /// Frame `id` from its resized scales, and its augmented copies (colour-jittered with
+    /// `jitter`, or plain copies without).
+    fn scaled_frame(
+        &self,
+        id: FrameId,
+        scales: &[Rgb8],
+        jitter: Option<JitterParams>,
+    ) -> SampleFrame {
         let c = &self.config;
-        let scales = resize_chain(full, c.width, c.height, c.num_scales);
         let color: Vec<Image> = scales.iter().map(Rgb8::to_image).collect();
         let color_aug = color
             .iter()

@@ -395,3 +395,45 @@ fn bad_inputs_are_typed_errors_naming_the_file() {
     assert!(matches!(err, DataError::Image { .. }), "{err}");
     assert!(err.to_string().contains("0000000004.png"), "{err}");
 }
+
+/// A dataset keeps each frame's resized scales once loaded: a second pass over the split (served
+/// from that cache) gives the same samples as a fresh dataset, flipped and jittered ones included.
+#[test]
+fn frames_served_again_equal_freshly_loaded_ones() {
+    let f = tiny();
+    let kitti_root = f.manifest.kitti_root(&f.root);
+    let train = f.manifest.split_file(&f.root, "train");
+    let cfg = DatasetConfig::train(64, 32, 3);
+    let req = FrameRequest::symmetric(1, true);
+    let warm = Dataset::new(&kitti_root, &train, cfg.clone()).unwrap();
+    for i in 0..warm.len() {
+        warm.sample(i, &req, 0).unwrap();
+    }
+    let fresh = Dataset::new(&kitti_root, &train, cfg).unwrap();
+    let mut flipped = [false, false];
+    for epoch in [0, 3] {
+        for i in 0..warm.len() {
+            let (a, b) = (
+                warm.sample(i, &req, epoch).unwrap(),
+                fresh.sample(i, &req, epoch).unwrap(),
+            );
+            flipped[a.flipped as usize] = true;
+            assert_eq!(a.full_size, b.full_size);
+            assert_eq!(a.frames.len(), b.frames.len());
+            for (fa, fb) in a.frames.iter().zip(&b.frames) {
+                assert_eq!(fa.id, fb.id);
+                assert_eq!(
+                    fa.color, fb.color,
+                    "sample {i} epoch {epoch} frame {:?}",
+                    fa.id
+                );
+                assert_eq!(
+                    fa.color_aug, fb.color_aug,
+                    "sample {i} epoch {epoch} frame {:?}",
+                    fa.id
+                );
+            }
+        }
+    }
+    assert_eq!(flipped, [true, true], "both flips seen");
+}
