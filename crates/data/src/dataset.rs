@@ -236,21 +236,28 @@ type Scaled = Arc<(Vec<Rgb8>, (usize, usize))>;
 /// every epoch. The result is the same bits either way: the cache only skips a recomputation.
 #[derive(Debug, Default)]
 struct FrameCache {
-    entries: Mutex<(HashMap<(PathBuf, bool), Scaled>, usize)>,
+    entries: Mutex<CacheEntries>,
+}
+
+/// The cached frames, by file and flip, and their bytes.
+#[derive(Debug, Default)]
+struct CacheEntries {
+    frames: HashMap<(PathBuf, bool), Scaled>,
+    bytes: usize,
 }
 
 impl FrameCache {
     fn get(&self, key: &(PathBuf, bool)) -> Option<Scaled> {
         let entries = self.entries.lock().unwrap_or_else(|e| e.into_inner());
-        entries.0.get(key).cloned()
+        entries.frames.get(key).cloned()
     }
 
     fn insert(&self, key: (PathBuf, bool), value: Scaled) {
         let bytes: usize = value.0.iter().map(|im| im.data.len()).sum();
         let mut entries = self.entries.lock().unwrap_or_else(|e| e.into_inner());
-        if entries.1 + bytes <= FRAME_CACHE_BYTES && !entries.0.contains_key(&key) {
-            entries.1 += bytes;
-            entries.0.insert(key, value);
+        if entries.bytes + bytes <= FRAME_CACHE_BYTES && !entries.frames.contains_key(&key) {
+            entries.bytes += bytes;
+            entries.frames.insert(key, value);
         }
     }
 }
