@@ -220,7 +220,7 @@ pub struct Dataset {
 }
 
 /// Bytes of resized frames a [`Dataset`] keeps: 1 GiB, about 22 000 frames at 64x192 and four
-/// scales, 2 400 at 192x640.
+/// scales, 2 200 at 192x640.
 const FRAME_CACHE_BYTES: usize = 1 << 30;
 
 /// A frame's scales as resized from its file (flipped or not), before colour jitter, with the
