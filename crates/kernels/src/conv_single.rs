@@ -2,7 +2,7 @@
 //! (`dispconv`, 16 to 128 channels -> 1, reflection padding), forward and weight gradient.
 //!
 //! As im2col + gemm these are a product with `m = 1`: the col matrix (nine rows per input
-//! channel) is written and read once for a single row of weights, which ran at 3-7% of the
+//! channel) is written and read once for a single row of weights, which ran at 3-6% of the
 //! product rate (`bench layers`, docs/benchmarks.md). Here each output row adds nine shifted
 //! input rows per channel in vector loops, reading the input once; the weight gradient sums
 //! `dy · x` shifted, per channel, into nine accumulator rows. The input gradient keeps its
