@@ -552,18 +552,20 @@ struct View<'a> {
 }
 
 impl<'a> View<'a> {
-    fn rows(data: &'a [f32], cols: usize) -> Self {
+    /// A matrix stored row-major with row stride `ld`.
+    fn rows(data: &'a [f32], ld: usize) -> Self {
         Self {
             data,
-            rs: cols,
+            rs: ld,
             cs: 1,
         }
     }
-    fn transposed(data: &'a [f32], cols: usize) -> Self {
+    /// The transpose of a matrix stored row-major with row stride `ld`.
+    fn transposed(data: &'a [f32], ld: usize) -> Self {
         Self {
             data,
             rs: 1,
-            cs: cols,
+            cs: ld,
         }
     }
 }
@@ -640,15 +642,16 @@ unsafe fn matmul_ptr(
     }
 }
 
-/// `dst [m, n] = (accumulate ? dst : 0) + lhs [m, k] · rhs`, row-major and packed, where `rhs`
-/// is `[k, n]` (`rhs_transposed` false) or `[n, k]` used as its transpose; `threads`: spread the
-/// gemm over every thread (when the work is large enough).
+/// `dst [m, n] = (accumulate ? dst : 0) + lhs [m, k] · rhs`, row-major, where `rhs` is `[k, n]`
+/// (`rhs_transposed` false) or `[n, k]` used as its transpose; each operand comes with the row
+/// stride it is stored with (its columns are contiguous); `threads`: spread the gemm over every
+/// thread (when the work is large enough).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn product(
     (m, n, k): (usize, usize, usize),
-    dst: &mut [f32],
-    lhs: &[f32],
-    rhs: &[f32],
+    (dst, ld_dst): (&mut [f32], usize),
+    (lhs, ld_lhs): (&[f32], usize),
+    (rhs, ld_rhs): (&[f32], usize),
     rhs_transposed: bool,
     accumulate: bool,
     threads: bool,
@@ -659,11 +662,21 @@ pub(crate) fn product(
         gemm::Parallelism::None
     };
     let rhs = if rhs_transposed {
-        View::transposed(rhs, k)
+        View::transposed(rhs, ld_rhs)
     } else {
-        View::rows(rhs, n)
+        View::rows(rhs, ld_rhs)
     };
-    matmul(m, n, k, dst, n, accumulate, View::rows(lhs, k), rhs, par);
+    matmul(
+        m,
+        n,
+        k,
+        dst,
+        ld_dst,
+        accumulate,
+        View::rows(lhs, ld_lhs),
+        rhs,
+        par,
+    );
 }
 
 /// A raw pointer that may cross threads; each task writes a disjoint block through it.

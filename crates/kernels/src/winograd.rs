@@ -11,8 +11,10 @@
 //! | forward | `M_ξ = U_ξ · V_ξ` | `c_out x T x c_in` |
 //! | weight gradient | `dU_ξ += dM_ξ · V_ξᵀ` | `c_out x c_in x T` |
 //!
-//! with `U = G g Gᵀ` (weights), `V = Bᵀ d B` (inputs), `dM = A dY Aᵀ` (output gradients), `T`
-//! tiles per block, and the weight gradient `dW = Gᵀ dU G`. That is 16 multiply-adds per output
+//! with `U = G g Gᵀ` (weights, `[ξ, c_out, c_in]`), `V = Bᵀ d B` (inputs, `[c_in, ξ, T]`: each
+//! channel's transformed tiles together, so that threads can transform channel ranges side by
+//! side), `dM = A dY Aᵀ` (output gradients, `[c_out, ξ, T]`), `T` tiles per block, and the
+//! weight gradient `dW = Gᵀ dU G`. That is 16 multiply-adds per output
 //! pair where im2col + gemm does 36: 2.25x fewer. The transforms are exact in real arithmetic;
 //! in f32 they add a few roundings (`G` holds halves), so results differ from im2col + gemm at
 //! the level of float reordering (tested against the definition and the adjoint identities, and
@@ -28,6 +30,9 @@
 //! no packing, the same sums and bits as `gemm`); the weight gradient's, whose `V_ξ` is read
 //! transposed, stay on `gemm`.
 //!
+//! Work is spread over the threads by blocks of tile rows, or, for layers with fewer blocks than
+//! two per thread (batch 1 at 12x40), in phases over channels ([`Schedule`]).
+//!
 //! Measured on 2 cores with AVX-512 (docs/benchmarks.md, 2026-12-24): 5-12% faster than im2col +
 //! gemm over the depth network's convolutions at batch 4, level within noise in whole training
 //! steps, where the gemm already runs near the machine's product rate.
@@ -35,6 +40,7 @@
 //! `BASEBOOST_CONV=im2col` in the environment (or [`set_enabled`]) sends these layers back to
 //! im2col + gemm, which is how `bench layers --compare-conv` measures both in one binary.
 
+use std::ops::Range;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 use rayon::prelude::*;
@@ -156,7 +162,7 @@ impl Variant {
 /// multiply-adds saved.
 const MIN_F4_SIDE: usize = 48;
 
-/// Floats of one block's transformed inputs `[ξ, c_in, T]` to aim for (about a core's L2 with
+/// Floats of one block's transformed inputs `[c_in, ξ, T]` to aim for (about a core's L2 with
 /// the block's outputs beside it); a block is at least one row of tiles.
 const BLOCK_FLOATS: usize = 1 << 17;
 
@@ -222,6 +228,13 @@ impl Plan {
         let block_rows = (BLOCK_FLOATS / (variant.xi() * wide * tiles[1]).max(1))
             .max(MIN_BLOCK_TILES.div_ceil(tiles[1]))
             .max(1);
+        // As many blocks as a multiple of the threads, so that no thread runs one block more
+        // than the others (5 blocks on 2 threads ran at 5/6 of both).
+        let rows = g.batch * tiles[0];
+        let blocks = rows
+            .div_ceil(block_rows)
+            .next_multiple_of(rayon::current_num_threads());
+        let block_rows = rows.div_ceil(blocks).max(1);
         Self {
             out_hw,
             tiles,
@@ -252,23 +265,40 @@ impl Plan {
         }
     }
 
-    /// `V = Bᵀ d B` of one block, this plan's variant.
-    fn input_transform(&self, g: &Geometry, x: &[f32], block: (usize, usize), v: &mut [f32]) {
+    /// `V = Bᵀ d B` of one block's input channels `chans`, this plan's variant: `v` `[chans, ξ,
+    /// T]`.
+    fn input_transform(
+        &self,
+        g: &Geometry,
+        x: &[f32],
+        block: (usize, usize),
+        chans: Range<usize>,
+        v: &mut [f32],
+    ) {
         match self.variant {
-            Variant::F2 => input_transform(g, self, x, block, v),
-            Variant::F4 => f4::input_transform(g, self, x, block, v),
+            Variant::F2 => input_transform(g, self, x, block, chans, v),
+            Variant::F4 => f4::input_transform(g, self, x, block, chans, v),
         }
     }
 
-    /// `dM = A dY Aᵀ` of one block, this plan's variant.
-    fn grad_transform(&self, g: &Geometry, dy: &[f32], block: (usize, usize), dm: &mut [f32]) {
+    /// `dM = A dY Aᵀ` of one block's output channels `chans`, this plan's variant: `dm`
+    /// `[chans, ξ, T]`.
+    fn grad_transform(
+        &self,
+        g: &Geometry,
+        dy: &[f32],
+        block: (usize, usize),
+        chans: Range<usize>,
+        dm: &mut [f32],
+    ) {
         match self.variant {
-            Variant::F2 => grad_transform(g, self, dy, block, dm),
-            Variant::F4 => f4::grad_transform(g, self, dy, block, dm),
+            Variant::F2 => grad_transform(g, self, dy, block, chans, dm),
+            Variant::F4 => f4::grad_transform(g, self, dy, block, chans, dm),
         }
     }
 
-    /// `Aᵀ m A` (+ bias) of one block into the output, this plan's variant.
+    /// `Aᵀ m A` (+ bias) of one block's output channels `chans` into the output, this plan's
+    /// variant: `m` `[chans, ξ, T]`.
     ///
     /// # Safety
     /// As [`output_transform`].
@@ -277,14 +307,15 @@ impl Plan {
         g: &Geometry,
         m: &[f32],
         block: (usize, usize),
+        chans: Range<usize>,
         bias: Option<&[f32]>,
         out: super::conv_cpu::SharedMut,
     ) {
         // SAFETY: the caller's contract, passed on.
         unsafe {
             match self.variant {
-                Variant::F2 => output_transform(g, self, m, block, bias, out),
-                Variant::F4 => f4::output_transform(g, self, m, block, bias, out),
+                Variant::F2 => output_transform(g, self, m, block, chans, bias, out),
+                Variant::F4 => f4::output_transform(g, self, m, block, chans, bias, out),
             }
         }
     }
@@ -381,22 +412,21 @@ fn fill(dst: &mut [f32], f: impl Fn(usize) -> f32) {
 }
 
 with_simd! {
-    /// `V = Bᵀ d B` of every tile of a block for every input channel: `x` `[B, c_in, H, W]` ->
-    /// `v` `[16, c_in, T]` (T = the block's tiles, row-major by tile row then column).
+    /// `V = Bᵀ d B` of every tile of a block for the input channels `chans`: `x` `[B, c_in, H,
+    /// W]` -> `v` `[chans, 16, T]` (T = the block's tiles, row-major by tile row then column).
     ///
     /// Whole rows at a time, so every loop runs over contiguous memory: `Bᵀ` on the four input
     /// rows of a tile row (`d0 − d2, d1 + d2, d2 − d1, d1 − d3`), then `B` across the columns
     /// with each row split into even and odd columns (tile `tx` reads columns `2tx .. 2tx + 3`).
-    fn input_transform(g: &Geometry, plan: &Plan, x: &[f32], block: (usize, usize), v: &mut [f32]) {
+    fn input_transform(g: &Geometry, plan: &Plan, x: &[f32], block: (usize, usize), chans: Range<usize>, v: &mut [f32]) {
         let [h, w] = g.in_hw;
         let tw = plan.tiles[1];
         let t_len = plan.block_tiles(block);
-        let stride = g.c_in * t_len;
         let len = 2 * tw + 2;
         let mut d = vec![0.0f32; 4 * len];
         let mut even = vec![0.0f32; tw + 1];
         let mut odd = vec![0.0f32; tw + 1];
-        for c in 0..g.c_in {
+        for (cl, c) in chans.enumerate() {
             for (i, tr) in (block.0..block.1).enumerate() {
                 let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
                 let plane = &x[(b * g.c_in + c) * h * w..][..h * w];
@@ -408,7 +438,7 @@ with_simd! {
                 let (d0, rest) = d.split_at(len);
                 let (d1, rest) = rest.split_at(len);
                 let (d2, d3) = rest.split_at(len);
-                let base = c * t_len + i * tw;
+                let base = cl * XI * t_len + i * tw;
                 for r in 0..4 {
                     for (j, (e, o)) in even.iter_mut().zip(odd.iter_mut()).enumerate() {
                         let (u, u1) = (2 * j, 2 * j + 1);
@@ -421,7 +451,7 @@ with_simd! {
                     }
                     let (e0, e1) = (&even[..tw], &even[1..]);
                     let (o0, o1) = (&odd[..tw], &odd[1..]);
-                    let at = |k: usize| (r * 4 + k) * stride + base;
+                    let at = |k: usize| (r * 4 + k) * t_len + base;
                     fill(&mut v[at(0)..][..tw], |t| e0[t] - e1[t]);
                     fill(&mut v[at(1)..][..tw], |t| o0[t] + e1[t]);
                     fill(&mut v[at(2)..][..tw], |t| e1[t] - o0[t]);
@@ -459,30 +489,31 @@ unsafe fn output_rows<'a>(
     })
 }
 
-/// `Aᵀ m A` of every tile of a block, plus the bias, into the output: `m` `[16, c_out, T]` ->
-/// `out` `[B, c_out, out_h, out_w]` (the block's rows only). Per channel, `A` across the columns
+/// `Aᵀ m A` of every tile of a block, plus the bias, into the output channels `chans`: `m`
+/// `[chans, 16, T]` -> `out` `[B, c_out, out_h, out_w]` (the block's rows only). Per channel, `A` across the columns
 /// (`m0 + m1 + m2`, `m1 − m2 − m3`: each transformed row's even and odd output columns) and
 /// `Aᵀ` over the rows run over all the block's tiles at once ([`output_tiles`]), as in
 /// [`f4::output_transform`]; then each output row takes its even and odd columns.
 ///
 /// # Safety
-/// `out` must be valid for the whole output, and no other thread may write this block's rows.
+/// `out` must be valid for the whole output, and no other thread may write this block's rows
+/// of these channels.
 unsafe fn output_transform(
     g: &Geometry,
     plan: &Plan,
     m: &[f32],
     block: (usize, usize),
+    chans: Range<usize>,
     bias: Option<&[f32]>,
     out: super::conv_cpu::SharedMut,
 ) {
     let tw = plan.tiles[1];
     let t_len = plan.block_tiles(block);
-    let stride = g.c_out * t_len;
     let mut cols = vec![0.0f32; 8 * t_len];
     let mut lines = vec![0.0f32; 4 * t_len];
-    for co in 0..g.c_out {
+    for (cl, co) in chans.enumerate() {
         let b0 = bias.map_or(0.0, |b| b[co]);
-        let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[xi * stride + co * t_len..][..t_len]);
+        let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[(cl * XI + xi) * t_len..][..t_len]);
         output_tiles(&ms, &mut cols, b0, &mut lines);
         for (i, tr) in (block.0..block.1).enumerate() {
             let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
@@ -531,18 +562,18 @@ with_simd! {
 }
 
 with_simd! {
-    /// `dM = A dY Aᵀ` of every tile of a block: `dy` `[B, c_out, out_h, out_w]` -> `dm` `[16,
-    /// c_out, T]` (positions past the output count as zero gradient). The two output rows of a
+    /// `dM = A dY Aᵀ` of every tile of a block for the output channels `chans`: `dy` `[B, c_out,
+    /// out_h, out_w]` -> `dm` `[chans, 16, T]` (positions past the output count as zero
+    /// gradient). The two output rows of a
     /// tile row, split into even and odd columns, give `A` over the rows (`y0, y0 + y1, y0 − y1,
     /// −y1`), then the same across the columns.
-    fn grad_transform(g: &Geometry, plan: &Plan, dy: &[f32], block: (usize, usize), dm: &mut [f32]) {
+    fn grad_transform(g: &Geometry, plan: &Plan, dy: &[f32], block: (usize, usize), chans: Range<usize>, dm: &mut [f32]) {
         let [oh, ow] = plan.out_hw;
         let tw = plan.tiles[1];
         let t_len = plan.block_tiles(block);
-        let stride = g.c_out * t_len;
         // Output rows 0 and 1 of the tile row, even then odd columns: [y0e, y0o, y1e, y1o].
         let mut y = vec![0.0f32; 4 * tw];
-        for co in 0..g.c_out {
+        for (cl, co) in chans.enumerate() {
             for (i, tr) in (block.0..block.1).enumerate() {
                 let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
                 let plane = &dy[(b * g.c_out + co) * oh * ow..][..oh * ow];
@@ -566,10 +597,10 @@ with_simd! {
                 }
                 let part = |p: usize| &y[p * tw..][..tw];
                 let [y0e, y0o, y1e, y1o] = [part(0), part(1), part(2), part(3)];
-                let base = co * t_len + i * tw;
+                let base = cl * XI * t_len + i * tw;
                 for r in 0..4 {
                     for k in 0..4 {
-                        let dst = &mut dm[(r * 4 + k) * stride + base..][..tw];
+                        let dst = &mut dm[(r * 4 + k) * t_len + base..][..tw];
                         for (tx, d) in dst.iter_mut().enumerate() {
                             // A over the rows, then across the columns.
                             let (e, o) = match r {
@@ -622,10 +653,83 @@ pub(crate) fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: Option<&[f3
     forward_with(g, &Plan::new(g), x, weight, bias)
 }
 
+/// How a layer's work is spread over the threads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Schedule {
+    /// Blocks of tile rows in parallel, each transformed, multiplied and transformed back on
+    /// one thread while its data stay in that core's cache.
+    Blocks,
+    /// The whole layer as one block, in phases: the transforms in parallel over channels, the
+    /// products in parallel over output channels (forward) or positions ξ (weight gradient).
+    /// For layers with too few blocks to keep every thread busy, such as batch 1 at 12x40,
+    /// whose two blocks ran one after the other with one thread in the transforms and `gemm`
+    /// spreading each of the small products over the threads.
+    Phased,
+}
+
+impl Schedule {
+    fn of(g: &Geometry, plan: &Plan) -> Self {
+        if plan.blocks(g).len() < 2 * rayon::current_num_threads() {
+            Self::Phased
+        } else {
+            Self::Blocks
+        }
+    }
+}
+
+/// Consecutive ranges covering `0..n`, about `parts` of them, each a multiple of `align` long
+/// but the last.
+fn channel_ranges(n: usize, parts: usize, align: usize) -> Vec<Range<usize>> {
+    let len = n
+        .div_ceil(parts.max(1))
+        .next_multiple_of(align.max(1))
+        .max(1);
+    (0..n.div_ceil(len))
+        .map(|i| i * len..((i + 1) * len).min(n))
+        .collect()
+}
+
+/// `M_ξ = U_ξ · V_ξ` for every ξ, for the output channels `chans`, on this thread.
+///
+/// # Shapes
+/// `u` `[ξ, c_out, c_in]`, `v` `[c_in, ξ, t]` -> `m` `[chans, ξ, t]`.
+fn forward_products(
+    g: &Geometry,
+    plan: &Plan,
+    (u, v): (&[f32], &[f32]),
+    t: usize,
+    chans: &Range<usize>,
+    m: &mut [f32],
+) {
+    let xi_n = plan.variant.xi();
+    let rows = chans.len();
+    for xi in 0..xi_n {
+        product::product(
+            (rows, t, g.c_in),
+            xi_n * t,
+            &mut m[xi * t..],
+            &u[(xi * g.c_out + chans.start) * g.c_in..][..rows * g.c_in],
+            &v[xi * t..],
+        );
+    }
+}
+
 /// [`forward`] on a given plan (its variant).
 fn forward_with(
     g: &Geometry,
     plan: &Plan,
+    x: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+) -> Vec<f32> {
+    forward_scheduled(g, plan, Schedule::of(g, plan), x, weight, bias)
+}
+
+/// [`forward`] on a given plan and schedule.
+fn forward_scheduled(
+    g: &Geometry,
+    plan: &Plan,
+    schedule: Schedule,
     x: &[f32],
     weight: &[f32],
     bias: Option<&[f32]>,
@@ -635,37 +739,71 @@ fn forward_with(
     let [oh, ow] = plan.out_hw;
     let mut out = vec![0.0f32; g.batch * g.c_out * oh * ow];
     let dst = super::conv_cpu::SharedMut::new(&mut out);
-    let blocks = plan.blocks(g);
-    let few = blocks.len() < 2 * rayon::current_num_threads();
-    let run = |&block: &(usize, usize)| {
-        let t = plan.block_tiles(block);
-        with_scratch(xi_n * (g.c_in + g.c_out) * t, |buf| {
-            let (v, m) = buf.split_at_mut(xi_n * g.c_in * t);
-            plan.input_transform(g, x, block, v);
-            for xi in 0..xi_n {
-                product::product(
-                    (g.c_out, t, g.c_in),
-                    &mut m[xi * g.c_out * t..][..g.c_out * t],
-                    &u[xi * g.c_out * g.c_in..][..g.c_out * g.c_in],
-                    &v[xi * g.c_in * t..][..g.c_in * t],
-                    few,
-                );
-            }
-            // SAFETY: blocks are disjoint ranges of tile rows, so each writes its own rows.
-            unsafe { plan.output_transform(g, m, block, bias, dst) };
-        });
-    };
-    if few {
-        blocks.iter().for_each(run);
-    } else {
-        blocks.par_iter().for_each(run);
+    match schedule {
+        Schedule::Blocks => plan.blocks(g).par_iter().for_each(|&block| {
+            let t = plan.block_tiles(block);
+            with_scratch(xi_n * (g.c_in + g.c_out) * t, |buf| {
+                let (v, m) = buf.split_at_mut(xi_n * g.c_in * t);
+                plan.input_transform(g, x, block, 0..g.c_in, v);
+                forward_products(g, plan, (&u, v), t, &(0..g.c_out), m);
+                // SAFETY: blocks are disjoint ranges of tile rows, so each writes its own rows.
+                unsafe { plan.output_transform(g, m, block, 0..g.c_out, bias, dst) };
+            });
+        }),
+        Schedule::Phased => {
+            let block = (0, plan.tile_rows(g));
+            let t = plan.block_tiles(block);
+            let row = xi_n * t;
+            let parts = 2 * rayon::current_num_threads();
+            with_scratch(g.c_in * row, |v| {
+                let ins = channel_ranges(g.c_in, parts, 1);
+                v.par_chunks_mut(ins[0].len() * row)
+                    .zip(ins)
+                    .for_each(|(v, chans)| plan.input_transform(g, x, block, chans, v));
+                let v = &*v;
+                // Multiples of the product kernel's 8 rows.
+                let outs = channel_ranges(g.c_out, parts, 8);
+                outs.into_par_iter().for_each(|chans| {
+                    with_scratch(chans.len() * row, |m| {
+                        forward_products(g, plan, (&u, v), t, &chans, m);
+                        // SAFETY: each task writes the rows of its own output channels.
+                        unsafe { plan.output_transform(g, m, block, chans, bias, dst) };
+                    });
+                });
+            });
+        }
     }
     out
 }
 
-/// Weight gradient of a geometry that [`applies`]: fixed contiguous runs of blocks, one per
-/// thread, each summing `dM_ξ · V_ξᵀ` into its own `[ξ, c_out, c_in]`; the parts are added in
-/// order (the result does not depend on scheduling), then transformed back.
+/// `dU_ξ (+)= dM_ξ · V_ξᵀ` for one ξ, on this thread.
+///
+/// # Shapes
+/// `dm` `[c_out, ξ, t]`, `v` `[c_in, ξ, t]` -> `du` `[c_out, c_in]`.
+fn weight_product(
+    g: &Geometry,
+    plan: &Plan,
+    (xi, t): (usize, usize),
+    (dm, v): (&[f32], &[f32]),
+    du: &mut [f32],
+    accumulate: bool,
+) {
+    let ld = plan.variant.xi() * t;
+    super::conv_cpu::product(
+        (g.c_out, g.c_in, t),
+        (du, g.c_in),
+        (&dm[xi * t..], ld),
+        (&v[xi * t..], ld),
+        true,
+        accumulate,
+        false,
+    );
+}
+
+/// Weight gradient of a geometry that [`applies`], then transformed back. In blocks: fixed
+/// contiguous runs of blocks, one per thread, each summing `dM_ξ · V_ξᵀ` into its own `[ξ,
+/// c_out, c_in]`, the parts added in order (the result does not depend on scheduling). Phased:
+/// one product per ξ over the whole layer.
 ///
 /// # Shapes
 /// `x` `[B, c_in, H, W]`, `dy` `[B, c_out, out_h, out_w]` -> `[c_out, c_in, 3, 3]`.
@@ -675,47 +813,78 @@ pub(crate) fn weight_grad(g: &Geometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
 
 /// [`weight_grad`] on a given plan (its variant).
 fn weight_grad_with(g: &Geometry, plan: &Plan, x: &[f32], dy: &[f32]) -> Vec<f32> {
-    let blocks = plan.blocks(g);
+    weight_grad_scheduled(g, plan, Schedule::of(g, plan), x, dy)
+}
+
+/// [`weight_grad`] on a given plan and schedule.
+fn weight_grad_scheduled(
+    g: &Geometry,
+    plan: &Plan,
+    schedule: Schedule,
+    x: &[f32],
+    dy: &[f32],
+) -> Vec<f32> {
     let pairs = g.c_out * g.c_in;
     let xi_n = plan.variant.xi();
     let threads = rayon::current_num_threads();
-    let few = blocks.len() < 2 * threads;
-    let sum = |run: &[(usize, usize)]| {
-        let mut du = vec![0.0f32; xi_n * pairs];
-        for &block in run {
-            let t = plan.block_tiles(block);
-            with_scratch(xi_n * (g.c_in + g.c_out) * t, |buf| {
-                let (v, dm) = buf.split_at_mut(xi_n * g.c_in * t);
-                plan.input_transform(g, x, block, v);
-                plan.grad_transform(g, dy, block, dm);
-                for xi in 0..xi_n {
-                    super::conv_cpu::product(
-                        (g.c_out, g.c_in, t),
-                        &mut du[xi * pairs..][..pairs],
-                        &dm[xi * g.c_out * t..][..g.c_out * t],
-                        &v[xi * g.c_in * t..][..g.c_in * t],
-                        true,
-                        true,
-                        few,
-                    );
+    let du = match schedule {
+        Schedule::Blocks => {
+            let sum = |run: &[(usize, usize)]| {
+                let mut du = vec![0.0f32; xi_n * pairs];
+                for &block in run {
+                    let t = plan.block_tiles(block);
+                    with_scratch(xi_n * (g.c_in + g.c_out) * t, |buf| {
+                        let (v, dm) = buf.split_at_mut(xi_n * g.c_in * t);
+                        plan.input_transform(g, x, block, 0..g.c_in, v);
+                        plan.grad_transform(g, dy, block, 0..g.c_out, dm);
+                        for (xi, du) in du.chunks_exact_mut(pairs).enumerate() {
+                            weight_product(g, plan, (xi, t), (dm, v), du, true);
+                        }
+                    });
                 }
-            });
+                du
+            };
+            let blocks = plan.blocks(g);
+            let parts: Vec<Vec<f32>> = blocks
+                .par_chunks(blocks.len().div_ceil(threads))
+                .map(sum)
+                .collect();
+            let mut parts = parts.into_iter();
+            let mut du = parts.next().unwrap_or_else(|| vec![0.0; xi_n * pairs]);
+            for part in parts {
+                du.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
+            }
+            du
         }
-        du
-    };
-    let du = if few {
-        sum(&blocks)
-    } else {
-        let parts: Vec<Vec<f32>> = blocks
-            .par_chunks(blocks.len().div_ceil(threads))
-            .map(sum)
-            .collect();
-        let mut parts = parts.into_iter();
-        let mut du = parts.next().unwrap_or_else(|| vec![0.0; xi_n * pairs]);
-        for part in parts {
-            du.iter_mut().zip(&part).for_each(|(a, b)| *a += b);
+        Schedule::Phased => {
+            let block = (0, plan.tile_rows(g));
+            let t = plan.block_tiles(block);
+            let row = xi_n * t;
+            with_scratch((g.c_in + g.c_out) * row, |buf| {
+                let (v, dm) = buf.split_at_mut(g.c_in * row);
+                let ins = channel_ranges(g.c_in, threads, 1);
+                let outs = channel_ranges(g.c_out, threads, 1);
+                let (v_len, dm_len) = (ins[0].len() * row, outs[0].len() * row);
+                rayon::join(
+                    || {
+                        v.par_chunks_mut(v_len)
+                            .zip(ins)
+                            .for_each(|(v, chans)| plan.input_transform(g, x, block, chans, v))
+                    },
+                    || {
+                        dm.par_chunks_mut(dm_len)
+                            .zip(outs)
+                            .for_each(|(dm, chans)| plan.grad_transform(g, dy, block, chans, dm))
+                    },
+                );
+                let (v, dm) = (&*v, &*dm);
+                let mut du = vec![0.0f32; xi_n * pairs];
+                du.par_chunks_mut(pairs)
+                    .enumerate()
+                    .for_each(|(xi, du)| weight_product(g, plan, (xi, t), (dm, v), du, false));
+                du
+            })
         }
-        du
     };
     plan.weight_untransform(g, &du)
 }
@@ -763,6 +932,9 @@ mod tests {
 
     const VARIANTS: [Variant; 2] = [Variant::F2, Variant::F4];
 
+    /// Each case runs both schedules, whatever [`Schedule::of`] would pick for it.
+    const SCHEDULES: [Schedule; 2] = [Schedule::Blocks, Schedule::Phased];
+
     /// `got` within `tol` of `want`'s largest magnitude everywhere: f32 sums in another order,
     /// plus the transforms' roundings. F(2x2, 3x3) is held to 1e-5, F(4x4, 3x3), whose
     /// transforms have larger coefficients, to 5e-5.
@@ -788,6 +960,10 @@ mod tests {
         let f4 = Plan::with_variant(&cases[7], Variant::F4);
         assert!(f4.blocks(&cases[7]).len() >= 4);
         assert!(plan(&cases[4]).block_rows > plan(&cases[4]).tiles[0]);
+        // Blocks come in multiples of the threads, and the small cases are phased.
+        let threads = rayon::current_num_threads();
+        assert_eq!(plan(&cases[5]).blocks(&cases[5]).len() % threads, 0);
+        assert_eq!(Schedule::of(&cases[0], &plan(&cases[0])), Schedule::Phased);
         for g in cases {
             assert!(g.supported());
             let x = values(g.batch * g.c_in * g.in_hw[0] * g.in_hw[1], 1);
@@ -795,8 +971,29 @@ mod tests {
             let bias = values(g.c_out, 3);
             let want = forward_im2col(&g, &x, &w, Some(&bias));
             for v in VARIANTS {
-                let got = forward_with(&g, &Plan::with_variant(&g, v), &x, &w, Some(&bias));
-                assert_close(&got, &want, &g, v);
+                let plan = Plan::with_variant(&g, v);
+                for schedule in SCHEDULES {
+                    let got = forward_scheduled(&g, &plan, schedule, &x, &w, Some(&bias));
+                    assert_close(&got, &want, &g, v);
+                }
+            }
+        }
+    }
+
+    /// A tile's forward sums run in the same order whichever schedule holds it, so the two
+    /// give the same bits.
+    #[test]
+    fn both_schedules_give_the_same_forward() {
+        use crate::simd::tests::bits;
+        for g in cases() {
+            let x = values(g.batch * g.c_in * g.in_hw[0] * g.in_hw[1], 9);
+            let w = values(g.c_out * g.c_in * 9, 10);
+            let bias = values(g.c_out, 11);
+            for v in VARIANTS {
+                let plan = Plan::with_variant(&g, v);
+                let [a, b] =
+                    SCHEDULES.map(|s| bits(&forward_scheduled(&g, &plan, s, &x, &w, Some(&bias))));
+                assert_eq!(a, b, "{v:?} {g:?}");
             }
         }
     }
@@ -809,14 +1006,18 @@ mod tests {
             let dy = values(g.batch * g.c_out * oh * ow, 5);
             let want = weight_grad_im2col(&g, &x, &dy);
             for v in VARIANTS {
-                let got = weight_grad_with(&g, &Plan::with_variant(&g, v), &x, &dy);
-                assert_close(&got, &want, &g, v);
+                let plan = Plan::with_variant(&g, v);
+                for schedule in SCHEDULES {
+                    let got = weight_grad_scheduled(&g, &plan, schedule, &x, &dy);
+                    assert_close(&got, &want, &g, v);
+                }
             }
         }
     }
 
     /// The transforms compiled for AVX-512 and AVX2 give the baseline build's bits (no FMA
-    /// contraction), in the forward and in the weight gradient (which runs both transforms).
+    /// contraction), in the forward and in the weight gradient (which runs both transforms),
+    /// on both schedules.
     #[test]
     fn both_versions_give_the_same_bits() {
         use crate::simd::tests::{avx2_only, baseline, bits, dispatched};
@@ -825,15 +1026,16 @@ mod tests {
             let w = values(g.c_out * g.c_in * 9, 7);
             let [oh, ow] = g.out_hw().unwrap();
             let dy = values(g.batch * g.c_out * oh * ow, 8);
-            for v in VARIANTS {
+            for (v, schedule) in VARIANTS.into_iter().flat_map(|v| SCHEDULES.map(|s| (v, s))) {
                 let plan = Plan::with_variant(&g, v);
                 let run = || {
-                    let y = bits(&forward_with(&g, &plan, &x, &w, None));
-                    (y, bits(&weight_grad_with(&g, &plan, &x, &dy)))
+                    let y = bits(&forward_scheduled(&g, &plan, schedule, &x, &w, None));
+                    let dw = weight_grad_scheduled(&g, &plan, schedule, &x, &dy);
+                    (y, bits(&dw))
                 };
                 let base = baseline(run);
-                assert_eq!(dispatched(run), base, "{v:?} {g:?}");
-                assert_eq!(avx2_only(run), base, "{v:?} {g:?}");
+                assert_eq!(dispatched(run), base, "{v:?} {schedule:?} {g:?}");
+                assert_eq!(avx2_only(run), base, "{v:?} {schedule:?} {g:?}");
             }
         }
     }

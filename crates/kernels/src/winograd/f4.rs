@@ -17,10 +17,12 @@
 //! the tests, which bound it at 5e-5.
 //!
 //! Every function mirrors its F(2x2, 3x3) twin in the parent module, with the same layouts
-//! (`[36, C, T]`, position `ξ = 6·r + c` for row transform `r` and column transform `c`), whole
+//! (`[C, 36, T]`, position `ξ = 6·r + c` for row transform `r` and column transform `c`), whole
 //! rows at a time; the columns of a row are split into their four phases (column mod 4) so that
 //! every loop runs over contiguous memory. The output transform runs its two stages over all the
 //! tiles of a block at once, the loops' length the block's rather than one tile row's.
+
+use std::ops::Range;
 
 use super::super::conv_cpu::{Geometry, SharedMut};
 use super::{Plan, gather_row, output_rows};
@@ -193,20 +195,19 @@ with_simd! {
 }
 
 with_simd! {
-    /// `V = Bᵀ d B` of every tile of a block for every input channel: `x` `[B, c_in, H, W]` ->
-    /// `v` `[36, c_in, T]`. `Bᵀ` on the six input rows of a tile row, then each transformed row
+    /// `V = Bᵀ d B` of every tile of a block for the input channels `chans`: `x` `[B, c_in, H,
+    /// W]` -> `v` `[chans, 36, T]`. `Bᵀ` on the six input rows of a tile row, then each transformed row
     /// split into its four column phases (tile `tx` reads columns `4tx .. 4tx + 5`: phases 0-3
     /// at `tx` and phases 0-1 at `tx + 1`) and `B` across them.
-    pub(super) fn input_transform(g: &Geometry, plan: &Plan, x: &[f32], block: (usize, usize), v: &mut [f32]) {
+    pub(super) fn input_transform(g: &Geometry, plan: &Plan, x: &[f32], block: (usize, usize), chans: Range<usize>, v: &mut [f32]) {
         let [h, w] = g.in_hw;
         let tw = plan.tiles[1];
         let t_len = plan.block_tiles(block);
-        let stride = g.c_in * t_len;
         let len = 4 * tw + 2;
         let mut d = vec![0.0f32; 6 * len];
         let mut t = vec![0.0f32; len];
         let mut ph = vec![0.0f32; 4 * (tw + 1)];
-        for c in 0..g.c_in {
+        for (cl, c) in chans.enumerate() {
             for (i, tr) in (block.0..block.1).enumerate() {
                 let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
                 let plane = &x[(b * g.c_in + c) * h * w..][..h * w];
@@ -217,7 +218,7 @@ with_simd! {
                 }
                 let ds: [&[f32]; 6] = std::array::from_fn(|r| &d[r * len..][..len]);
                 let [d0, d1, d2, d3, d4, d5] = ds;
-                let base = c * t_len + i * tw;
+                let base = cl * XI * t_len + i * tw;
                 unroll!(K in [0, 1, 2, 3, 4, 5] => {
                     let t = &mut t[..len];
                     for (u, tv) in t.iter_mut().enumerate() {
@@ -237,7 +238,7 @@ with_simd! {
                     let (q0, q1, q2, q3) = (&p0[..tw], &p1[..tw], &p2[..tw], &p3[..tw]);
                     let (q4, q5) = (&p0[1..=tw], &p1[1..=tw]);
                     unroll!(L in [0, 1, 2, 3, 4, 5] => {
-                        let dst = &mut v[(6 * K + L) * stride + base..][..tw];
+                        let dst = &mut v[(6 * K + L) * t_len + base..][..tw];
                         for (tx, o) in dst.iter_mut().enumerate() {
                             *o = bt(L, [q0[tx], q1[tx], q2[tx], q3[tx], q4[tx], q5[tx]]);
                         }
@@ -248,30 +249,31 @@ with_simd! {
     }
 }
 
-/// `Aᵀ m A` of every tile of a block, plus the bias, into the output: `m` `[36, c_out, T]` ->
-/// `out` `[B, c_out, out_h, out_w]` (the block's rows only). Per channel, `A` across the columns
+/// `Aᵀ m A` of every tile of a block, plus the bias, into the output channels `chans`: `m`
+/// `[chans, 36, T]` -> `out` `[B, c_out, out_h, out_w]` (the block's rows only). Per channel, `A` across the columns
 /// and `Aᵀ` over the rows run over all the block's tiles at once ([`output_tiles`]: loops as
 /// long as the block, not one tile row, whose 40-odd tiles left a fifth of each loop to scalar
 /// remainders), then each output row takes its four column phases.
 ///
 /// # Safety
-/// `out` must be valid for the whole output, and no other thread may write this block's rows.
+/// `out` must be valid for the whole output, and no other thread may write this block's rows
+/// of these channels.
 pub(super) unsafe fn output_transform(
     g: &Geometry,
     plan: &Plan,
     m: &[f32],
     block: (usize, usize),
+    chans: Range<usize>,
     bias: Option<&[f32]>,
     out: SharedMut,
 ) {
     let tw = plan.tiles[1];
     let t_len = plan.block_tiles(block);
-    let stride = g.c_out * t_len;
     let mut cols = vec![0.0f32; 24 * t_len];
     let mut lines = vec![0.0f32; 16 * t_len];
-    for co in 0..g.c_out {
+    for (cl, co) in chans.enumerate() {
         let b0 = bias.map_or(0.0, |b| b[co]);
-        let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[xi * stride + co * t_len..][..t_len]);
+        let ms: [&[f32]; XI] = std::array::from_fn(|xi| &m[(cl * XI + xi) * t_len..][..t_len]);
         output_tiles(&ms, &mut cols, b0, &mut lines);
         for (i, tr) in (block.0..block.1).enumerate() {
             let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
@@ -329,8 +331,8 @@ fn interleave(phases: [&[f32]; 4], row: &mut [f32]) {
     }
 }
 
-/// `dM = A dY Aᵀ` of every tile of a block: `dy` `[B, c_out, out_h, out_w]` -> `dm` `[36,
-/// c_out, T]` (positions past the output count as zero gradient). Per channel, the four output
+/// `dM = A dY Aᵀ` of every tile of a block for the output channels `chans`: `dy` `[B, c_out,
+/// out_h, out_w]` -> `dm` `[chans, 36, T]` (positions past the output count as zero gradient). Per channel, the four output
 /// rows of every tile row are split into their column phases, then `A` over the rows and `A`
 /// across the columns run over all the block's tiles at once ([`grad_tiles`]; one tile row at a
 /// time, the loops were 40-odd long and the transform cost twice the output transform).
@@ -339,17 +341,17 @@ pub(super) fn grad_transform(
     plan: &Plan,
     dy: &[f32],
     block: (usize, usize),
+    chans: Range<usize>,
     dm: &mut [f32],
 ) {
     let [oh, ow] = plan.out_hw;
     let tw = plan.tiles[1];
     let t_len = plan.block_tiles(block);
-    let stride = g.c_out * t_len;
     // Output row i of a tile, phase j, tile: ys[(4i + j)·T + tile].
     let mut ys = vec![0.0f32; 16 * t_len];
     let mut e = vec![0.0f32; 4 * t_len];
     let mut row4 = vec![0.0f32; 4 * tw];
-    for co in 0..g.c_out {
+    for (cl, co) in chans.enumerate() {
         for (i, tr) in (block.0..block.1).enumerate() {
             let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
             let plane = &dy[(b * g.c_out + co) * oh * ow..][..oh * ow];
@@ -371,14 +373,15 @@ pub(super) fn grad_transform(
                 }
             }
         }
-        grad_tiles(&ys, &mut e, dm, co * t_len, stride);
+        grad_tiles(&ys, &mut e, dm, cl * XI * t_len, t_len);
     }
 }
 
 with_simd! {
     /// `A` over the rows, then across the columns, of every tile of a block in one channel:
     /// `ys` `[4, 4, T]` (output row within the tile, column phase, tile), `e` scratch `[4, T]`
-    /// -> rows `6R + C` of `dm` (at `offset + (6R + C)·stride`, `T` values each).
+    /// -> rows `6R + C` of `dm` (at `offset + (6R + C)·stride`, `T` values each; `stride` is
+    /// `T` in the `[C, 36, T]` layout).
     fn grad_tiles(ys: &[f32], e: &mut [f32], dm: &mut [f32], offset: usize, stride: usize) {
         let n = ys.len() / 16;
         unroll!(R in [0, 1, 2, 3, 4, 5] => {

@@ -13,27 +13,43 @@
 
 use super::super::conv_cpu;
 
-/// `dst [m, n] = lhs [m, k] · rhs [k, n]`, all row-major and packed; `threads`: spread it over
-/// every thread (`gemm` does that; the kernel here is for one thread's share of a layer).
+/// `dst [m, n] = lhs [m, k] · rhs [k, n]`, row-major: `lhs` packed, `rhs` and `dst` with row
+/// stride `ld` (at least `n`: the Winograd layouts keep a channel's transformed positions side
+/// by side), on this thread (a layer spreads its products over the threads itself).
 ///
 /// # Shapes
 /// `lhs` `[m, k]`, `rhs` `[k, n]` -> `dst` `[m, n]`.
 pub(super) fn product(
     (m, n, k): (usize, usize, usize),
+    ld: usize,
     dst: &mut [f32],
     lhs: &[f32],
     rhs: &[f32],
-    threads: bool,
 ) {
-    assert!(dst.len() >= m * n && lhs.len() >= m * k && rhs.len() >= k * n);
-    #[cfg(target_arch = "x86_64")]
-    if !threads && crate::simd::has_avx512() {
-        // SAFETY: the CPU has AVX-512F (checked just above) and the slices hold every element
-        // the kernel reads or writes (asserted above).
-        unsafe { avx512::product(m, n, k, dst.as_mut_ptr(), lhs.as_ptr(), rhs.as_ptr()) };
+    if m == 0 || n == 0 {
         return;
     }
-    conv_cpu::product((m, n, k), dst, lhs, rhs, false, false, threads);
+    assert!(ld >= n && lhs.len() >= m * k && dst.len() >= (m - 1) * ld + n);
+    assert!(k == 0 || rhs.len() >= (k - 1) * ld + n);
+    // `gemm` sums a `k` of 2 in another order than its general one (layers here have 32
+    // channels or more; only the tests' tiny ones come this way), so it keeps those products
+    // and the bits stay the same whichever path runs.
+    #[cfg(target_arch = "x86_64")]
+    if k != 2 && crate::simd::has_avx512() {
+        // SAFETY: the CPU has AVX-512F (checked just above) and the slices hold every element
+        // the kernel reads or writes (asserted above).
+        unsafe { avx512::product(m, n, k, ld, dst.as_mut_ptr(), lhs.as_ptr(), rhs.as_ptr()) };
+        return;
+    }
+    conv_cpu::product(
+        (m, n, k),
+        (dst, ld),
+        (lhs, k),
+        (rhs, ld),
+        false,
+        false,
+        false,
+    );
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -50,12 +66,14 @@ mod avx512 {
     /// them).
     ///
     /// # Safety
-    /// AVX-512F; `dst` valid for `m·n` writes, `lhs` for `m·k` reads, `rhs` for `k·n` reads.
+    /// AVX-512F; `dst` valid for writes of `m` rows of `n` at stride `ld`, `lhs` for `m·k`
+    /// reads, `rhs` for reads of `k` rows of `n` at stride `ld`.
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn product(
         m: usize,
         n: usize,
         k: usize,
+        ld: usize,
         dst: *mut f32,
         lhs: *const f32,
         rhs: *const f32,
@@ -76,8 +94,8 @@ mod avx512 {
                 // SAFETY: the tile's rows `i..i + rows` and columns `j..j + cols` lie inside
                 // the operands (the caller's contract); the mask covers the last vector.
                 unsafe {
-                    let (a, b, d) = (lhs.add(i * k), rhs.add(j), dst.add(i * n + j));
-                    tile_dispatch(rows, vecs, k, a, b, n, d, last);
+                    let (a, b, d) = (lhs.add(i * k), rhs.add(j), dst.add(i * ld + j));
+                    tile_dispatch(rows, vecs, k, a, b, ld, d, last);
                 }
                 i += rows;
             }
@@ -187,7 +205,7 @@ mod tests {
         ];
         for m in [1, 5, 8, 13, 17] {
             for n in [1, 15, 16, 33, 48, 49, 100] {
-                for k in [1, 3, 32] {
+                for k in [1, 2, 3, 32] {
                     s.push((m, n, k));
                 }
             }
@@ -195,20 +213,25 @@ mod tests {
         s
     }
 
+    /// Packed, and with a row stride past `n` (the columns between stay as they were).
     #[test]
     fn matches_a_float64_product() {
         for (m, n, k) in shapes() {
-            let (lhs, rhs) = (values(m * k, 1), values(k * n, 2));
-            let mut got = vec![f32::NAN; m * n];
-            product((m, n, k), &mut got, &lhs, &rhs, false);
-            for i in 0..m {
-                for j in 0..n {
-                    let want: f64 = (0..k)
-                        .map(|p| lhs[i * k + p] as f64 * rhs[p * n + j] as f64)
-                        .sum();
-                    // Operands in [-0.5, 0.5): a sum of k products rounds to within k·2⁻²⁴.
-                    let err = (got[i * n + j] as f64 - want).abs();
-                    assert!(err <= 1e-7 * k as f64, "{m}x{n}x{k} at ({i}, {j}): {err:e}");
+            for ld in [n, n + 7] {
+                let lhs = values(m * k, 1);
+                let rhs = values(k * ld, 2);
+                let mut got = vec![f32::NAN; m * ld];
+                product((m, n, k), ld, &mut got, &lhs, &rhs);
+                for i in 0..m {
+                    for j in 0..n {
+                        let want: f64 = (0..k)
+                            .map(|p| lhs[i * k + p] as f64 * rhs[p * ld + j] as f64)
+                            .sum();
+                        // Operands in [-0.5, 0.5): a sum of k products rounds to within k·2⁻²⁴.
+                        let err = (got[i * ld + j] as f64 - want).abs();
+                        assert!(err <= 1e-7 * k as f64, "{m}x{n}x{k} at ({i}, {j}): {err:e}");
+                    }
+                    assert!(got[i * ld + n..(i + 1) * ld].iter().all(|v| v.is_nan()));
                 }
             }
         }
@@ -222,8 +245,9 @@ mod tests {
         for (m, n, k) in shapes().into_iter().filter(|&(_, n, _)| n > 1) {
             let (lhs, rhs) = (values(m * k, 3), values(k * n, 4));
             let (mut ours, mut theirs) = (vec![0.0; m * n], vec![0.0; m * n]);
-            product((m, n, k), &mut ours, &lhs, &rhs, false);
-            conv_cpu::product((m, n, k), &mut theirs, &lhs, &rhs, false, false, false);
+            product((m, n, k), n, &mut ours, &lhs, &rhs);
+            let (dst, lhs, rhs) = ((&mut theirs[..], n), (&lhs[..], k), (&rhs[..], n));
+            conv_cpu::product((m, n, k), dst, lhs, rhs, false, false, false);
             assert_eq!(ours, theirs, "{m}x{n}x{k}");
         }
     }
