@@ -48,6 +48,18 @@ use rayon::prelude::*;
 use super::conv_cpu::{Geometry, Padding};
 use crate::simd::with_simd;
 
+/// `unroll!(K in [0, 1] => { body })`: `body` once per value, with `K` a constant in each copy,
+/// so that a `match` on it (as in [`bt2`] and `f4`'s helpers) is resolved at compile time and the
+/// loops inside vectorise.
+macro_rules! unroll {
+    ($k:ident in [$($v:literal),*] => $body:block) => {
+        $({
+            const $k: usize = $v;
+            $body
+        })*
+    };
+}
+
 mod f4;
 mod product;
 
@@ -337,31 +349,73 @@ impl Plan {
     }
 }
 
+/// Channel pairs per task of [`weight_transform`] (a 128 x 128 layer's are one task).
+const WEIGHT_TASK_PAIRS: usize = 1 << 14;
+
 /// `U = G g Gᵀ` for every (output, input) channel pair: `[c_out, c_in, 3, 3]` -> `[16, c_out,
-/// c_in]`.
+/// c_in]`, ranges of pairs in parallel (a 512 x 256 layer's took 2.5 ms on one thread, a third
+/// of its forward at batch 1).
 fn weight_transform(g: &Geometry, weight: &[f32]) -> Vec<f32> {
     let pairs = g.c_out * g.c_in;
     let mut u = vec![0.0f32; XI * pairs];
-    for (pair, k) in weight.chunks_exact(9).enumerate() {
-        // G k: 4 x 3, rows (k0, (k0 + k1 + k2) / 2, (k0 - k1 + k2) / 2, k2).
-        let mut gk = [[0.0f32; 3]; 4];
-        for c in 0..3 {
-            let (a, b, d) = (k[c], k[3 + c], k[6 + c]);
-            gk[0][c] = a;
-            gk[1][c] = 0.5 * (a + b + d);
-            gk[2][c] = 0.5 * (a - b + d);
-            gk[3][c] = d;
+    // Task `j` writes pairs `j·len ..` of each of the 16 rows.
+    let len = pairs
+        .div_ceil(rayon::current_num_threads())
+        .clamp(1, WEIGHT_TASK_PAIRS);
+    let mut parts: Vec<Vec<&mut [f32]>> = (0..pairs.div_ceil(len)).map(|_| Vec::new()).collect();
+    for row in u.chunks_exact_mut(pairs) {
+        for (part, piece) in parts.iter_mut().zip(row.chunks_mut(len)) {
+            part.push(piece);
         }
-        for (r, row) in gk.iter().enumerate() {
-            let [a, b, d] = *row;
-            let t = [a, 0.5 * (a + b + d), 0.5 * (a - b + d), d];
-            for (c, v) in t.into_iter().enumerate() {
-                u[(r * 4 + c) * pairs + pair] = v;
+    }
+    parts
+        .into_par_iter()
+        .zip(weight.par_chunks(9 * len))
+        .for_each(|(mut rows, w)| weight_transform_pairs(w, &mut rows));
+    u
+}
+
+with_simd! {
+    /// [`weight_transform`] of a range of pairs: `w` `[pairs, 3, 3]` -> `rows` 16 rows of
+    /// `pairs`.
+    fn weight_transform_pairs(w: &[f32], rows: &mut [&mut [f32]]) {
+        let n = w.len() / 9;
+        let rows: &mut [&mut [f32]; XI] = rows.try_into().expect("16 rows");
+        for row in rows.iter() {
+            assert_eq!(row.len(), n);
+        }
+        // Through a small buffer: the 16 rows lie a multiple of 4 KiB apart in the layers
+        // here, so stores straight into them share one set of the L1 cache.
+        let mut buf = [[0.0f32; WEIGHT_CHUNK]; XI];
+        for (ci, w) in w.chunks(9 * WEIGHT_CHUNK).enumerate() {
+            let len = w.len() / 9;
+            for (pair, k) in w.chunks_exact(9).enumerate() {
+                // G k: 4 x 3, rows (k0, (k0 + k1 + k2) / 2, (k0 - k1 + k2) / 2, k2).
+                let mut gk = [[0.0f32; 3]; 4];
+                for c in 0..3 {
+                    let (a, b, d) = (k[c], k[3 + c], k[6 + c]);
+                    gk[0][c] = a;
+                    gk[1][c] = 0.5 * (a + b + d);
+                    gk[2][c] = 0.5 * (a - b + d);
+                    gk[3][c] = d;
+                }
+                for (r, row) in gk.iter().enumerate() {
+                    let [a, b, d] = *row;
+                    let t = [a, 0.5 * (a + b + d), 0.5 * (a - b + d), d];
+                    for (c, v) in t.into_iter().enumerate() {
+                        buf[r * 4 + c][pair] = v;
+                    }
+                }
+            }
+            for (row, b) in rows.iter_mut().zip(&buf) {
+                row[ci * WEIGHT_CHUNK..][..len].copy_from_slice(&b[..len]);
             }
         }
     }
-    u
 }
+
+/// Pairs [`weight_transform_pairs`] transforms into its buffer at a time.
+const WEIGHT_CHUNK: usize = 64;
 
 /// `dW = Gᵀ dU G`: `[16, c_out, c_in]` -> `[c_out, c_in, 3, 3]`.
 fn weight_untransform(g: &Geometry, du: &[f32]) -> Vec<f32> {
@@ -403,11 +457,58 @@ fn gather_row(dst: &mut [f32], src: Option<&[f32]>, cols: &[i32], (lo, hi): (usi
     }
 }
 
-/// `dst[t] = f(t)` for every `t`.
+/// `Bᵀ·(d0 .. d3)` of F(2x2, 3x3), one of the four outputs; also `B` across the columns, with
+/// the window's columns as `d`.
 #[inline(always)]
-fn fill(dst: &mut [f32], f: impl Fn(usize) -> f32) {
-    for (t, d) in dst.iter_mut().enumerate() {
-        *d = f(t);
+fn bt2(k: usize, [d0, d1, d2, d3]: [f32; 4]) -> f32 {
+    match k {
+        0 => d0 - d2,
+        1 => d1 + d2,
+        2 => d2 - d1,
+        _ => d1 - d3,
+    }
+}
+
+/// The padded window rows of a block's tile rows in one channel: `plane(tile row)` the input
+/// plane `[H, W]` of the tile row's image -> `d` `[window, n, len]` (window row `r` of the
+/// block's `i`-th tile row at `(r·n + i)·len`; the first `m·tiles + 2` values of each gathered,
+/// the rest left as they are).
+#[inline(always)]
+fn gather_rows<'a>(
+    (plan, w): (&Plan, usize),
+    plane: impl Fn(usize) -> &'a [f32],
+    block: (usize, usize),
+    (window, len): (usize, usize),
+    d: &mut [f32],
+) {
+    let m = plan.variant.m();
+    let n = block.1 - block.0;
+    let used = m * plan.tiles[1] + 2;
+    for (i, tr) in (block.0..block.1).enumerate() {
+        let plane = plane(tr);
+        let ty = tr % plan.tiles[0];
+        for r in 0..window {
+            let src = plan.rows[m * ty + r];
+            let src = (src >= 0).then(|| &plane[src as usize * w..][..w]);
+            let dst = &mut d[(r * n + i) * len..][..used];
+            gather_row(dst, src, &plan.cols, plan.col_interior);
+        }
+    }
+}
+
+/// Tiles per row from which [`input_transform`] computes each tile row's `B` straight into
+/// place; shorter rows are computed as one loop over the block, a spare tile per row, then
+/// [`compact`]ed. Measured per block on one core of an AMD EPYC with AVX-512 (2026-12-25):
+/// straight into place took 0.066 against 0.085 ms at 40 tiles per row and 0.070 against 0.044
+/// ms at 24.
+const DIRECT_ROW_TILES: usize = 32;
+
+/// Copies each tile row's `tw` tiles out of rows `tw + 1` long (`p`, the last of each row
+/// unused) into `dst`, packed.
+#[inline(always)]
+fn compact(p: &[f32], tw: usize, dst: &mut [f32]) {
+    for (dst, src) in dst.chunks_exact_mut(tw).zip(p.chunks(tw + 1)) {
+        dst.copy_from_slice(&src[..tw]);
     }
 }
 
@@ -415,49 +516,58 @@ with_simd! {
     /// `V = Bᵀ d B` of every tile of a block for the input channels `chans`: `x` `[B, c_in, H,
     /// W]` -> `v` `[chans, 16, T]` (T = the block's tiles, row-major by tile row then column).
     ///
-    /// Whole rows at a time, so every loop runs over contiguous memory: `Bᵀ` on the four input
-    /// rows of a tile row (`d0 − d2, d1 + d2, d2 − d1, d1 − d3`), then `B` across the columns
-    /// with each row split into even and odd columns (tile `tx` reads columns `2tx .. 2tx + 3`).
+    /// Per channel, over all the block's tile rows at once, so that every loop is as long as
+    /// the block (one tile row's loops, 20-odd long, left most of the work to scalar
+    /// remainders): the four window rows of every tile row are gathered side by side (`2·tw +
+    /// 2` columns each), `Bᵀ` combines them (`d0 − d2, d1 + d2, d2 − d1, d1 − d3`) into even
+    /// and odd columns (tile `tx` reads columns `2tx .. 2tx + 3`: even `tx, tx + 1`, odd `tx,
+    /// tx + 1`), and `B` across them gives `tw + 1` values per tile row, the last unused.
     fn input_transform(g: &Geometry, plan: &Plan, x: &[f32], block: (usize, usize), chans: Range<usize>, v: &mut [f32]) {
         let [h, w] = g.in_hw;
         let tw = plan.tiles[1];
-        let t_len = plan.block_tiles(block);
+        let n = block.1 - block.0;
+        let t_len = n * tw;
         let len = 2 * tw + 2;
-        let mut d = vec![0.0f32; 4 * len];
-        let mut even = vec![0.0f32; tw + 1];
-        let mut odd = vec![0.0f32; tw + 1];
+        let half = tw + 1;
+        let mut d = vec![0.0f32; 4 * n * len];
+        let mut even = vec![0.0f32; n * half];
+        let mut odd = vec![0.0f32; n * half];
+        let mut p = vec![0.0f32; n * half];
         for (cl, c) in chans.enumerate() {
-            for (i, tr) in (block.0..block.1).enumerate() {
-                let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
-                let plane = &x[(b * g.c_in + c) * h * w..][..h * w];
-                for (r, row) in d.chunks_exact_mut(len).enumerate() {
-                    let src = plan.rows[2 * ty + r];
-                    let src = (src >= 0).then(|| &plane[src as usize * w..][..w]);
-                    gather_row(row, src, &plan.cols, plan.col_interior);
+            let plane = |tr: usize| &x[(tr / plan.tiles[0] * g.c_in + c) * h * w..][..h * w];
+            gather_rows((plan, w), plane, block, (4, len), &mut d);
+            let ds: [&[f32]; 4] = std::array::from_fn(|r| &d[r * n * len..][..n * len]);
+            let [d0, d1, d2, d3] = ds;
+            let base = cl * XI * t_len;
+            unroll!(R in [0, 1, 2, 3] => {
+                let cols = d0.chunks_exact(2).zip(d1.chunks_exact(2));
+                let cols = cols.zip(d2.chunks_exact(2).zip(d3.chunks_exact(2)));
+                for ((e, o), ((a, b), (c, d))) in even.iter_mut().zip(odd.iter_mut()).zip(cols) {
+                    *e = bt2(R, [a[0], b[0], c[0], d[0]]);
+                    *o = bt2(R, [a[1], b[1], c[1], d[1]]);
                 }
-                let (d0, rest) = d.split_at(len);
-                let (d1, rest) = rest.split_at(len);
-                let (d2, d3) = rest.split_at(len);
-                let base = cl * XI * t_len + i * tw;
-                for r in 0..4 {
-                    for (j, (e, o)) in even.iter_mut().zip(odd.iter_mut()).enumerate() {
-                        let (u, u1) = (2 * j, 2 * j + 1);
-                        (*e, *o) = match r {
-                            0 => (d0[u] - d2[u], d0[u1] - d2[u1]),
-                            1 => (d1[u] + d2[u], d1[u1] + d2[u1]),
-                            2 => (d2[u] - d1[u], d2[u1] - d1[u1]),
-                            _ => (d1[u] - d3[u], d1[u1] - d3[u1]),
-                        };
+                unroll!(K in [0, 1, 2, 3] => {
+                    let dst = &mut v[base + (4 * R + K) * t_len..][..t_len];
+                    if tw >= DIRECT_ROW_TILES {
+                        let rows = even.chunks_exact(half).zip(odd.chunks_exact(half));
+                        for (dst, (e, o)) in dst.chunks_exact_mut(tw).zip(rows) {
+                            let (e0, e1, o0, o1) = (&e[..tw], &e[1..], &o[..tw], &o[1..]);
+                            for (t, y) in dst.iter_mut().enumerate() {
+                                // The window's columns: even tx, odd tx, even tx + 1, odd tx + 1.
+                                *y = bt2(K, [e0[t], o0[t], e1[t], o1[t]]);
+                            }
+                        }
+                    } else {
+                        let cols = n * half - 1;
+                        let (e0, e1) = (&even[..cols], &even[1..]);
+                        let (o0, o1) = (&odd[..cols], &odd[1..]);
+                        for (q, y) in p[..cols].iter_mut().enumerate() {
+                            *y = bt2(K, [e0[q], o0[q], e1[q], o1[q]]);
+                        }
+                        compact(&p, tw, dst);
                     }
-                    let (e0, e1) = (&even[..tw], &even[1..]);
-                    let (o0, o1) = (&odd[..tw], &odd[1..]);
-                    let at = |k: usize| (r * 4 + k) * t_len + base;
-                    fill(&mut v[at(0)..][..tw], |t| e0[t] - e1[t]);
-                    fill(&mut v[at(1)..][..tw], |t| o0[t] + e1[t]);
-                    fill(&mut v[at(2)..][..tw], |t| e1[t] - o0[t]);
-                    fill(&mut v[at(3)..][..tw], |t| o0[t] - o1[t]);
-                }
-            }
+                });
+            });
         }
     }
 }

@@ -37,18 +37,6 @@ fn row(buf: &[f32], i: usize, pairs: usize) -> &[f32] {
     &buf[i * pairs..][..pairs]
 }
 
-/// `unroll!(K in [0, 1] => { body })`: `body` once per value, with `K` a constant in each copy,
-/// so that the `match` of [`bt`], [`at`], [`a`], [`gk`] and [`gt`] on it is resolved at compile time and the
-/// loops inside vectorise.
-macro_rules! unroll {
-    ($k:ident in [$($v:literal),*] => $body:block) => {
-        $({
-            const $k: usize = $v;
-            $body
-        })*
-    };
-}
-
 /// `t = Bᵀ·(d0 .. d5)`, one of the six outputs, for six values (a column or a row of a window).
 #[inline(always)]
 fn bt(k: usize, d: [f32; 6]) -> f32 {
