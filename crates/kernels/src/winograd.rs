@@ -671,64 +671,67 @@ with_simd! {
     }
 }
 
+/// `A·(y0, y1)` of F(2x2, 3x3), one of the four outputs (`y0, y0 + y1, y0 − y1, −y1`).
+#[inline(always)]
+fn a2(k: usize, [y0, y1]: [f32; 2]) -> f32 {
+    match k {
+        0 => y0,
+        1 => y0 + y1,
+        2 => y0 - y1,
+        _ => -y1,
+    }
+}
+
 with_simd! {
     /// `dM = A dY Aᵀ` of every tile of a block for the output channels `chans`: `dy` `[B, c_out,
     /// out_h, out_w]` -> `dm` `[chans, 16, T]` (positions past the output count as zero
-    /// gradient). The two output rows of a
-    /// tile row, split into even and odd columns, give `A` over the rows (`y0, y0 + y1, y0 − y1,
-    /// −y1`), then the same across the columns.
+    /// gradient). Per channel, the two output rows of every tile row are split into even and
+    /// odd columns, then `A` over the rows and `A` across the columns run over all the block's
+    /// tiles at once, as in `f4::grad_transform`.
     fn grad_transform(g: &Geometry, plan: &Plan, dy: &[f32], block: (usize, usize), chans: Range<usize>, dm: &mut [f32]) {
         let [oh, ow] = plan.out_hw;
         let tw = plan.tiles[1];
         let t_len = plan.block_tiles(block);
-        // Output rows 0 and 1 of the tile row, even then odd columns: [y0e, y0o, y1e, y1o].
-        let mut y = vec![0.0f32; 4 * tw];
+        // Output row h of a tile, column parity p, tile: ys[(2h + p)·T + tile].
+        let mut ys = vec![0.0f32; 4 * t_len];
+        let mut row2 = vec![0.0f32; 2 * tw];
+        let (mut e, mut o) = (vec![0.0f32; t_len], vec![0.0f32; t_len]);
         for (cl, co) in chans.enumerate() {
             for (i, tr) in (block.0..block.1).enumerate() {
                 let (b, ty) = (tr / plan.tiles[0], tr % plan.tiles[0]);
                 let plane = &dy[(b * g.c_out + co) * oh * ow..][..oh * ow];
                 for half in 0..2 {
                     let row = 2 * ty + half;
-                    let (ev, od) = y[2 * half * tw..][..2 * tw].split_at_mut(tw);
+                    let (ev, rest) = ys[2 * half * t_len + i * tw..].split_at_mut(t_len);
+                    let (ev, od) = (&mut ev[..tw], &mut rest[..tw]);
                     if row >= oh {
                         ev.fill(0.0);
                         od.fill(0.0);
                         continue;
                     }
-                    let src = &plane[row * ow..][..ow];
-                    for tx in 0..tw {
-                        ev[tx] = src[2 * tx];
-                        od[tx] = if 2 * tx + 1 < ow {
-                            src[2 * tx + 1]
-                        } else {
-                            0.0
-                        };
-                    }
-                }
-                let part = |p: usize| &y[p * tw..][..tw];
-                let [y0e, y0o, y1e, y1o] = [part(0), part(1), part(2), part(3)];
-                let base = cl * XI * t_len + i * tw;
-                for r in 0..4 {
-                    for k in 0..4 {
-                        let dst = &mut dm[(r * 4 + k) * t_len + base..][..tw];
-                        for (tx, d) in dst.iter_mut().enumerate() {
-                            // A over the rows, then across the columns.
-                            let (e, o) = match r {
-                                0 => (y0e[tx], y0o[tx]),
-                                1 => (y0e[tx] + y1e[tx], y0o[tx] + y1o[tx]),
-                                2 => (y0e[tx] - y1e[tx], y0o[tx] - y1o[tx]),
-                                _ => (-y1e[tx], -y1o[tx]),
-                            };
-                            *d = match k {
-                                0 => e,
-                                1 => e + o,
-                                2 => e - o,
-                                _ => -o,
-                            };
-                        }
+                    row2[..ow].copy_from_slice(&plane[row * ow..][..ow]);
+                    row2[ow..].fill(0.0);
+                    for ((e, o), pair) in ev.iter_mut().zip(od.iter_mut()).zip(row2.chunks_exact(2)) {
+                        (*e, *o) = (pair[0], pair[1]);
                     }
                 }
             }
+            let part = |p: usize| &ys[p * t_len..][..t_len];
+            let [y0e, y0o, y1e, y1o] = [part(0), part(1), part(2), part(3)];
+            let base = cl * XI * t_len;
+            unroll!(R in [0, 1, 2, 3] => {
+                // A over the rows, for even and odd columns.
+                for t in 0..t_len {
+                    e[t] = a2(R, [y0e[t], y1e[t]]);
+                    o[t] = a2(R, [y0o[t], y1o[t]]);
+                }
+                unroll!(K in [0, 1, 2, 3] => {
+                    let dst = &mut dm[base + (4 * R + K) * t_len..][..t_len];
+                    for (d, (&e, &o)) in dst.iter_mut().zip(e.iter().zip(&o)) {
+                        *d = a2(K, [e, o]);
+                    }
+                });
+            });
         }
     }
 }
