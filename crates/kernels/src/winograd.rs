@@ -95,8 +95,11 @@ const MIN_POSITIONS: usize = 256;
 
 /// Output positions over the whole batch from which a layer with fewer than [`MIN_POSITIONS`]
 /// per image takes this path all the same: blocks span images, so a large batch gives the gemms
-/// their width back.
-const MIN_BATCH_POSITIONS: usize = 2048;
+/// their width back. Measured on 2 cores of an AMD EPYC with AVX-512 (2026-12-25), forward and
+/// weight gradient against im2col + gemm: 25-45% less time at 432 positions (36 x 2x6, 128 to
+/// 512 channels) and 480 (4 x 6x20: the depth encoder's layer4 at batch 4), 35% less at 864 (72
+/// x 2x6: the pose network's layer4 in the boosting stage), 10-20% more at 192 and 240.
+const MIN_BATCH_POSITIONS: usize = 400;
 
 /// Whether `g` takes this path: a 3x3, stride-1, undilated convolution at least
 /// [`MIN_CHANNELS`] wide on both sides with at least [`MIN_POSITIONS`] outputs per image, when
@@ -1192,7 +1195,7 @@ mod tests {
     fn wide_layers_dispatch_here_and_their_gradients_are_adjoints() {
         use super::super::conv_cpu;
         let narrow = geometry(2, [16, 32], [16, 16], 1, Padding::Zeros);
-        let small = geometry(2, [32, 32], [15, 16], 1, Padding::Zeros);
+        let small = geometry(1, [32, 32], [15, 16], 1, Padding::Zeros);
         assert!(!applies(&narrow) && !applies(&small));
         // Small maps take this path when the batch holds enough of them (the joined pose pass).
         let many = geometry(64, [32, 32], [4, 12], 1, Padding::Zeros);
