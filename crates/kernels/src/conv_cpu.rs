@@ -902,17 +902,21 @@ fn input_grad_tiled(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
 fn input_grad_by_conv(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
     let [kh, kw] = g.kernel;
     let [oh, ow] = g.out_hw().expect("supported");
+    // Written in order, one input channel per task: written in the weights' order, each store
+    // went to another cache line (2.4M of them for a 512 x 512 layer, 4-5 ms).
+    let taps = kh * kw;
     let mut flipped = vec![0.0f32; weight.len()];
-    for co in 0..g.c_out {
-        for ci in 0..g.c_in {
-            for i in 0..kh {
-                for j in 0..kw {
-                    flipped[((ci * g.c_out + co) * kh + i) * kw + j] =
-                        weight[((co * g.c_in + ci) * kh + (kh - 1 - i)) * kw + (kw - 1 - j)];
+    flipped
+        .par_chunks_mut(g.c_out * taps)
+        .enumerate()
+        .for_each(|(ci, rows)| {
+            for (co, dst) in rows.chunks_exact_mut(taps).enumerate() {
+                let src = &weight[(co * g.c_in + ci) * taps..][..taps];
+                for (d, s) in dst.iter_mut().zip(src.iter().rev()) {
+                    *d = *s;
                 }
             }
-        }
-    }
+        });
     let full = |a: usize, (b, e): (usize, usize)| match g.mode {
         Padding::Zeros => (g.kernel[a] - 1 - b, g.kernel[a] - 1 - e),
         Padding::Reflect => (g.kernel[a] - 1, g.kernel[a] - 1),
