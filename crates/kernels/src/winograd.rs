@@ -102,11 +102,12 @@ const MIN_POSITIONS: usize = 256;
 const MIN_BATCH_POSITIONS: usize = 400;
 
 /// Whether `g` takes this path: a 3x3, stride-1, undilated convolution at least
-/// [`MIN_CHANNELS`] wide on both sides with at least [`MIN_POSITIONS`] outputs per image, when
-/// enabled. Measured per layer with `bench layers --compare-conv --batch 4` (192x640, 2 cores
-/// of an AMD EPYC with AVX-512, 2026-12-24): faster than im2col + gemm on the encoder's layer1
-/// to layer3 and the decoder's 32- to 256-channel layers at 24x80 and up; slower on the 16- and
-/// 1-channel decoder layers and on everything at 6x20.
+/// [`MIN_CHANNELS`] wide on both sides with at least [`MIN_POSITIONS`] outputs per image (or
+/// [`MIN_BATCH_POSITIONS`] over the batch), when enabled. Measured per layer with `bench layers
+/// --compare-conv --batch 4` (192x640, 2 cores of an AMD EPYC with AVX-512, 2026-12-24): faster
+/// than im2col + gemm on the encoder's layer1 to layer3 and the decoder's 32- to 256-channel
+/// layers at 24x80 and up; slower on the 16- and 1-channel decoder layers. The 6x20 layers at
+/// batch 4 were slower then and are faster since the transforms of 2026-12-25.
 pub(crate) fn applies(g: &Geometry) -> bool {
     let positions = g.out_hw().map_or(0, |[h, w]| h * w);
     g.kernel == [3, 3]
