@@ -14,10 +14,10 @@
 //! with `U = G g Gᵀ` (weights, `[ξ, c_out, c_in]`), `V = Bᵀ d B` (inputs, `[c_in, ξ, T]`: each
 //! channel's transformed tiles together, so that threads can transform channel ranges side by
 //! side), `dM = A dY Aᵀ` (output gradients, `[c_out, ξ, T]`), `T` tiles per block, and the
-//! weight gradient `dW = Gᵀ dU G`. That is 16 multiply-adds per output
-//! pair where im2col + gemm does 36: 2.25x fewer. The transforms are exact in real arithmetic;
-//! in f32 they add a few roundings (`G` holds halves), so results differ from im2col + gemm at
-//! the level of float reordering (tested against the definition and the adjoint identities, and
+//! weight gradient `dW = Gᵀ dU G`. That is 16 multiply-adds per output pair where im2col + gemm
+//! does 36: 2.25x fewer. The transforms are exact in real arithmetic; in f32 they add a few
+//! roundings (`G` holds halves), so results differ from im2col + gemm at the level of float
+//! reordering (tested against the definition and the adjoint identities, and
 //! through the networks against PyTorch). F(4x4, 3x3) ([`f4`]: 6x6 windows, 36 gemms, 4x fewer
 //! multiply-adds than im2col + gemm, error about 2e-6 of the output's magnitude in the tests)
 //! takes the layers whose output is at least [`MIN_F4_SIDE`] on both sides; the same driver

@@ -1,15 +1,17 @@
 //! The forward-form products of the Winograd path, `M_ξ = U_ξ · V_ξ`, with an AVX-512 kernel of
 //! their own.
 //!
-//! Their `k` is a layer's input channels (32 to 256) and their `n` one block's tiles (about 100
+//! Their `k` is a layer's input channels (32 to 512) and their `n` one block's tiles (about 100
 //! to 500), both short for a general gemm, which packs both operands on every call. Here both
-//! are read where they lie: `V_ξ` is already row-major `[k, n]` with `n` contiguous, so a strip
+//! are read where they lie: `V_ξ` is already row-major `[k, n]` with `n` contiguous (its rows a
+//! channel's transformed data apart), so a strip
 //! of its columns is one vector load per row, and each element of `U_ξ` is broadcast against
 //! it. An 8-row by 48-column tile of `M` stays in 24 of the 32 vector registers for the whole
 //! of `k` and is stored once. On one core of an AMD EPYC with AVX-512 (2026-12-25), inside the
 //! forward of a layer (the block's transforms beside it), the products took 11-20% less time
 //! than `gemm`'s; 12x2, 6x4 and 4x6 tiles did no better. The sums are `gemm`'s, in `k` order
-//! with fused multiply-adds, so the bits are the same. Machines without AVX-512 take `gemm`.
+//! with fused multiply-adds, so the bits are the same (but for `k = 2`, which `gemm` sums
+//! otherwise and which it keeps). Machines without AVX-512 take `gemm`.
 
 use super::super::conv_cpu;
 
