@@ -644,9 +644,8 @@ unsafe fn matmul_ptr(
 
 /// `dst [m, n] = (accumulate ? dst : 0) + lhs [m, k] · rhs`, row-major, where `rhs` is `[k, n]`
 /// (`rhs_transposed` false) or `[n, k]` used as its transpose; each operand comes with the row
-/// stride it is stored with (its columns are contiguous); `threads`: spread the gemm over every
-/// thread (when the work is large enough).
-#[allow(clippy::too_many_arguments)]
+/// stride it is stored with (its columns are contiguous); on this thread (the Winograd layers
+/// spread their products over the threads themselves).
 pub(crate) fn product(
     (m, n, k): (usize, usize, usize),
     (dst, ld_dst): (&mut [f32], usize),
@@ -654,13 +653,7 @@ pub(crate) fn product(
     (rhs, ld_rhs): (&[f32], usize),
     rhs_transposed: bool,
     accumulate: bool,
-    threads: bool,
 ) {
-    let par = if threads {
-        parallelism(m, n, k)
-    } else {
-        gemm::Parallelism::None
-    };
     let rhs = if rhs_transposed {
         View::transposed(rhs, ld_rhs)
     } else {
@@ -675,7 +668,7 @@ pub(crate) fn product(
         accumulate,
         View::rows(lhs, ld_lhs),
         rhs,
-        par,
+        gemm::Parallelism::None,
     );
 }
 

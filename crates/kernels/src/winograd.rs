@@ -913,7 +913,6 @@ fn weight_product(
         (&v[xi * t..], ld),
         true,
         accumulate,
-        false,
     );
 }
 

@@ -43,15 +43,7 @@ pub(super) fn product(
         unsafe { avx512::product(m, n, k, ld, dst.as_mut_ptr(), lhs.as_ptr(), rhs.as_ptr()) };
         return;
     }
-    conv_cpu::product(
-        (m, n, k),
-        (dst, ld),
-        (lhs, k),
-        (rhs, ld),
-        false,
-        false,
-        false,
-    );
+    conv_cpu::product((m, n, k), (dst, ld), (lhs, k), (rhs, ld), false, false);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -249,7 +241,7 @@ mod tests {
             let (mut ours, mut theirs) = (vec![0.0; m * n], vec![0.0; m * n]);
             product((m, n, k), n, &mut ours, &lhs, &rhs);
             let (dst, lhs, rhs) = ((&mut theirs[..], n), (&lhs[..], k), (&rhs[..], n));
-            conv_cpu::product((m, n, k), dst, lhs, rhs, false, false, false);
+            conv_cpu::product((m, n, k), dst, lhs, rhs, false, false);
             assert_eq!(ours, theirs, "{m}x{n}x{k}");
         }
     }
